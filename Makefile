@@ -1,0 +1,33 @@
+# jaxmps: `make run` runs the default case, `make test` runs the test suite.
+# Both create .venv at the repository root when it is missing (Python >= 3.12 is required:
+# jax >= 0.11 needs it, and older jax silently miscomputes on CPU under jit).
+VENV := .venv
+PY := $(VENV)/bin/python
+CASE ?= dam-break-2d
+OUT ?= results/$(CASE)
+
+.PHONY: run test test-slow bench venv clean
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	@PYBIN="$$(sh tools/find-python.sh)" || exit 1; \
+	  if [ ! -x $(PY) ]; then echo "creating $(VENV) with $$PYBIN"; "$$PYBIN" -m venv $(VENV); fi
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	@touch $@
+
+run: venv
+	$(VENV)/bin/jaxmps run $(CASE) -o $(OUT)
+
+test: venv
+	$(PY) -m pytest -q
+
+test-slow: venv
+	$(PY) -m pytest -q -m slow
+
+bench: venv
+	$(PY) benchmarks/step_cost.py
+
+clean:
+	rm -rf $(VENV) results

@@ -1,0 +1,87 @@
+"""Configuration: small frozen objects. Static choices (resolved at trace time) live in
+`Solver`; physical values that may be vmapped or differentiated live in `Physics`."""
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+from .kernels import KERNELS
+
+GRADIENTS = ("symmetric", "classic")
+PRECISIONS = ("float32", "float64")
+GHOST_PRESSURES = ("hydrostatic", "copy")
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and value > 0):
+        raise ValueError(f"{name}: {value!r} must be a positive number")
+
+
+@dataclasses.dataclass(frozen=True)
+class Solver:
+    """Static solver choices; changing one recompiles.
+
+    Radii are in units of l0. `cg_tol` is the relative residual ||b - A p|| / ||b|| the
+    pressure solve must reach; float32 cannot go much below 1e-6 on large systems.
+    """
+
+    gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
+    cg_tol: float = 1e-5
+    cg_maxiter: int = 1000
+    re_density: float = 2.1  # number density, gradient, surface detection
+    re_laplacian: float = 4.01  # Laplacian (pressure equation, viscosity)
+    kernel: str = "improved"  # eq. 3, or "classic" re/r - 1
+    gradient: str = "symmetric"  # the paper's (p_j + p_i) form, or "classic" (p_j - p_min)
+    clamp_negative_pressure: bool = True  # [choice] negative pressure enters the gradient as 0
+    ghost_pressure: str = "hydrostatic"  # [choice] p_ghost = p_wall + rho g_eff . (r_ghost - r_wall)
+    surface_low: float = 0.8  # eq. 10: n/n0 below this is surface
+    surface_high: float = 0.97  # eq. 10: n/n0 above this is interior
+    surface_alpha: float = 0.9  # eq. 11: |F| > alpha |F|0 is surface
+    courant_max: float = 0.2  # stop when max|u| dt / l0 passes this
+    neighbor_skin: float = 0.5  # neighbour-list skin, units of l0 (rebuild when a particle moved skin/2)
+    capacity_multiplier: float = 1.25  # neighbour capacity over the count at allocation
+    precision: str = "float32"
+
+    def __post_init__(self):
+        for f in ("cg_tol", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
+            _positive(f"solver.{f}", getattr(self, f))
+        if not (0.0 <= self.gamma <= 1.0):
+            raise ValueError(f"solver.gamma: {self.gamma!r} must lie in [0, 1]")
+        if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):
+            raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
+        for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
+                           ("ghost_pressure", GHOST_PRESSURES)):
+            if getattr(self, f) not in allowed:
+                raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
+        if self.re_density < 1.0 or self.re_laplacian < 1.0:
+            raise ValueError("solver.re_density / re_laplacian: radii below 1 l0 have no neighbours")
+        if not (0 < self.surface_low <= self.surface_high <= 1.0):
+            raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
+
+    @property
+    def dtype(self):
+        import jax.numpy as jnp
+        return jnp.float64 if self.precision == "float64" else jnp.float32
+
+
+@dataclasses.dataclass(frozen=True)
+class Fluid:
+    density: float = 1000.0  # kg/m^3
+    viscosity: float = 1.0e-6  # kinematic, m^2/s
+    surface_tension: float = 0.0  # N/m; 0 compiles no surface-tension code
+
+    def __post_init__(self):
+        _positive("fluid.density", self.density)
+        if self.viscosity < 0:
+            raise ValueError(f"fluid.viscosity: {self.viscosity!r} must be >= 0")
+        if self.surface_tension < 0:
+            raise ValueError(f"fluid.surface_tension: {self.surface_tension!r} must be >= 0")
+
+
+class Physics(NamedTuple):
+    """Traced physical parameters: vmap over them, differentiate with respect to them."""
+
+    density: object
+    viscosity: object
+    gravity: object  # (D,) m/s^2 in the tank frame, before tank acceleration
+    surface_tension: object

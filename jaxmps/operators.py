@@ -1,0 +1,91 @@
+"""MPS particle operators (eqs. 4-7, 9) over a Dense (N x K) neighbour layout.
+
+`pairs` computes what every operator needs once per step: the neighbour index (padding
+mapped onto the particle itself, with zero weight), r_j - r_i, |r_ij|^2 and the kernel
+weights at both radii. Every operator is then a gather and a row sum.
+
+Rows are a prefix of the particles: a `Pairs` built from the first M rows of the neighbour
+index evaluates operators at particles 0..M-1 only, gathering neighbour values from the
+full-length field (the scenes order particles fluid, wall, ghost for this).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from .kernels import ReferenceValues, weight
+
+
+class Pairs(NamedTuple):
+    index: jnp.ndarray  # (N, K) neighbour j of row i; padding points at i itself
+    offset: jnp.ndarray  # (N, K, D) r_j - r_i
+    distance2: jnp.ndarray  # (N, K) |r_ij|^2, clamped away from 0 (padding and coincident pairs)
+    w_density: jnp.ndarray  # (N, K) W(r_ij) at re_density, 0 for padding
+    w_laplacian: jnp.ndarray  # (N, K) W(r_ij) at re_laplacian, 0 for padding
+
+
+def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel) -> Pairs:
+    """Pair geometry from positions and a Dense jax-md index (padded with N)."""
+    n = position.shape[0]
+    rows = neighbor_index.shape[0]
+    row = jnp.arange(rows)[:, None]
+    valid = neighbor_index < n
+    j = jnp.where(valid, neighbor_index, row)
+    offset = position[j] - position[:rows, None, :]
+    # clamp before the root: sqrt(0) has an infinite derivative (PITFALLS).
+    d2 = jnp.maximum(jnp.sum(offset**2, axis=-1), (1e-6 * l0) ** 2)
+    r = jnp.sqrt(d2)
+    w_d = jnp.where(valid, weight(r, re_density, kernel, jnp), 0.0)
+    w_l = jnp.where(valid, weight(r, re_laplacian, kernel, jnp), 0.0)
+    return Pairs(j, offset, d2, w_d, w_l)
+
+
+def _rows(phi, p: Pairs):
+    return phi[: p.index.shape[0]]
+
+
+def rows(p: Pairs, m: int) -> Pairs:
+    """The first m rows of `p` (for example the fluid particles only)."""
+    return Pairs(*(a[:m] for a in p))
+
+
+def number_density(w):
+    """eq. 4: n_i = sum_j W(r_ij)."""
+    return jnp.sum(w, axis=1)
+
+
+def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int):
+    """eq. 5, the paper's symmetric form: D/n0 sum (phi_j + phi_i) r_ij / |r_ij|^2 W."""
+    s = (phi[p.index] + _rows(phi, p)[:, None]) * p.w_density / p.distance2
+    return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
+
+
+def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
+    """Classic MPS form: D/n0 sum (phi_j - phi_min,i) r_ij / |r_ij|^2 W, phi_min over the
+    neighbours within re (and i itself)."""
+    pj = phi[p.index]
+    inside = p.w_density > 0
+    phi_min = jnp.minimum(_rows(phi, p), jnp.min(jnp.where(inside, pj, jnp.inf), axis=1))
+    s = (pj - phi_min[:, None]) * p.w_density / p.distance2
+    return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
+
+
+def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int):
+    """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W."""
+    du = u[p.index] - _rows(u, p)[:, None, :]
+    s = jnp.sum(du * p.offset, axis=-1) * p.w_density / p.distance2
+    return dimension / ref.n0 * jnp.sum(s, axis=1)
+
+
+def laplacian(phi, p: Pairs, ref: ReferenceValues, dimension: int):
+    """eq. 7: 2D/(n0 lambda) sum (phi_j - phi_i) W, for scalar (N,) or vector (N, D) phi."""
+    d = phi[p.index] - _rows(phi, p)[:, None]
+    w = p.w_laplacian if phi.ndim == 1 else p.w_laplacian[..., None]
+    return 2.0 * dimension / (ref.n0 * ref.lam) * jnp.sum(d * w, axis=1)
+
+
+def surface_asymmetry(p: Pairs, ref: ReferenceValues, dimension: int):
+    """eq. 11: |F_i| with F_i = D/n0 sum (r_i - r_j) / |r_ij| W."""
+    f = dimension / ref.n0 * jnp.sum(-p.offset * (p.w_density / jnp.sqrt(p.distance2))[..., None], axis=1)
+    return jnp.sqrt(jnp.maximum(jnp.sum(f**2, axis=-1), 0.0) + 1e-30)

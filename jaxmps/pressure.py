@@ -1,0 +1,121 @@
+"""The pressure Poisson equation (eq. 8) with the improved Dirichlet condition (eqs. 12-14),
+solved matrix-free by Jacobi-preconditioned conjugate gradient.
+
+With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
+surface row add to its diagonal only, which makes every connected cluster holding a surface
+particle strictly diagonally dominant somewhere, hence the system SPD. Only fluid and wall particles are unknowns (ghost pressures are filled in
+afterwards), so the operator is SPD on the whole space it acts on, which the implicit (adjoint)
+differentiation of `lax.custom_linear_solve` needs (PITFALLS).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+
+class PressureSystem(NamedTuple):
+    """A p = b in ELL layout: (A p)_i = diagonal_i p_i - sum_k weight_ik p_index_ik."""
+
+    index: jnp.ndarray  # (N, K)
+    weight: jnp.ndarray  # (N, K) off-diagonal couplings (positive), zero where not coupled
+    diagonal: jnp.ndarray  # (N,)
+
+
+class SolveInfo(NamedTuple):
+    iterations: jnp.ndarray  # int32
+    residual: jnp.ndarray  # true relative residual ||b - A x|| / ||b|| of the returned x
+
+
+def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian) -> PressureSystem:
+    """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
+
+    `index` (M, K) holds neighbour ids of the full particle set; the unknowns are particles
+    0..M-1 (fluid and wall). Ghost neighbours (ids >= M) are left out of the pressure equation
+    (the caller closes those terms); they only complete number densities and stencils.
+    A surface row gets the missing neighbours as virtual particles at p = 0:
+    diagonal += n0 - n_i (eq. 13).
+    """
+    m = index.shape[0]
+    coupled = index < m
+    local = jnp.where(coupled, index, jnp.arange(m)[:, None])
+    weight = jnp.where(coupled, w_laplacian, 0.0)
+    virtual = jnp.where(surface, jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
+    return PressureSystem(local, weight, jnp.sum(weight, axis=1) + virtual)
+
+
+def matvec(system: PressureSystem, x):
+    return system.diagonal * x - jnp.sum(system.weight * x[system.index], axis=1)
+
+
+def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
+    """Jacobi PCG from x0 with residual replacement.
+
+    Each pass iterates on the recursive residual down to half the tolerance; the true residual
+    ||b - A x|| is then recomputed, and a pass that left it above `tol` (float32 round-off makes
+    the recursive residual drift from the true one) restarts CG from the current x. Iterations
+    of all passes count against `maxiter`."""
+    inv_diag = 1.0 / system.diagonal
+    b_norm2 = jnp.sum(b * b)
+    tiny = jnp.finfo(b.dtype).tiny
+    goal2 = (0.25 * tol**2) * b_norm2
+    limit2 = (tol**2) * b_norm2
+
+    def inner(x, k):
+        r = b - matvec(system, x)
+        z = inv_diag * r
+        rz = jnp.sum(r * z)
+
+        def cond(c):
+            _, r, _, _, k = c
+            return (jnp.sum(r * r) > goal2) & (k < maxiter)
+
+        def body(c):
+            x, r, d, rz, k = c
+            q = matvec(system, d)
+            alpha = rz / jnp.maximum(jnp.sum(d * q), tiny)
+            x = x + alpha * d
+            r = r - alpha * q
+            z = inv_diag * r
+            rz_new = jnp.sum(r * z)
+            d = z + (rz_new / jnp.maximum(rz, tiny)) * d
+            return x, r, d, rz_new, k + 1
+
+        x, _, _, _, k = lax.while_loop(cond, body, (x, r, z, rz, k))
+        true_r = b - matvec(system, x)
+        return x, k, jnp.sum(true_r * true_r)
+
+    def outer_cond(c):
+        _, k, res2, passes = c
+        return (res2 > limit2) & (k < maxiter) & (passes < restarts)
+
+    def outer_body(c):
+        x, k, _, passes = c
+        x, k, res2 = inner(x, k)
+        return x, k, res2, passes + 1
+
+    x, k, res2 = inner(x0, jnp.int32(0))
+    x, k, res2, _ = lax.while_loop(outer_cond, outer_body, (x, k, res2, jnp.int32(1)))
+    residual = jnp.where(b_norm2 > 0, jnp.sqrt(res2 / jnp.maximum(b_norm2, tiny)), 0.0)
+    return x, SolveInfo(k, residual)
+
+
+def solve(system: PressureSystem, b, x0, tol: float, maxiter: int):
+    """x with A x = b, differentiable by an adjoint solve (not by unrolling CG).
+
+    The warm start x0 only changes where CG starts; it carries no derivative."""
+    x0 = lax.stop_gradient(x0)
+
+    def _solve(mv, rhs):
+        return _pcg(lax.stop_gradient(system), rhs, x0, tol, maxiter)
+
+    return lax.custom_linear_solve(lambda v: matvec(system, v), b, _solve, symmetric=True, has_aux=True)
+
+
+def dense_matrix(system: PressureSystem):
+    """The assembled matrix as a dense array (tests and small diagnostics only)."""
+    n = system.diagonal.shape[0]
+    a = jnp.zeros((n, n), system.weight.dtype).at[jnp.arange(n)[:, None], system.index].add(-system.weight)
+    return a + jnp.diag(system.diagonal)

@@ -1,0 +1,101 @@
+"""Probes: scalar readings taken every step inside the scan (no host callbacks).
+
+A probe is a name and a pure function `reading(state) -> scalar`, built by a factory that
+closes over the scene's static data (the `SaveAt(fn=...)` pattern: statistics instead of full
+states). The run loop returns one array per probe, on the same time axis as the diagnostics.
+"""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from .scene import FLUID, WALL, Scene
+
+
+class Probe(NamedTuple):
+    name: str
+    reading: Callable  # state -> scalar
+    unit: str = ""
+    description: str = ""
+
+
+def _horizontal(point, scene: Scene):
+    point = np.atleast_1d(np.asarray(point, float))
+    if point.shape != (scene.dimension - 1,):
+        raise ValueError(f"probe position: {point.tolist()} must have {scene.dimension - 1} horizontal "
+                         f"coordinate(s) in {scene.dimension}D")
+    return point
+
+
+def wave_highest(name: str, scene: Scene, point, half_width: float | None = None) -> Probe:
+    """Classic wave probe: the highest fluid particle whose horizontal distance to the probe line
+    is below `half_width` (default l0), read as elevation above still water. A particle's top is
+    half a spacing above its centre, so still water reads 0. Piecewise constant in time: jumps
+    when the top particle changes; not differentiable."""
+    x = jnp.asarray(_horizontal(point, scene))
+    hw = scene.l0 if half_width is None else half_width
+    fluid = jnp.asarray(scene.kind == FLUID)
+    level = scene.still_level
+
+    def reading(state):
+        r = state.position
+        near = fluid & (jnp.sqrt(jnp.sum((r[:, :-1] - x) ** 2, axis=-1)) < hw)
+        top = jnp.max(jnp.where(near, r[:, -1], -jnp.inf))
+        return top + 0.5 * scene.l0 - level
+
+    return Probe(name, reading, "m", "highest-particle wave probe")
+
+
+def wave_column(name: str, scene: Scene, point, width: float | None = None) -> Probe:
+    """Smooth wave probe: the fluid column height under the probe from a horizontal Gaussian
+    weighting of particle volumes, eta = l0^D sum_j K(x_j - x_p) / int K - h. Differentiable;
+    counts every fluid particle in the column, droplets included, and reads a smoothed surface
+    (width default 2 l0)."""
+    x = jnp.asarray(_horizontal(point, scene))
+    s = 2.0 * scene.l0 if width is None else width
+    fluid = jnp.asarray(scene.kind == FLUID)
+    dh = scene.dimension - 1
+    volume = scene.l0 ** scene.dimension
+    norm = (2.0 * np.pi * s * s) ** (dh / 2.0)  # integral of the Gaussian over the horizontal
+    level = scene.still_level
+
+    def reading(state):
+        d2 = jnp.sum((state.position[:, :-1] - x) ** 2, axis=-1)
+        k = jnp.where(fluid, jnp.exp(-0.5 * d2 / (s * s)), 0.0)
+        return volume * jnp.sum(k) / norm - level
+
+    return Probe(name, reading, "m", "column-height wave probe")
+
+
+def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low", reach: float | None = None) -> Probe:
+    """Highest fluid particle within `reach` (default 1.5 l0) of a side wall (axis, low|high side),
+    as elevation above still water (the paper's Fig. 9)."""
+    fluid_r = scene.position[scene.kind == FLUID]
+    plane = fluid_r[:, axis].min() - 0.5 * scene.l0 if side == "low" else fluid_r[:, axis].max() + 0.5 * scene.l0
+    reach = 1.5 * scene.l0 if reach is None else reach
+    fluid = jnp.asarray(scene.kind == FLUID)
+    level = scene.still_level
+
+    def reading(state):
+        r = state.position
+        near = fluid & (jnp.abs(r[:, axis] - plane) < reach)
+        return jnp.max(jnp.where(near, r[:, -1], -jnp.inf)) + 0.5 * scene.l0 - level
+
+    return Probe(name, reading, "m", "maximum elevation at a wall")
+
+
+def wall_pressure(name: str, scene: Scene, point, radius: float | None = None) -> Probe:
+    """Mean pressure of the wall particles within `radius` (default 1.5 l0) of `point`."""
+    point = np.asarray(point, float)
+    radius = 1.5 * scene.l0 if radius is None else radius
+    sel = (scene.kind == WALL) & (np.linalg.norm(scene.position - point, axis=1) < radius)
+    if not sel.any():
+        raise ValueError(f"probe position: no wall particle within {radius} m of {point.tolist()}")
+    idx = jnp.asarray(np.nonzero(sel)[0])
+
+    def reading(state):
+        return jnp.mean(state.pressure[idx])
+
+    return Probe(name, reading, "Pa", "wall pressure")

@@ -1,0 +1,208 @@
+"""Particle scenes: tanks, closed boxes with fluid blocks, and free bodies, in 2D and 3D.
+
+All scenes live on one lattice of spacing l0 whose cells are centred at (i + 1/2) l0, so a
+fluid region [0, L] holds L/l0 particles per axis and a wall layer sits at -l0/2: the wall's
+effective surface is the plane midway between the wall layer and the first fluid layer,
+which keeps the fluid volume equal to the region's volume.
+The last axis is vertical (y in 2D, z in 3D); gravity points along -e_last.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+
+FLUID, WALL, GHOST = 0, 1, 2
+KIND_NAMES = {FLUID: "fluid", WALL: "wall", GHOST: "ghost"}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """Initial particle set. Arrays are numpy; the solver converts them once."""
+
+    position: np.ndarray  # (N, D) metres
+    kind: np.ndarray  # (N,) int8: FLUID, WALL, GHOST
+    l0: float
+    domain_lo: np.ndarray  # (D,) lower corner of the region particles may occupy
+    domain_hi: np.ndarray  # (D,) upper corner (includes head-room above an open top)
+    ghost_source: np.ndarray  # (N,) index of the wall particle a ghost takes its pressure from; -1 else
+    still_level: float | None = None  # height of the still free surface, when the scene has one
+    name: str = "scene"
+
+    @property
+    def dimension(self) -> int:
+        return self.position.shape[1]
+
+    @property
+    def n_fluid(self) -> int:
+        return self.count(FLUID)
+
+    @property
+    def n_rows(self) -> int:
+        """Fluid and wall particles: the ones with pressure-equation rows (they come first)."""
+        return int((self.kind != GHOST).sum())
+
+    @property
+    def n_particles(self) -> int:
+        return self.position.shape[0]
+
+    def count(self, kind: int) -> int:
+        return int((self.kind == kind).sum())
+
+    def __post_init__(self):
+        k = np.asarray(self.kind)
+        if (np.diff(k) < 0).any():
+            raise ValueError("scene: particles must be ordered fluid, wall, ghost")
+
+    def __repr__(self) -> str:
+        return (f"Scene({self.name!r}, D={self.dimension}, l0={self.l0}, fluid={self.count(FLUID)}, "
+                f"wall={self.count(WALL)}, ghost={self.count(GHOST)})")
+
+
+def _cells(lo_index, hi_index):
+    """Integer lattice indices c with lo <= c < hi per axis, as an (M, D) array."""
+    axes = [np.arange(a, b) for a, b in zip(lo_index, hi_index)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
+
+
+def _check_multiple(name: str, value: float, l0: float) -> int:
+    n = value / l0
+    if value <= 0 or abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ValueError(f"{name}: {value} m is not a positive multiple of l0 = {l0} m")
+    return int(round(n))
+
+
+def _boundary(cells_inside: np.ndarray, closed_top: bool, wall_layers: int, ghost_layers: int):
+    """Wall and ghost layers around the box of cells [0, n) per axis (n = cells_inside).
+
+    A cell's layer is its Chebyshev distance to the box; an open top adds no layers above.
+    """
+    D = len(cells_inside)
+    thick = wall_layers + ghost_layers
+    lo = [-thick] * D
+    hi = [n + thick for n in cells_inside]
+    if not closed_top:
+        hi[-1] = cells_inside[-1]
+    c = _cells(lo, hi)
+    n = np.asarray(cells_inside)
+    below = np.maximum(-c, 0)
+    above = np.maximum(c - (n - 1), 0)
+    layer = np.maximum(below, above).max(axis=1)
+    keep = layer > 0
+    c, layer = c[keep], layer[keep]
+    kind = np.where(layer <= wall_layers, WALL, GHOST).astype(np.int8)
+    return c, kind
+
+
+def _nearest_wall(cells: np.ndarray, kind: np.ndarray, reach: int) -> np.ndarray:
+    """For each ghost, the index of the nearest wall cell (lattice search up to `reach`)."""
+    source = np.full(len(kind), -1, dtype=np.int64)
+    ghosts = np.nonzero(kind == GHOST)[0]
+    walls = np.nonzero(kind == WALL)[0]
+    if len(ghosts) == 0:
+        return source
+    if len(walls) == 0:
+        raise ValueError("ghost particles need wall particles to take their pressure from")
+    D = cells.shape[1]
+    base = cells.min(axis=0) - reach
+    span = cells.max(axis=0) + reach - base + 1
+    def key(c):
+        k = np.zeros(len(c), dtype=np.int64)
+        for a in range(D):
+            k = k * int(span[a]) + (c[:, a] - base[a])
+        return k
+    wall_keys = key(cells[walls])
+    order = np.argsort(wall_keys)
+    sorted_keys = wall_keys[order]
+    offsets = np.array(list(itertools.product(range(-reach, reach + 1), repeat=D)))
+    offsets = offsets[np.argsort((offsets**2).sum(axis=1), kind="stable")]
+    best = np.full(len(ghosts), -1, dtype=np.int64)
+    for off in offsets:
+        todo = best < 0
+        if not todo.any():
+            break
+        k = key(cells[ghosts[todo]] + off)
+        pos = np.clip(np.searchsorted(sorted_keys, k), 0, len(sorted_keys) - 1)
+        hit = sorted_keys[pos] == k
+        idx = np.nonzero(todo)[0]
+        best[idx[hit]] = walls[order[pos[hit]]]
+    if (best < 0).any():
+        raise ValueError("a ghost particle has no wall particle within reach")
+    source[ghosts] = best
+    return source
+
+
+def _assemble(fluid_cells, boundary_cells, boundary_kind, l0, domain_lo, domain_hi, still_level, name,
+              ghost_layers):
+    cells = np.concatenate([fluid_cells, boundary_cells]) if len(boundary_cells) else fluid_cells
+    kind = np.concatenate([np.full(len(fluid_cells), FLUID, np.int8), boundary_kind])
+    # fluid first, then wall, then ghost: the solver computes rows only for the prefix of
+    # particles that needs them (ghosts need no neighbour rows of their own)
+    order = np.argsort(kind, kind="stable")
+    cells, kind = cells[order], kind[order]
+    source = _nearest_wall(cells, kind, reach=ghost_layers + 1)
+    position = (cells + 0.5) * l0
+    return Scene(position, kind, float(l0), np.asarray(domain_lo, float), np.asarray(domain_hi, float),
+                 source, still_level, name)
+
+
+def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_layers: int = 1,
+         ghost_layers: int = 2, name: str = "tank") -> Scene:
+    """Open-top rectangular tank of inner `size` (width[, length], height), filled to `depth`.
+
+    One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
+    tank height) is the free space kept above the open top for splashes.
+    """
+    size = tuple(float(s) for s in size)
+    if len(size) not in (2, 3):
+        raise ValueError(f"size: {size} must have 2 (2D) or 3 (3D) entries, the last the height")
+    if depth > size[-1]:
+        raise ValueError(f"depth: {depth} m is above the tank height {size[-1]} m")
+    n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
+    nd = _check_multiple("depth", depth, l0)
+    fluid = _cells([0] * len(n), n[:-1] + [nd])
+    bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
+    thick = (wall_layers + ghost_layers) * l0
+    headroom = size[-1] if headroom is None else float(headroom)
+    lo = np.full(len(n), -thick)
+    hi = np.array([s + thick for s in size])
+    hi[-1] = size[-1] + headroom
+    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers)
+
+
+def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box") -> Scene:
+    """Closed box of inner `size` holding rectangular fluid `blocks` [(lo, hi), ...] (dam break)."""
+    size = tuple(float(s) for s in size)
+    n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
+    fluid = []
+    for b, (lo, hi) in enumerate(blocks):
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if lo.shape != (len(n),) or hi.shape != (len(n),):
+            raise ValueError(f"blocks[{b}]: corners must have {len(n)} coordinates")
+        if (lo < -1e-12).any() or (hi > np.asarray(size) + 1e-12).any() or (hi <= lo).any():
+            raise ValueError(f"blocks[{b}]: {lo.tolist()}..{hi.tolist()} is not inside the box 0..{list(size)}")
+        ilo = [int(round(v / l0)) for v in lo]
+        ihi = [int(round(v / l0)) for v in hi]
+        fluid.append(_cells(ilo, ihi))
+    fluid = np.unique(np.concatenate(fluid), axis=0)
+    bc, bk = _boundary(n, closed_top=True, wall_layers=wall_layers, ghost_layers=ghost_layers)
+    thick = (wall_layers + ghost_layers) * l0
+    lo = np.full(len(n), -thick)
+    hi = np.array(size) + thick
+    return _assemble(fluid, bc, bk, l0, lo, hi, None, name, ghost_layers)
+
+
+def free_body(inside, extent, l0: float, *, margin: float | None = None, name: str = "drop") -> Scene:
+    """Fluid particles of the lattice cells whose centres satisfy `inside(x) -> bool array`,
+    searched within `extent` = (lo, hi); no walls. `margin` is the free space kept around it."""
+    lo, hi = np.asarray(extent[0], float), np.asarray(extent[1], float)
+    ilo = np.floor(lo / l0).astype(int)
+    ihi = np.ceil(hi / l0).astype(int)
+    cells = _cells(ilo, ihi)
+    keep = np.asarray(inside((cells + 0.5) * l0), bool)
+    if not keep.any():
+        raise ValueError("free_body: no lattice cell lies inside the shape")
+    margin = (hi - lo).max() if margin is None else margin
+    return _assemble(cells[keep], np.zeros((0, len(lo)), int), np.zeros(0, np.int8), l0,
+                     lo - margin, hi + margin, None, name, 2)

@@ -1,0 +1,171 @@
+"""One MPS time step (the standard fractional step of METHOD.md), as an `init_fn, step_fn` pair.
+
+Dimension-generic: the same code runs 2D and 3D scenes. Wall and ghost particles are fixed in
+the tank frame; the fluid feels the effective gravity g_eff(t) = g - a_tank(t).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import operators as ops
+from . import pressure as ppe
+from .config import Fluid, Physics, Solver
+from .kernels import ReferenceValues, reference_values
+from .scene import Scene
+from .surface import free_surface
+
+
+class State(NamedTuple):
+    position: jnp.ndarray  # (N, D)
+    velocity: jnp.ndarray  # (N, D), relative to the tank
+    pressure: jnp.ndarray  # (N,) Pa; ghosts hold their interpolated value
+    surface: jnp.ndarray  # (N,) bool, free-surface flags of the last step
+    time: jnp.ndarray  # scalar, s
+    step: jnp.ndarray  # scalar int32
+
+
+class Diagnostics(NamedTuple):
+    """Per-step figures, returned as arrays by the run loop."""
+
+    max_speed: jnp.ndarray  # m/s over fluid particles, after the correction
+    courant: jnp.ndarray  # max|u| dt / l0
+    cg_iterations: jnp.ndarray
+    cg_residual: jnp.ndarray  # true relative residual of the pressure solve
+    surface_count: jnp.ndarray  # fluid particles flagged free surface
+    finite: jnp.ndarray  # bool: position, velocity and pressure all finite
+    inside: jnp.ndarray  # bool: every fluid particle inside the neighbour domain
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Model:
+    """Everything static about a scene's step: arrays that never change and the references."""
+
+    scene: Scene
+    fluid: Fluid
+    solver: Solver
+    dt: float
+    density_ref: ReferenceValues
+    laplacian_ref: ReferenceValues
+    # extra accelerations: f(position, velocity, pairs, surface, physics, model) -> (N, D); the
+    # surface-tension slot. A scene without them compiles none of their code.
+    forces: tuple = ()
+    # tank acceleration a_tank(t, excitation) -> (D,); None compiles no motion code.
+    tank_acceleration: Callable | None = None
+
+    @property
+    def dimension(self) -> int:
+        return self.scene.dimension
+
+    def physics(self, gravity: float = 9.81) -> Physics:
+        """Default traced parameters of this model (gravity along -e_last)."""
+        dt = self.solver.dtype
+        g = np.zeros(self.dimension)
+        g[-1] = -gravity
+        return Physics(jnp.asarray(self.fluid.density, dt), jnp.asarray(self.fluid.viscosity, dt),
+                       jnp.asarray(g, dt), jnp.asarray(self.fluid.surface_tension, dt))
+
+
+def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), dt: float = 1e-3,
+               forces: Sequence = (), tank_acceleration=None) -> Model:
+    if not (dt > 0):
+        raise ValueError(f"dt: {dt!r} must be a positive number of seconds")
+    if solver.precision == "float64":
+        jax.config.update("jax_enable_x64", True)
+    l0 = scene.l0
+    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel)
+    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel)
+    return Model(scene, fluid, solver, float(dt), dref, lref, tuple(forces), tank_acceleration)
+
+
+def stepper(model: Model, builder):
+    """Return `(init_fn, step_fn)`.
+
+    init_fn(position=None, velocity=None) -> State
+    step_fn(state, neighbors, physics, excitation=None) -> (State, neighbors, Diagnostics)
+    """
+    scene, solver, dt = model.scene, model.solver, model.dt
+    dtype = solver.dtype
+    D, l0 = scene.dimension, scene.l0
+    re_d, re_l = solver.re_density * l0, solver.re_laplacian * l0
+    n_fluid, n_rows, n = scene.n_fluid, scene.n_rows, scene.n_particles
+    # particles are ordered fluid, wall, ghost: rows 0..n_fluid-1 move, rows 0..n_rows-1 are
+    # pressure unknowns, ghosts (n_rows..n-1) need no rows of their own
+    fluid = jnp.arange(n) < n_fluid
+    has_ghosts = n > n_rows
+    ghost_source = jnp.asarray(scene.ghost_source[n_rows:])
+    dref, lref = model.density_ref, model.laplacian_ref
+    gradient = ops.gradient if solver.gradient == "symmetric" else ops.gradient_classic
+    coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
+    p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
+
+    def init_fn(position=None, velocity=None) -> State:
+        r = jnp.asarray(scene.position if position is None else position, dtype)
+        u = jnp.zeros_like(r) if velocity is None else jnp.asarray(velocity, dtype)
+        n = r.shape[0]
+        return State(r, u, jnp.zeros(n, dtype), jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32))
+
+    def effective_gravity(t, physics, excitation):
+        g = physics.gravity
+        if model.tank_acceleration is not None:
+            g = g - model.tank_acceleration(t, excitation)
+        return g
+
+    def step_fn(state: State, neighbors, physics: Physics, excitation=None):
+        r, u = state.position, state.velocity
+        t = state.step.astype(dtype) * dt  # not an accumulated sum: exact restarts, no drift
+        rho = physics.density
+        g_eff = effective_gravity(t, physics, excitation)
+
+        # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only)
+        p_n = ops.pairs(r, neighbors.idx[:n_fluid], l0, re_d, re_l, solver.kernel)
+        acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
+        for force in model.forces:
+            acc = acc + force(r, u, p_n, state.surface, physics, model)
+        u_star = u.at[:n_fluid].add(dt * acc)
+        r_star = r + dt * u_star
+
+        # 2. number density and free surface at r*, for fluid and wall rows
+        neighbors = builder.update(r_star, neighbors)
+        pr = ops.pairs(r_star, neighbors.idx[:n_rows], l0, re_d, re_l, solver.kernel)
+        n_star = ops.number_density(pr.w_density)
+        n_lap = ops.number_density(pr.w_laplacian)
+        surface = free_surface(n_star / dref.n0, ops.surface_asymmetry(pr, dref, D), True, solver,
+                               dref.surface_asymmetry)
+
+        # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero
+        div = ops.divergence(u_star, pr, dref, D)
+        deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
+        source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
+        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0)
+        b = -source / coefficient / p_ref
+        p_hat, info = ppe.solve(system, b, state.pressure[:n_rows] / p_ref, solver.cg_tol, solver.cg_maxiter)
+        p = p_hat * p_ref
+
+        # ghosts take the pressure of their wall particle (section 1.6)
+        if has_ghosts:
+            p_ghost = p[ghost_source]
+            if solver.ghost_pressure == "hydrostatic":
+                p_ghost = p_ghost + rho * jnp.sum((r_star[n_rows:] - r_star[ghost_source]) * g_eff, axis=-1)
+            p = jnp.concatenate([p, p_ghost])
+
+        # 4. correction of the fluid rows
+        p_force = jnp.maximum(p, 0.0) if solver.clamp_negative_pressure else p
+        grad_p = gradient(p_force, ops.rows(pr, n_fluid), dref, D)
+        u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
+        r_new = r_star + dt * (u_new - u_star)
+
+        speed = jnp.sqrt(jnp.max(jnp.sum(u_new[:n_fluid] ** 2, axis=-1)))
+        finite = jnp.all(jnp.isfinite(r_new)) & jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p))
+        inside = jnp.all(builder.inside_domain(r_new[:n_fluid], jnp))
+        surface_all = jnp.zeros(n, bool).at[:n_rows].set(surface)
+        diag = Diagnostics(speed, speed * dt / l0, info.iterations, info.residual,
+                           jnp.sum(surface[:n_fluid]).astype(jnp.int32), finite, inside)
+        new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1)
+        return new, neighbors, diag
+
+    return init_fn, step_fn
