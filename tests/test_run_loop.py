@@ -1,0 +1,72 @@
+"""The run loop: neighbour overflow repaired, failures stop with a message and keep the last
+good state, and runs are deterministic."""
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import cases
+from jaxmps.config import Solver
+from jaxmps.simulate import COURANT, NONFINITE, OK, RunFailed, Simulation
+from jaxmps.step import make_model
+
+
+def dam_break(l0=0.02, dt=1e-3, **solver):
+    c = cases.get("dam-break-2d")
+    c = dataclasses.replace(c, scene=dataclasses.replace(c.scene, l0=l0))
+    s = c.build_scene()
+    return s, make_model(s, c.fluid, Solver(**solver), dt)
+
+
+def test_neighbour_overflow_is_repaired_and_equals_ample_capacity():
+    # float64 with a tight solve, so that summation-order differences (the two lists pad
+    # differently) stay at round-off instead of being amplified by a tolerance-sized noise
+    s, small = dam_break(capacity_multiplier=0.5, precision="float64", cg_tol=1e-11)
+    _, ample = dam_break(capacity_multiplier=2.0, precision="float64", cg_tol=1e-11)
+    r_small = Simulation(small, 50).run(n_steps=150)
+    r_ample = Simulation(ample, 50).run(n_steps=150)
+    assert r_small.ok and r_ample.ok
+    assert r_small.neighbor_reallocations >= 1 and r_ample.neighbor_reallocations == 0
+    # measured 1.4e-7 m after 150 steps: round-off grows through the discontinuous surface
+    # switches; 1e-4 l0 is far below any physical difference and far above round-off
+    np.testing.assert_allclose(np.asarray(r_small.state.position), np.asarray(r_ample.state.position),
+                               atol=1e-4 * s.l0)
+
+
+def test_courant_bound_stops_before_blow_up():
+    s, m = dam_break(dt=5e-3)
+    r = Simulation(m, 20).run(t_end=1.0)
+    assert r.status == COURANT
+    assert "Courant" in r.message and "stopped at step" in r.message and "t = " in r.message
+    assert np.isfinite(np.asarray(r.state.position)).all()
+    assert r.diagnostics["courant"].max() <= m.solver.courant_max  # only accepted steps are kept
+    assert len(r.time) == int(r.state.step)
+    with pytest.raises(RunFailed, match="Courant"):
+        Simulation(m, 20).run(t_end=1.0, throw=True)
+
+
+def test_non_finite_state_stops_and_keeps_last_good_state():
+    s, m = dam_break()
+    sim = Simulation(m, 10)
+    good = sim.run(n_steps=10)
+    phys = m.physics()._replace(viscosity=jnp.asarray(np.nan, jnp.float32))
+    r = sim.run(n_steps=10, state=good.state, physics=phys)
+    assert r.status == NONFINITE and "non-finite" in r.message and "step 11 " in r.message
+    np.testing.assert_array_equal(np.asarray(r.state.position), np.asarray(good.state.position))
+
+
+def test_deterministic():
+    s, m = dam_break()
+    a = Simulation(m, 25).run(n_steps=50)
+    b = Simulation(m, 25).run(n_steps=50)
+    np.testing.assert_array_equal(np.asarray(a.state.position), np.asarray(b.state.position))
+    np.testing.assert_array_equal(a.diagnostics["cg_iterations"], b.diagnostics["cg_iterations"])
+
+
+def test_chunking_does_not_change_the_result():
+    s, m = dam_break()
+    a = Simulation(m, 50).run(n_steps=50)
+    b = Simulation(m, 20).run(n_steps=50)  # 20 + 20 + 10: a short last chunk
+    assert a.ok and b.ok and int(b.state.step) == 50
+    np.testing.assert_array_equal(np.asarray(a.state.position), np.asarray(b.state.position))
