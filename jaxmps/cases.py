@@ -131,7 +131,7 @@ def _dam_break_2d():
     return Case("dam-break-2d", "water column 0.25 m x 0.5 m collapsing in a closed 1.0 m x 0.6 m box "
                 "(Martin & Moyce / Koshizuka & Oka geometry)",
                 SceneSpec("box", 2, (1.0, 0.6), l0=0.01, blocks=(((0.0, 0.0), (0.25, 0.5)),)),
-                time=TimeSpec(5e-4, 1.0, 100),
+                time=TimeSpec(2.5e-4, 1.0, 200),
                 probes=(ProbeSpec("right-wall-pressure", "pressure", (1.01, 0.05)),))
 
 
