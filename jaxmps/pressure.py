@@ -17,11 +17,15 @@ from jax import lax
 
 
 class PressureSystem(NamedTuple):
-    """A p = b in ELL layout: (A p)_i = diagonal_i p_i - sum_k weight_ik p_index_ik."""
+    """A p = b in ELL layout: (A p)_i = sum_k weight_ik (p_i - p_index_ik) + virtual_i p_i."""
 
-    index: jnp.ndarray  # (N, K)
-    weight: jnp.ndarray  # (N, K) off-diagonal couplings (positive), zero where not coupled
-    diagonal: jnp.ndarray  # (N,)
+    index: jnp.ndarray  # (M, K)
+    weight: jnp.ndarray  # (M, K) off-diagonal couplings (positive), zero where not coupled
+    virtual: jnp.ndarray  # (M,) the virtual-particle term of surface rows (eq. 13), else 0
+
+    @property
+    def diagonal(self):
+        return jnp.sum(self.weight, axis=1) + self.virtual
 
 
 class SolveInfo(NamedTuple):
@@ -43,11 +47,14 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian) -> Pressure
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
     virtual = jnp.where(surface, jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
-    return PressureSystem(local, weight, jnp.sum(weight, axis=1) + virtual)
+    return PressureSystem(local, weight, virtual)
 
 
 def matvec(system: PressureSystem, x):
-    return system.diagonal * x - jnp.sum(system.weight * x[system.index], axis=1)
+    # the difference form keeps float32 round-off small for smooth x: diagonal * x minus the
+    # neighbour sum cancels to a few digits, (x_i - x_j) does not (this lowers the attainable
+    # residual by about an order of magnitude on 10^4 unknowns)
+    return jnp.sum(system.weight * (x[:, None] - x[system.index]), axis=1) + system.virtual * x
 
 
 def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
@@ -116,6 +123,6 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int):
 
 def dense_matrix(system: PressureSystem):
     """The assembled matrix as a dense array (tests and small diagnostics only)."""
-    n = system.diagonal.shape[0]
+    n = system.virtual.shape[0]
     a = jnp.zeros((n, n), system.weight.dtype).at[jnp.arange(n)[:, None], system.index].add(-system.weight)
     return a + jnp.diag(system.diagonal)
