@@ -26,6 +26,8 @@ class SceneSpec:
     blocks: tuple = ()  # fluid blocks ((lo...), (hi...)) for "box"
     radius: float = 0.0  # drop radius, m
     shape: str = "circle"  # drop shape: circle | square
+    initial_mode: int = 0  # tank: start with the linear standing wave of mode n along x (0: at rest)
+    initial_amplitude: float = 0.0  # tank: its surface amplitude A, m (eta = A sin(omega_n t) cos(n pi x / B))
 
     def __post_init__(self):
         if self.type not in SCENE_TYPES:
@@ -56,6 +58,28 @@ class TimeSpec:
 
 
 @dataclasses.dataclass(frozen=True)
+class MotionSpec:
+    """Tank motion (see jaxmps.motion for signs and phases). Zero amplitude: that motion is off
+    and compiles no code."""
+
+    heave_amplitude: float = 0.0  # a_v, m
+    heave_omega: float = 0.0  # omega_v, rad/s
+    sway_amplitude: float = 0.0  # a_h, m
+    sway_omega: float = 0.0  # omega_h, rad/s
+    sway_duration: float = 0.0  # s
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and v >= 0):
+                raise ValueError(f"motion.{f.name}: {v!r} must be a number >= 0")
+        if self.heave_amplitude > 0 and self.heave_omega <= 0:
+            raise ValueError(f"motion.heave_omega: {self.heave_omega!r} must be > 0 when heave_amplitude > 0")
+        if self.sway_amplitude > 0 and (self.sway_omega <= 0 or self.sway_duration <= 0):
+            raise ValueError("motion.sway_omega / sway_duration: must be > 0 when sway_amplitude > 0")
+
+
+@dataclasses.dataclass(frozen=True)
 class ProbeSpec:
     name: str
     kind: str  # wave | wave-column | wall-max | pressure
@@ -76,6 +100,7 @@ class Case:
     time: TimeSpec = TimeSpec()
     probes: tuple = ()
     gravity: float = 9.81  # m/s^2, along -e_last
+    motion: MotionSpec = MotionSpec()
 
     def build_scene(self):
         from . import scene as sc
@@ -109,6 +134,43 @@ class Case:
                 out.append(pb.wall_pressure(p.name, scene, p.position))
         return out
 
+    def build(self):
+        """(scene, model, probes, excitation): everything a run needs."""
+        from .motion import Excitation, Motion
+        from .step import make_model
+        scene = self.build_scene()
+        m = self.motion
+        motion = Motion(scene.dimension, heave=m.heave_amplitude > 0, sway=m.sway_amplitude > 0)
+        model = make_model(scene, self.fluid, self.solver, self.time.dt,
+                           tank_acceleration=motion.tank_acceleration if motion.active else None)
+        dt = model.solver.dtype
+        import jax.numpy as jnp
+        excitation = None
+        if motion.active:
+            excitation = Excitation(*(jnp.asarray(getattr(m, f), dt) for f in
+                                      ("heave_amplitude", "heave_omega", "sway_amplitude", "sway_omega",
+                                       "sway_duration")))
+        return scene, model, self.build_probes(scene), excitation
+
+    def initial_velocity(self, scene):
+        """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the
+        potential-flow velocity u = grad phi, phi = (A omega / k) cosh(k z) / sinh(k h) cos(k x)
+        (z from the bottom), so the surface then follows eta = A sin(omega t) cos(k x). Starting
+        from velocity, not from a displaced surface, keeps the particle spacing exact."""
+        s = self.scene
+        v = np.zeros_like(scene.position)
+        if s.type != "tank" or not (s.initial_mode and s.initial_amplitude):
+            return v
+        from .theory import omega_n
+        B, h, A = s.tank[0], s.depth, s.initial_amplitude
+        k = s.initial_mode * np.pi / B
+        w = omega_n(s.initial_mode, B, h, self.gravity)
+        r = scene.position[: scene.n_fluid]
+        x, z = r[:, 0], r[:, -1]
+        v[: scene.n_fluid, 0] = -A * w * np.cosh(k * z) / np.sinh(k * h) * np.sin(k * x)
+        v[: scene.n_fluid, -1] = A * w * np.sinh(k * z) / np.sinh(k * h) * np.cos(k * x)
+        return v
+
     def n_steps(self) -> int:
         return int(math.ceil(self.time.t_end / self.time.dt - 1e-9))
 
@@ -135,7 +197,53 @@ def _dam_break_2d():
                 probes=(ProbeSpec("right-wall-pressure", "pressure", (1.01, 0.05)),))
 
 
-CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d())}
+# The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (CASES.md). 2D cases are its x-z slice.
+B, H_STILL = 1.0, 0.2
+_W1 = 4.142814037917945  # omega_1 = sqrt(g k1 tanh(k1 h)), k1 = pi / B (theory.omega_n(1, 1, 0.2))
+_W2 = 7.238827263324266  # omega_2
+
+
+def _tank_case(name, description, dimension, l0, dt, t_end, motion=MotionSpec(), mode=0, amplitude=0.0,
+               height=0.6, chunk=100):
+    size = (B, height) if dimension == 2 else (B, B, height)
+    centre = (B / 2,) if dimension == 2 else (B / 2, B / 2)
+    wall_pt = (-0.5 * l0, 0.5 * l0) if dimension == 2 else (-0.5 * l0, B / 2, 0.5 * l0)
+    side = (0.1 * B,) if dimension == 2 else (0.1 * B, B / 2)
+    probes = (ProbeSpec("probe-1", "wave", centre), ProbeSpec("probe-1-column", "wave-column", centre),
+              ProbeSpec("side", "wave", side), ProbeSpec("side-column", "wave-column", side),
+              ProbeSpec("wall-max", "wall-max"), ProbeSpec("wall-pressure", "pressure", wall_pt))
+    return Case(name, description, SceneSpec("tank", dimension, size, H_STILL, l0, initial_mode=mode,
+                                             initial_amplitude=amplitude),
+                time=TimeSpec(dt, t_end, chunk), probes=probes, motion=motion)
+
+
+def _faraday(name, description, omega_v, a_v, t_end, sway=True):
+    sw = dict(sway_amplitude=0.0002, sway_omega=_W1, sway_duration=2.0) if sway else {}
+    m = MotionSpec(heave_amplitude=a_v, heave_omega=omega_v, **sw)
+    return (_tank_case(f"{name}-2d", description + " (2D slice, CPU-sized l0 = 0.02 m)", 2, 0.02, 2e-3, t_end, m),
+            _tank_case(f"{name}-3d", description + " (3D at the paper's l0 = 0.01 m, dt = 1e-3 s)", 3, 0.01,
+                       1e-3, t_end, m))
+
+
+_G = 9.81
+_PAPER = (
+    *_faraday("faraday-validation-mushroom", "omega_v = 3.4 omega_1, kappa_v = 0.4 (paper Fig. 3)",
+              3.4 * _W1, 0.4 * _G / (3.4 * _W1) ** 2, 20.0),
+    *_faraday("faraday-validation-probe", "omega_v = 2 omega_1, a_v = 0.02 m (paper Fig. 4)", 2 * _W1, 0.02, 30.0),
+    *_faraday("faraday-amplitude-small", "omega_v = 2 omega_2, a_v = 0.0045 m, kappa_v = 0.096 (paper Fig. 5a)",
+              2 * _W2, 0.0045, 30.0),
+    *_faraday("faraday-amplitude-large", "omega_v = 2 omega_2, a_v = 0.025 m, kappa_v = 0.534 (paper Figs. 5b, 6)",
+              2 * _W2, 0.025, 30.0),
+)
+_VALIDATION = (
+    _tank_case("free-decay-2d", "linear sloshing: mode-1 surface of 5 mm released in the 2D tank", 2, 0.02, 2e-3,
+               6.0, mode=1, amplitude=0.005, height=0.4),
+    _tank_case("parametric-2d", "parametric resonance: mode-1 surface of 3 mm, heave at 2 omega_1, kappa_v = 0.4",
+               2, 0.02, 2e-3, 10.0, MotionSpec(heave_amplitude=0.4 * _G / (2 * _W1) ** 2, heave_omega=2 * _W1),
+               mode=1, amplitude=0.003),
+)
+
+CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), *_VALIDATION, *_PAPER)}
 
 
 def get(name: str) -> Case:

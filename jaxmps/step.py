@@ -56,6 +56,9 @@ class Model:
     forces: tuple = ()
     # tank acceleration a_tank(t, excitation) -> (D,); None compiles no motion code.
     tank_acceleration: Callable | None = None
+    # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none). Used to
+    # settle a lattice start into a hydrostatic arrangement before a run (see `relax`).
+    relaxation: float = 0.0
 
     @property
     def dimension(self) -> int:
@@ -157,6 +160,8 @@ def stepper(model: Model, builder):
         p_force = jnp.maximum(p, 0.0) if solver.clamp_negative_pressure else p
         grad_p = gradient(p_force, ops.rows(pr, n_fluid), dref, D)
         u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
+        if model.relaxation:
+            u_new = u_new * (1.0 - model.relaxation)
         r_new = r_star + dt * (u_new - u_star)
 
         speed = jnp.sqrt(jnp.max(jnp.sum(u_new[:n_fluid] ** 2, axis=-1)))

@@ -1,0 +1,69 @@
+"""Analysis of probe signals: spectrum, dominant frequency, period, envelope growth rate."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def spectrum(t, signal, *, unit: float = 1.0, detrend: bool = True):
+    """One-sided amplitude spectrum of a uniformly sampled signal with a Hann window.
+    Returns (omega / unit, amplitude); `unit` is e.g. omega_1 to read peaks in units of it."""
+    t = np.asarray(t, float)
+    x = np.asarray(signal, float)
+    if detrend:
+        x = x - x.mean()
+    dt = np.median(np.diff(t))
+    w = np.hanning(len(x))
+    amp = 2.0 * np.abs(np.fft.rfft(x * w)) / w.sum()
+    omega = 2.0 * np.pi * np.fft.rfftfreq(len(x), dt)
+    return omega / unit, amp
+
+
+def dominant_frequency(t, signal, *, unit: float = 1.0, min_omega: float = 0.0) -> float:
+    """The spectral peak (omega / unit), refined by a parabola through the top three bins."""
+    om, amp = spectrum(t, signal, unit=unit)
+    ok = om * unit > min_omega
+    k = int(np.argmax(np.where(ok, amp, -1.0)))
+    if 0 < k < len(amp) - 1:
+        a, b, c = amp[k - 1], amp[k], amp[k + 1]
+        shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+        return float(om[k] + shift * (om[1] - om[0]))
+    return float(om[k])
+
+
+def zero_crossing_period(t, signal) -> float:
+    """Mean period from upward zero crossings of the signal minus its mean (linear interpolation)."""
+    t = np.asarray(t, float)
+    x = np.asarray(signal, float) - np.mean(signal)
+    i = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+    if len(i) < 2:
+        raise ValueError("zero_crossing_period: fewer than two upward zero crossings")
+    tc = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+    return float(np.mean(np.diff(tc)))
+
+
+def envelope_growth_rate(t, signal, window=None) -> float:
+    """Growth rate sigma (1/s) of |signal| ~ exp(sigma t): least squares on the log of the
+    local extrema of |signal - mean| inside `window` = (t0, t1). Negative: decay."""
+    t = np.asarray(t, float)
+    x = np.asarray(signal, float)
+    if window is not None:
+        keep = (t >= window[0]) & (t <= window[1])
+        t, x = t[keep], x[keep]
+    x = x - x.mean()
+    a = np.abs(x)
+    i = np.nonzero((a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:]) & (np.sign(x[1:-1]) != 0))[0] + 1
+    # one extremum per half period: keep the largest between sign changes
+    peaks = []
+    start = 0
+    sign = np.sign(x)
+    changes = np.nonzero(sign[1:] != sign[:-1])[0] + 1
+    for end in [*changes, len(x)]:
+        if end - start > 1:
+            k = start + int(np.argmax(a[start:end]))
+            peaks.append(k)
+        start = end
+    peaks = np.array(peaks[1:-1]) if len(peaks) > 2 else np.array(peaks)
+    if len(peaks) < 3:
+        raise ValueError("envelope_growth_rate: fewer than three extrema in the window")
+    slope, _ = np.polyfit(t[peaks], np.log(a[peaks]), 1)
+    return float(slope)

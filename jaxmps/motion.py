@@ -1,0 +1,97 @@
+"""Tank motion as a body force in the tank frame: g_eff(t) = g - a_tank(t).
+
+The excitation parameters are traced values (an `Excitation` pytree), so a run can be vmapped
+over them and differentiated with respect to them; which motions exist at all is static (a
+`Motion`), so a scene without sway compiles no sway code. Accelerations are the exact second
+time derivatives of the displacements, taken with jax.grad.
+
+Sign and phase conventions (CASES.md):
+- heave: z_tank(t) = a_v cos(omega_v t), so g_eff,z = -g (1 - kappa_v cos(omega_v t)) with
+  kappa_v = a_v omega_v^2 / g: the tank starts at its highest point, where the fluid feels the
+  least gravity.
+- sway (the paper's initial perturbation): x_tank(t) = a_h s(t) sin(omega_h t), with s = 1 up
+  to sway_duration - taper and a cos^2 taper to 0 over the last `taper` (one sway period by
+  default), so the sway switches off with continuous velocity and acceleration.
+- history: a prescribed translation, sampled acceleration (times, (T, D)) interpolated linearly;
+  `history_from_displacement` turns sampled displacements into accelerations.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class Excitation(NamedTuple):
+    heave_amplitude: object = 0.0  # a_v, m
+    heave_omega: object = 0.0  # omega_v, rad/s
+    sway_amplitude: object = 0.0  # a_h, m
+    sway_omega: object = 0.0  # omega_h, rad/s
+    sway_duration: object = 0.0  # s
+    history_time: object = None  # (T,) s
+    history_acceleration: object = None  # (T, D) m/s^2
+
+
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """Which tank motions a scene has (static). `tank_acceleration(t, excitation) -> (D,)`."""
+
+    dimension: int
+    heave: bool = False
+    sway: bool = False
+    history: bool = False
+    sway_taper_periods: float = 1.0
+
+    def __post_init__(self):
+        if self.dimension not in (2, 3):
+            raise ValueError(f"motion.dimension: {self.dimension!r} must be 2 or 3")
+
+    @property
+    def active(self) -> bool:
+        return self.heave or self.sway or self.history
+
+    def tank_acceleration(self, t, e: Excitation):
+        a = jnp.zeros(self.dimension, jnp.result_type(t))
+        if self.heave:
+            z = lambda s: e.heave_amplitude * jnp.cos(e.heave_omega * s)
+            a = a.at[-1].add(jax.grad(jax.grad(z))(t))
+        if self.sway:
+            x = lambda s: e.sway_amplitude * _taper(s, e.sway_duration, self.sway_taper_periods * 2 * jnp.pi
+                                                    / jnp.maximum(e.sway_omega, 1e-12)) * jnp.sin(e.sway_omega * s)
+            a = a.at[0].add(jax.grad(jax.grad(x))(t))
+        if self.history:
+            a = a + jax.vmap(lambda col: jnp.interp(t, e.history_time, col, left=0.0, right=0.0),
+                             in_axes=1)(e.history_acceleration)
+        return a
+
+
+def _taper(t, duration, taper):
+    """1 until duration - taper, cos^2 down to 0 at duration, 0 after (smooth to C1)."""
+    taper = jnp.minimum(taper, duration)
+    u = jnp.clip((t - (duration - taper)) / jnp.maximum(taper, 1e-12), 0.0, 1.0)
+    return jnp.where(u < 1.0, jnp.cos(0.5 * jnp.pi * u) ** 2, 0.0)  # exactly off afterwards
+
+
+def history_from_displacement(times, displacement):
+    """Accelerations (T, D) from sampled displacements (T, D) by central second differences
+    on a possibly non-uniform grid (one-sided values at the ends are set to the neighbours')."""
+    t = jnp.asarray(times)
+    x = jnp.asarray(displacement)
+    h0 = t[1:-1] - t[:-2]
+    h1 = t[2:] - t[1:-1]
+    acc = 2.0 * (h0[:, None] * x[2:] - (h0 + h1)[:, None] * x[1:-1] + h1[:, None] * x[:-2]) / (
+        (h0 * h1 * (h0 + h1))[:, None])
+    return jnp.concatenate([acc[:1], acc, acc[-1:]], axis=0)
+
+
+def kappa(heave_amplitude, heave_omega, g: float = 9.81):
+    """kappa_v = a_v omega_v^2 / g."""
+    return heave_amplitude * heave_omega**2 / g
+
+
+def heave_amplitude_for(kappa_v, heave_omega, g: float = 9.81):
+    """a_v = kappa_v g / omega_v^2."""
+    return kappa_v * g / heave_omega**2

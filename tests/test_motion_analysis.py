@@ -1,0 +1,73 @@
+"""Tank motion formulas (exact derivatives of the displacements) and the signal analysis on
+synthetic signals with known answers."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import analysis as an
+from jaxmps import cases
+from jaxmps.motion import Excitation, Motion, history_from_displacement
+
+
+def test_heave_gives_the_modulated_gravity():
+    m = Motion(2, heave=True)
+    e = Excitation(heave_amplitude=0.02, heave_omega=8.0)
+    for t in (0.0, 0.1, 0.37):
+        a = m.tank_acceleration(jnp.asarray(t), e)
+        # g_eff,z = -g (1 - kappa cos(omega t)) means a_tank,z = -a_v omega^2 cos(omega t)
+        assert float(a[1]) == pytest.approx(-0.02 * 64.0 * np.cos(8.0 * t), rel=1e-5)
+        assert float(a[0]) == 0.0
+
+
+def test_sway_switches_off_smoothly_and_stays_off():
+    m = Motion(3, sway=True)
+    w = 4.14
+    e = Excitation(sway_amplitude=2e-4, sway_omega=w, sway_duration=2.0)
+    acc = jax.vmap(lambda t: m.tank_acceleration(t, e))(jnp.linspace(0.0, 3.0, 3001))
+    ax = np.asarray(acc[:, 0])
+    assert np.abs(ax[:450]).max() == pytest.approx(2e-4 * w * w, rel=0.02)  # full amplitude before the taper (t < 0.48 s)
+    assert np.abs(ax[2001:]).max() == 0.0  # off after the duration
+    assert np.abs(np.diff(ax)).max() < 2e-4 * w**3 * 1e-3 * 3  # continuous (no jump at the taper)
+    assert np.abs(np.asarray(acc[:, 1:])).max() == 0.0
+
+
+def test_history_interpolates_and_matches_the_displacement():
+    t = np.linspace(0.0, 2.0, 401)
+    x = np.stack([0.01 * np.sin(3 * t), np.zeros_like(t)], axis=1)
+    acc = history_from_displacement(t, x)
+    m = Motion(2, history=True)
+    e = Excitation(history_time=jnp.asarray(t), history_acceleration=acc)
+    got = float(m.tank_acceleration(jnp.asarray(1.234), e)[0])
+    assert got == pytest.approx(-0.09 * np.sin(3 * 1.234), rel=1e-3)
+
+
+def test_excitation_is_differentiable():
+    m = Motion(2, heave=True)
+    f = lambda av: m.tank_acceleration(jnp.asarray(0.3), Excitation(heave_amplitude=av, heave_omega=8.0))[1]
+    assert float(jax.grad(f)(0.02)) == pytest.approx(-64.0 * np.cos(2.4), rel=1e-5)
+
+
+def test_spectrum_peak_period_and_growth_on_synthetic_signals():
+    t = np.arange(0, 40, 1e-2)
+    w1 = 4.143
+    x = np.exp(0.05 * t) * np.sin(w1 * t) + 0.3 * np.sin(2 * w1 * t + 0.4)
+    assert an.dominant_frequency(t, x, unit=w1) == pytest.approx(1.0, abs=0.01)
+    assert an.envelope_growth_rate(t, np.exp(0.05 * t) * np.sin(w1 * t)) == pytest.approx(0.05, rel=0.05)
+    assert an.zero_crossing_period(t, np.sin(w1 * t)) == pytest.approx(2 * np.pi / w1, rel=1e-3)
+    om, amp = an.spectrum(t, np.sin(2 * w1 * t), unit=w1)
+    assert om[np.argmax(amp)] == pytest.approx(2.0, abs=0.02)
+
+
+def test_named_cases_exist_and_build():
+    names = set(cases.CASES)
+    for n in ("still-water-2d", "free-decay-2d", "dam-break-2d", "parametric-2d",
+              "faraday-validation-probe-2d", "faraday-validation-mushroom-2d", "faraday-amplitude-small-2d",
+              "faraday-amplitude-large-2d", "faraday-validation-probe-3d", "faraday-amplitude-large-3d"):
+        assert n in names
+    c = cases.get("faraday-amplitude-large-2d")
+    assert c.motion.heave_amplitude == 0.025 and c.motion.sway_amplitude == 0.0002
+    scene, model, probes, e = c.build()
+    assert model.tank_acceleration is not None and float(e.heave_amplitude) == pytest.approx(0.025)
+    with pytest.raises(KeyError, match="did you mean 'dam-break-2d'"):
+        cases.get("dam-brake-2d")
