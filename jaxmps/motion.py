@@ -10,7 +10,7 @@ Sign and phase conventions (CASES.md):
   kappa_v = a_v omega_v^2 / g: the tank starts at its highest point, where the fluid feels the
   least gravity.
 - sway (the paper's initial perturbation): x_tank(t) = a_h s(t) sin(omega_h t), with s = 1 up
-  to sway_duration - taper and a cos^2 taper to 0 over the last `taper` (one sway period by
+  to sway_duration - taper and a quintic taper to 0 over the last `taper` (one sway period by
   default), so the sway switches off with continuous velocity and acceleration.
 - history: a prescribed translation, sampled acceleration (times, (T, D)) interpolated linearly;
   `history_from_displacement` turns sampled displacements into accelerations.
@@ -69,10 +69,12 @@ class Motion:
 
 
 def _taper(t, duration, taper):
-    """1 until duration - taper, cos^2 down to 0 at duration, 0 after (smooth to C1)."""
+    """1 until duration - taper, then down to 0 at duration by the quintic smoothstep
+    1 - (10 u^3 - 15 u^4 + 6 u^5), whose first and second derivatives vanish at both ends: the
+    tank's displacement, velocity and acceleration are all continuous; 0 after."""
     taper = jnp.minimum(taper, duration)
     u = jnp.clip((t - (duration - taper)) / jnp.maximum(taper, 1e-12), 0.0, 1.0)
-    return jnp.where(u < 1.0, jnp.cos(0.5 * jnp.pi * u) ** 2, 0.0)  # exactly off afterwards
+    return jnp.where(u < 1.0, 1.0 - u**3 * (10.0 - 15.0 * u + 6.0 * u * u), 0.0)
 
 
 def history_from_displacement(times, displacement):
