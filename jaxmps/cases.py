@@ -47,8 +47,11 @@ class TimeSpec:
     dt: float = 2e-3  # s
     t_end: float = 1.0  # s
     chunk_steps: int = 100  # steps per compiled chunk (between checks, saves and progress)
+    settle: float = 0.0  # s of damped relaxation of the lattice start before t = 0 (simulate.settle)
 
     def __post_init__(self):
+        if not (isinstance(self.settle, (int, float)) and self.settle >= 0):
+            raise ValueError(f"time.settle: {self.settle!r} must be a number of seconds >= 0")
         for f in ("dt", "t_end"):
             v = getattr(self, f)
             if not (isinstance(v, (int, float)) and v > 0):
@@ -152,6 +155,13 @@ class Case:
                                        "sway_duration")))
         return scene, model, self.build_probes(scene), excitation
 
+    def initial_state(self, simulation, scene):
+        """The state at t = 0: the lattice, settled for `time.settle` seconds if asked, with the
+        initial wave's velocity field."""
+        from .simulate import settle
+        position = settle(simulation.model, self.time.settle) if self.time.settle else None
+        return simulation.init_fn(position=position, velocity=self.initial_velocity(scene))
+
     def initial_velocity(self, scene):
         """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the
         potential-flow velocity u = grad phi, phi = (A omega / k) cosh(k z) / sinh(k h) cos(k x)
@@ -204,7 +214,7 @@ _W2 = 7.238827263324266  # omega_2
 
 
 def _tank_case(name, description, dimension, l0, dt, t_end, motion=MotionSpec(), mode=0, amplitude=0.0,
-               height=0.6, chunk=100):
+               height=0.6, chunk=100, settle=2.0):
     size = (B, height) if dimension == 2 else (B, B, height)
     centre = (B / 2,) if dimension == 2 else (B / 2, B / 2)
     wall_pt = (-0.5 * l0, 0.5 * l0) if dimension == 2 else (-0.5 * l0, B / 2, 0.5 * l0)
@@ -214,7 +224,7 @@ def _tank_case(name, description, dimension, l0, dt, t_end, motion=MotionSpec(),
               ProbeSpec("wall-max", "wall-max"), ProbeSpec("wall-pressure", "pressure", wall_pt))
     return Case(name, description, SceneSpec("tank", dimension, size, H_STILL, l0, initial_mode=mode,
                                              initial_amplitude=amplitude),
-                time=TimeSpec(dt, t_end, chunk), probes=probes, motion=motion)
+                time=TimeSpec(dt, t_end, chunk, settle=settle), probes=probes, motion=motion)
 
 
 def _faraday(name, description, omega_v, a_v, t_end, sway=True):

@@ -51,16 +51,15 @@ def cmd_run(args) -> int:
     from .io import RunWriter
     from .plots import plot_run
     from .simulate import Diagnostics, Simulation
-    from .step import make_model
 
-    model = make_model(scene, case.fluid, case.solver, case.time.dt)
+    scene, model, probes, excitation = case.build()
     sim = Simulation(model, case.time.chunk_steps, probes)
     path = out / "run.h5"
     writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields)
     total = case.n_steps()
     bar = tqdm(total=round(total * case.time.dt, 6), unit="s", disable=args.quiet, desc=case.name,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}, {postfix}]")
-    state0 = sim.init_fn()
+    state0 = case.initial_state(sim, scene)
     writer.frame(state0)
     last = {"step": 0}
 
@@ -76,7 +75,7 @@ def cmd_run(args) -> int:
         raise KeyboardInterrupt
     old = signal.signal(signal.SIGTERM, on_term)
     try:
-        result = sim.run(t_end=case.time.t_end, state=state0, on_chunk=on_chunk)
+        result = sim.run(t_end=case.time.t_end, state=state0, excitation=excitation, on_chunk=on_chunk)
     except KeyboardInterrupt:
         bar.close()
         writer.status(-1, f"interrupted at t = {last['step'] * case.time.dt:.6g} s; completed chunks are saved")

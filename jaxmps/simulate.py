@@ -164,3 +164,16 @@ class Simulation:
         if status != OK and throw:
             raise RunFailed(result)
         return result
+
+
+def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps: int = 100):
+    """Relax the scene's lattice start to hydrostatic equilibrium: run `duration` seconds with
+    a fraction `relaxation` of the fluid velocity removed each step, no tank motion. A lattice
+    start sinks by a fraction of a spacing as it settles and releases potential energy of the
+    order of a small wave's energy (measured: 1.1 J/m against 0.25 J/m of a 1 cm mode-1 wave in
+    the 2D tank); settling first keeps that out of the wave. Returns the settled positions."""
+    if duration <= 0:
+        return model.scene.position
+    relaxed = dataclasses.replace(model, relaxation=float(relaxation), tank_acceleration=None)
+    result = Simulation(relaxed, chunk_steps).run(t_end=duration, throw=True)
+    return np.asarray(result.state.position)

@@ -56,8 +56,8 @@ class Model:
     forces: tuple = ()
     # tank acceleration a_tank(t, excitation) -> (D,); None compiles no motion code.
     tank_acceleration: Callable | None = None
-    # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none). Used to
-    # settle a lattice start into a hydrostatic arrangement before a run (see `relax`).
+    # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none, and no
+    # code). `simulate.settle` uses it to relax a lattice start to hydrostatic equilibrium.
     relaxation: float = 0.0
 
     @property

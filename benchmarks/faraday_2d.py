@@ -1,0 +1,82 @@
+"""The paper's validation-probe case in 2D and parametric resonance at two resolutions.
+
+    .venv/bin/python benchmarks/faraday_2d.py [--t-end 30]
+
+1. faraday-validation-probe-2d (omega_v = 2 omega_1, a_v = 0.02 m, sway 0.0002 m for 2 s):
+   probe-1 (tank centre) and the side probe over --t-end seconds, history and spectrum (peaks in
+   units of omega_1) -> results/faraday_validation_probe_2d.png and a summary in
+   results/faraday_2d.md.
+2. parametric-2d (mode-1 start of 3 mm, omega_v = 2 omega_1, kappa_v = 0.4) at l0 = 0.02 and
+   0.01 m: envelope growth rate of the side probe against linear theory kappa_v omega_1 / 4
+   minus the damping measured in free decay at the same resolution.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from jaxmps import analysis as an
+from jaxmps import cases
+from jaxmps import theory as th
+from jaxmps.simulate import Simulation
+
+OUT = Path(__file__).parent / "results"
+W1 = th.omega_n(1, 1.0, 0.2)
+
+
+def run(case, t_end, l0=None):
+    if l0 is not None:
+        case = dataclasses.replace(case, scene=dataclasses.replace(case.scene, l0=l0),
+                                   time=dataclasses.replace(case.time, dt=case.time.dt * l0 / case.scene.l0))
+    scene, model, probes, excitation = case.build()
+    sim = Simulation(model, case.time.chunk_steps, probes)
+    r = sim.run(t_end=t_end, state=case.initial_state(sim, scene), excitation=excitation)
+    print(f"{case.name} l0={case.scene.l0}: {r.message} ({r.wall_seconds:.0f} s)", flush=True)
+    return r
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--t-end", type=float, default=30.0)
+    args = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    lines = ["# Faraday waves in 2D", "", "Made by `.venv/bin/python benchmarks/faraday_2d.py`.", ""]
+
+    r = run(cases.get("faraday-validation-probe-2d"), args.t_end)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 2, figsize=(12, 6))
+    lines += ["## faraday-validation-probe-2d", "", f"{r.message}.", "",
+              "| probe | rms first 5 s [mm] | rms last 5 s [mm] | spectral peak / omega_1 |", "|---|---|---|---|"]
+    for k, name in enumerate(("probe-1", "side-column")):
+        x = r.probes[name]
+        ax[0, k].plot(r.time * W1, x * 1e3)
+        ax[0, k].set_xlabel("t omega_1"); ax[0, k].set_ylabel(f"{name} eta [mm]")
+        om, amp = an.spectrum(r.time, x, unit=W1)
+        ax[1, k].plot(om, amp * 1e3); ax[1, k].set_xlim(0, 5); ax[1, k].set_xlabel("omega / omega_1")
+        peak = an.dominant_frequency(r.time, x, unit=W1, min_omega=0.5)
+        early, late = x[r.time < 5], x[r.time > r.time[-1] - 5]
+        lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {peak:.3f} |")
+    fig.tight_layout()
+    fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
+
+    lines += ["", "## parametric-2d: growth against linear theory", "",
+              "| l0 [m] | free-decay rate [1/s] | measured growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
+              "|---|---|---|---|---|"]
+    for l0 in (0.02, 0.01):
+        decay = run(cases.get("free-decay-2d"), 6.0, l0)
+        d = -an.envelope_growth_rate(decay.time, decay.probes["side-column"], (0.0, 6.0))
+        par = run(cases.get("parametric-2d"), 10.0, l0)
+        g = an.envelope_growth_rate(par.time, par.probes["side-column"], (0.0, 10.0))
+        peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)
+        lines.append(f"| {l0} | {d:.3f} | {g:.3f} | {th.growth_rate(2 * W1, W1, 0.4, d):.3f} | {peak:.3f} |")
+    (OUT / "faraday_2d.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
