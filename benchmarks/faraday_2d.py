@@ -16,7 +16,6 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 
 from jaxmps import analysis as an
 from jaxmps import cases

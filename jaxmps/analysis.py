@@ -51,8 +51,7 @@ def envelope_growth_rate(t, signal, window=None) -> float:
         t, x = t[keep], x[keep]
     x = x - x.mean()
     a = np.abs(x)
-    i = np.nonzero((a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:]) & (np.sign(x[1:-1]) != 0))[0] + 1
-    # one extremum per half period: keep the largest between sign changes
+    # one extremum per half period: the largest |x| between sign changes
     peaks = []
     start = 0
     sign = np.sign(x)

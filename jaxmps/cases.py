@@ -144,7 +144,7 @@ class Case:
         scene = self.build_scene()
         m = self.motion
         motion = Motion(scene.dimension, heave=m.heave_amplitude > 0, sway=m.sway_amplitude > 0)
-        model = make_model(scene, self.fluid, self.solver, self.time.dt,
+        model = make_model(scene, self.fluid, self.solver, self.time.dt, gravity=self.gravity,
                            tank_acceleration=motion.tank_acceleration if motion.active else None)
         dt = model.solver.dtype
         import jax.numpy as jnp

@@ -56,7 +56,3 @@ class NeighborBuilder:
 
 def capacity(neighbors) -> int:
     return int(neighbors.idx.shape[1])
-
-
-def overflowed(neighbors) -> bool:
-    return bool(neighbors.did_buffer_overflow)

@@ -45,6 +45,7 @@ class Result:
     neighbor_reallocations: int = 0
     wall_seconds: float = 0.0
     probes: dict = dataclasses.field(default_factory=dict)  # name -> (T,) readings
+    neighbors: object = None  # the neighbour list at the end, to continue without reallocating
 
     @property
     def ok(self) -> bool:
@@ -159,8 +160,7 @@ class Simulation:
         probes = {p.name: np.concatenate([c[p.name] for c in probe_chunks]) if probe_chunks else np.zeros(0)
                   for p in self.probes}
         result = Result(state, merged, np.concatenate(times) if times else np.zeros(0), status, message,
-                        reallocations, wall, probes)
-        result.neighbors = nbrs
+                        reallocations, wall, probes, nbrs)
         if status != OK and throw:
             raise RunFailed(result)
         return result

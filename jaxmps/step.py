@@ -54,6 +54,7 @@ class Model:
     # extra accelerations: f(position, velocity, pairs, surface, physics, model) -> (N, D); the
     # surface-tension slot. A scene without them compiles none of their code.
     forces: tuple = ()
+    gravity: float = 9.81  # m/s^2 along -e_last; the default of `physics()`
     # tank acceleration a_tank(t, excitation) -> (D,); None compiles no motion code.
     tank_acceleration: Callable | None = None
     # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none, and no
@@ -64,17 +65,17 @@ class Model:
     def dimension(self) -> int:
         return self.scene.dimension
 
-    def physics(self, gravity: float = 9.81) -> Physics:
+    def physics(self) -> Physics:
         """Default traced parameters of this model (gravity along -e_last)."""
         dt = self.solver.dtype
         g = np.zeros(self.dimension)
-        g[-1] = -gravity
+        g[-1] = -self.gravity
         return Physics(jnp.asarray(self.fluid.density, dt), jnp.asarray(self.fluid.viscosity, dt),
                        jnp.asarray(g, dt), jnp.asarray(self.fluid.surface_tension, dt))
 
 
 def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), dt: float = 1e-3,
-               forces: Sequence = (), tank_acceleration=None) -> Model:
+               forces: Sequence = (), tank_acceleration=None, gravity: float = 9.81) -> Model:
     if not (dt > 0):
         raise ValueError(f"dt: {dt!r} must be a positive number of seconds")
     if solver.precision == "float64":
@@ -82,7 +83,7 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     l0 = scene.l0
     dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel)
     lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel)
-    return Model(scene, fluid, solver, float(dt), dref, lref, tuple(forces), tank_acceleration)
+    return Model(scene, fluid, solver, float(dt), dref, lref, tuple(forces), float(gravity), tank_acceleration)
 
 
 def stepper(model: Model, builder):
@@ -98,7 +99,6 @@ def stepper(model: Model, builder):
     n_fluid, n_rows, n = scene.n_fluid, scene.n_rows, scene.n_particles
     # particles are ordered fluid, wall, ghost: rows 0..n_fluid-1 move, rows 0..n_rows-1 are
     # pressure unknowns, ghosts (n_rows..n-1) need no rows of their own
-    fluid = jnp.arange(n) < n_fluid
     has_ghosts = n > n_rows
     ghost_source = jnp.asarray(scene.ghost_source[n_rows:])
     dref, lref = model.density_ref, model.laplacian_ref

@@ -1,7 +1,6 @@
 """Free-surface detection (eqs. 10-11)."""
 from __future__ import annotations
 
-import jax.numpy as jnp
 
 
 def free_surface(density_ratio, asymmetry, candidate, solver, surface_asymmetry0):

@@ -8,7 +8,7 @@ import pytest
 
 from jaxmps import cases
 from jaxmps.config import Solver
-from jaxmps.simulate import COURANT, NONFINITE, OK, RunFailed, Simulation
+from jaxmps.simulate import COURANT, NONFINITE, RunFailed, Simulation
 from jaxmps.step import make_model
 
 
