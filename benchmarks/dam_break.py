@@ -12,14 +12,12 @@ the real front (slowed by the bed and by the non-hydrostatic start) stays below.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from jaxmps import cases, probes as pb
 from jaxmps.simulate import Simulation
-from jaxmps.step import make_model
 
 
 def main():
@@ -27,11 +25,9 @@ def main():
     ap.add_argument("--l0", type=float, default=0.01)
     ap.add_argument("--t-end", type=float, default=0.4)
     args = ap.parse_args()
-    c = cases.get("dam-break-2d")
-    c = dataclasses.replace(c, scene=dataclasses.replace(c.scene, l0=args.l0))
-    s = c.build_scene()
-    dt = c.time.dt * args.l0 / 0.01
-    m = make_model(s, c.fluid, c.solver, dt)
+    c = cases.get("dam-break-2d").at_resolution(args.l0)
+    s, m, _, _ = c.build()
+    dt = m.dt
     nf = s.n_fluid
     front = pb.Probe("front", lambda st: st.position[:nf, 0].max() + 0.5 * s.l0, "m")
     r = Simulation(m, 200, [front]).run(t_end=args.t_end)

@@ -13,14 +13,12 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 
 from jaxmps import analysis as an
 from jaxmps import cases
 from jaxmps import theory as th
-from jaxmps.simulate import Simulation
 
 OUT = Path(__file__).parent / "results"
 W1 = th.omega_n(1, 1.0, 0.2)
@@ -28,11 +26,8 @@ W1 = th.omega_n(1, 1.0, 0.2)
 
 def run(case, t_end, l0=None):
     if l0 is not None:
-        case = dataclasses.replace(case, scene=dataclasses.replace(case.scene, l0=l0),
-                                   time=dataclasses.replace(case.time, dt=case.time.dt * l0 / case.scene.l0))
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    r = sim.run(t_end=t_end, state=case.initial_state(sim, scene), excitation=excitation)
+        case = case.at_resolution(l0)
+    r = case.run(t_end)
     print(f"{case.name} l0={case.scene.l0}: {r.message} ({r.wall_seconds:.0f} s)", flush=True)
     return r
 

@@ -11,6 +11,7 @@ the first call minus one run. Writes benchmarks/results/step_cost.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import statistics
 import sys
@@ -61,8 +62,8 @@ def measure(label, scene, dt, repeats):
 
     update = jax.jit(lambda r, nb: b.update(r, nb).idx)
     update_ms, _ = timed(update, state.position, nbrs, repeats=repeats)
-    shifted = nbrs.__class__(nbrs.idx, nbrs.reference_position + 1e3, nbrs.error, nbrs.cell_list_capacity,
-                             nbrs.max_occupancy, nbrs.format, nbrs.cell_size, nbrs.cell_list_fn, nbrs.update_fn)
+    # a reference far from every particle makes the update rebuild
+    shifted = dataclasses.replace(nbrs, reference_position=nbrs.reference_position + 1e3)
     rebuild_ms, _ = timed(update, state.position, shifted, repeats=max(3, repeats // 3))
 
     def operators(r, u, idx):
@@ -80,9 +81,10 @@ def measure(label, scene, dt, repeats):
 
     n, surf, div, _, _, pr, n_lap = jax.jit(operators)(state.position, state.velocity, nbrs.idx)
     system = ppe.assemble(pr.index, pr.w_laplacian, surf, n_lap, lref.n0)
-    p_ref = 1000.0 * l0**2 / dt**2
-    src = 0.99 * 1000.0 / dt * div - 0.01 * 1000.0 / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
-    rhs = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref
+    rho, gamma = model.fluid.density, solver.gamma
+    p_ref = rho * l0**2 / dt**2
+    src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
+    rhs = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref  # as in step.py
     solve = jax.jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter))
     x0 = state.pressure[:m] / p_ref
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)

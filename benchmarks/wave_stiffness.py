@@ -12,7 +12,6 @@ stiffness comes from. Prints a table; fast enough (about 30 s) to iterate on the
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -27,9 +26,7 @@ def main():
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--amplitude", type=float, default=0.004)
     args = ap.parse_args()
-    c = cases.get("free-decay-2d")
-    c = dataclasses.replace(c, scene=dataclasses.replace(c.scene, l0=args.l0, initial_amplitude=0.0),
-                            time=dataclasses.replace(c.time, dt=c.time.dt * args.l0 / 0.02))
+    c = cases.get("free-decay-2d").at_resolution(args.l0).override({"scene.initial_amplitude": 0.0})
     scene, model, _, _ = c.build()
     h, k, nf, dt = c.scene.depth, np.pi / c.scene.tank[0], scene.n_fluid, model.dt
     settled = np.asarray(settle(model, 2.0))

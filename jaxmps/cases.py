@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from . import theory
 from .config import Fluid, Solver
 
 SCENE_TYPES = ("tank", "box", "drop")
@@ -155,6 +156,30 @@ class Case:
                                        "sway_duration")))
         return scene, model, self.build_probes(scene), excitation
 
+    def override(self, changes: dict) -> "Case":
+        """A copy with fields replaced; keys are "section.field", e.g. {"scene.l0": 0.01}."""
+        out = self
+        for key, value in changes.items():
+            section, _, name = key.partition(".")
+            sub = getattr(out, section, None) if section else None
+            if not dataclasses.is_dataclass(sub) or name not in {f.name for f in dataclasses.fields(sub)}:
+                raise ValueError(f"override: {key!r} is not a case field (section.field, e.g. 'scene.l0')")
+            out = dataclasses.replace(out, **{section: dataclasses.replace(sub, **{name: value})})
+        return out
+
+    def at_resolution(self, l0: float) -> "Case":
+        """The same case at spacing l0, with dt scaled by the same factor (same Courant number)."""
+        return self.override({"scene.l0": l0, "time.dt": self.time.dt * l0 / self.scene.l0})
+
+    def run(self, t_end: float | None = None, **run_kwargs):
+        """Build, settle if asked, start the initial wave and run to t_end (default time.t_end);
+        `run_kwargs` go to `Simulation.run` (on_chunk, throw, ...)."""
+        from .simulate import Simulation
+        scene, model, probes, excitation = self.build()
+        sim = Simulation(model, self.time.chunk_steps, probes)
+        return sim.run(t_end=self.time.t_end if t_end is None else t_end, state=self.initial_state(sim, scene),
+                       excitation=excitation, **run_kwargs)
+
     def initial_state(self, simulation, scene):
         """The state at t = 0: the lattice, settled for `time.settle` seconds if asked, with the
         initial wave's velocity field."""
@@ -209,8 +234,9 @@ def _dam_break_2d():
 
 # The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (CASES.md). 2D cases are its x-z slice.
 B, H_STILL = 1.0, 0.2
-_W1 = 4.142814037917945  # omega_1 = sqrt(g k1 tanh(k1 h)), k1 = pi / B (theory.omega_n(1, 1, 0.2))
-_W2 = 7.238827263324266  # omega_2
+_G = theory.G
+_W1 = theory.omega_n(1, B, H_STILL)  # 4.143 rad/s
+_W2 = theory.omega_n(2, B, H_STILL)  # 7.239 rad/s
 
 
 def _tank_case(name, description, dimension, l0, dt, t_end, motion=MotionSpec(), mode=0, amplitude=0.0,
@@ -235,7 +261,6 @@ def _faraday(name, description, omega_v, a_v, t_end, sway=True):
                        1e-3, t_end, m))
 
 
-_G = 9.81
 _PAPER = (
     *_faraday("faraday-validation-mushroom", "omega_v = 3.4 omega_1, kappa_v = 0.4 (paper Fig. 3)",
               3.4 * _W1, 0.4 * _G / (3.4 * _W1) ** 2, 20.0),

@@ -50,7 +50,8 @@ def cmd_run(args) -> int:
 
     from .io import RunWriter
     from .plots import plot_run
-    from .simulate import Diagnostics, Simulation
+    from .simulate import Simulation
+    from .step import Diagnostics
 
     scene, model, probes, excitation = case.build()
     sim = Simulation(model, case.time.chunk_steps, probes)
@@ -67,7 +68,8 @@ def cmd_run(args) -> int:
         writer.chunk(diag, probe_values, times)
         writer.frame(state)
         steps = int(state.step)
-        bar.set_postfix_str(f"{bar.format_dict['elapsed'] and steps / bar.format_dict['elapsed']:.0f} steps/s")
+        elapsed = bar.format_dict["elapsed"]
+        bar.set_postfix_str(f"{steps / elapsed if elapsed else 0.0:.0f} steps/s")
         bar.update(round((steps - last["step"]) * case.time.dt, 6))
         last["step"] = steps
 

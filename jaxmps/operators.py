@@ -21,6 +21,7 @@ class Pairs(NamedTuple):
     index: jnp.ndarray  # (N, K) neighbour j of row i; padding points at i itself
     offset: jnp.ndarray  # (N, K, D) r_j - r_i
     distance2: jnp.ndarray  # (N, K) |r_ij|^2, clamped away from 0 (padding and coincident pairs)
+    distance: jnp.ndarray  # (N, K) |r_ij|, the root of distance2
     w_density: jnp.ndarray  # (N, K) W(r_ij) at re_density, 0 for padding
     w_laplacian: jnp.ndarray  # (N, K) W(r_ij) at re_laplacian, 0 for padding
 
@@ -38,7 +39,7 @@ def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel) -> Pai
     r = jnp.sqrt(d2)
     w_d = jnp.where(valid, weight(r, re_density, kernel, jnp), 0.0)
     w_l = jnp.where(valid, weight(r, re_laplacian, kernel, jnp), 0.0)
-    return Pairs(j, offset, d2, w_d, w_l)
+    return Pairs(j, offset, d2, r, w_d, w_l)
 
 
 def _rows(phi, p: Pairs):
@@ -87,5 +88,5 @@ def laplacian(phi, p: Pairs, ref: ReferenceValues, dimension: int):
 
 def surface_asymmetry(p: Pairs, ref: ReferenceValues, dimension: int):
     """eq. 11: |F_i| with F_i = D/n0 sum (r_i - r_j) / |r_ij| W."""
-    f = dimension / ref.n0 * jnp.sum(-p.offset * (p.w_density / jnp.sqrt(p.distance2))[..., None], axis=1)
+    f = dimension / ref.n0 * jnp.sum(-p.offset * (p.w_density / p.distance)[..., None], axis=1)
     return jnp.sqrt(jnp.maximum(jnp.sum(f**2, axis=-1), 0.0) + 1e-30)

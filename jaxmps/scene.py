@@ -134,7 +134,7 @@ def _nearest_wall(cells: np.ndarray, kind: np.ndarray, reach: int) -> np.ndarray
 
 
 def _assemble(fluid_cells, boundary_cells, boundary_kind, l0, domain_lo, domain_hi, still_level, name,
-              ghost_layers, fluid_map=None):
+              ghost_layers):
     cells = np.concatenate([fluid_cells, boundary_cells]) if len(boundary_cells) else fluid_cells
     kind = np.concatenate([np.full(len(fluid_cells), FLUID, np.int8), boundary_kind])
     # fluid first, then wall, then ghost: the solver computes rows only for the prefix of
@@ -143,22 +143,17 @@ def _assemble(fluid_cells, boundary_cells, boundary_kind, l0, domain_lo, domain_
     cells, kind = cells[order], kind[order]
     source = _nearest_wall(cells, kind, reach=ghost_layers + 1)
     position = (cells + 0.5) * l0
-    if fluid_map is not None:
-        fl = kind == FLUID
-        position[fl] = fluid_map(position[fl])
     return Scene(position, kind, float(l0), np.asarray(domain_lo, float), np.asarray(domain_hi, float),
                  source, still_level, name)
 
 
 def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_layers: int = 1,
-         ghost_layers: int = 2, surface=None, name: str = "tank") -> Scene:
+         ghost_layers: int = 2, name: str = "tank") -> Scene:
     """Open-top rectangular tank of inner `size` (width[, length], height), filled to `depth`.
 
     One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
-    tank height) is the free space kept above the open top for splashes. `surface`, a function
-    of the horizontal coordinates (M, D-1) -> elevation eta (M,), gives an initial free surface
-    h + eta: each fluid column is stretched vertically by (h + eta) / h, so amplitudes below l0
-    are represented (the spacing changes by eta / h).
+    tank height) is the free space kept above the open top for splashes. (An initial wave is
+    given as a velocity field, `Case.initial_velocity`, which keeps the spacing exact.)
     """
     size = tuple(float(s) for s in size)
     if len(size) not in (2, 3):
@@ -174,16 +169,7 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     lo = np.full(len(n), -thick)
     hi = np.array([s + thick for s in size])
     hi[-1] = size[-1] + headroom
-    fluid_map = None
-    if surface is not None:
-        def fluid_map(r):
-            eta = np.asarray(surface(r[:, :-1]), float)
-            if (depth + eta > size[-1]).any() or (depth + eta <= 0).any():
-                raise ValueError("surface: the initial elevation leaves the tank (0 < h + eta <= height)")
-            r = r.copy()
-            r[:, -1] *= (depth + eta) / depth
-            return r
-    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers, fluid_map)
+    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers)
 
 
 def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box") -> Scene:

@@ -3,27 +3,20 @@ t = 1.0 s without blow-up: at l0 = 0.02 m in the default suite, at the case's l0
 behind the `slow` marker (`make test-slow`). The impact on the right wall throws a run-up jet
 of about 5 m/s (measured), which sets dt: the Courant bound 0.2 needs dt <= 0.2 l0 / 5 m/s.
 The surge front against Martin & Moyce is in benchmarks/dam_break.py, not asserted here."""
-import dataclasses
-
 import numpy as np
 import pytest
 
 from jaxmps import cases
-from jaxmps.simulate import Simulation
-from jaxmps.step import make_model
 
 
 def run_dam_break(l0, dt):
-    c = cases.get("dam-break-2d")
-    c = dataclasses.replace(c, scene=dataclasses.replace(c.scene, l0=l0))
-    s = c.build_scene()
-    m = make_model(s, c.fluid, c.solver, dt)
-    r = Simulation(m, 200, c.build_probes(s)).run(t_end=1.0)
+    c = cases.get("dam-break-2d").override({"scene.l0": l0, "time.dt": dt, "time.chunk_steps": 200})
+    r = c.run(1.0)
     assert r.ok, r.message
     assert abs(float(r.state.time) - 1.0) < 1e-6
     assert len(r.diagnostics["cg_iterations"]) == int(r.state.step)
-    assert r.diagnostics["cg_residual"].max() <= m.solver.cg_tol
-    pos = np.asarray(r.state.position[: s.n_fluid])
+    assert r.diagnostics["cg_residual"].max() <= c.solver.cg_tol
+    pos = np.asarray(r.state.position[: c.build_scene().n_fluid])
     assert np.isfinite(pos).all()
     assert (pos > 0).all() and (pos[:, 0] < 1.0).all() and (pos[:, 1] < 0.6).all()
     return r, pos

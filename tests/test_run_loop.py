@@ -1,7 +1,5 @@
 """The run loop: neighbour overflow repaired, failures stop with a message and keep the last
 good state, and runs are deterministic."""
-import dataclasses
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -13,8 +11,7 @@ from jaxmps.step import make_model
 
 
 def dam_break(l0=0.02, dt=1e-3, **solver):
-    c = cases.get("dam-break-2d")
-    c = dataclasses.replace(c, scene=dataclasses.replace(c.scene, l0=l0))
+    c = cases.get("dam-break-2d").override({"scene.l0": l0})
     s = c.build_scene()
     return s, make_model(s, c.fluid, Solver(**solver), dt)
 

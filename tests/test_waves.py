@@ -8,16 +8,12 @@ import pytest
 from jaxmps import analysis as an
 from jaxmps import cases
 from jaxmps import theory as th
-from jaxmps.simulate import Simulation
 
 W1 = th.omega_n(1, 1.0, 0.2)
 
 
 def run_case(name, t_end):
-    c = cases.get(name)
-    scene, model, probes, excitation = c.build()
-    sim = Simulation(model, c.time.chunk_steps, probes)
-    r = sim.run(t_end=t_end, state=c.initial_state(sim, scene), excitation=excitation)
+    r = cases.get(name).run(t_end)
     assert r.ok, r.message
     return r
 
