@@ -25,8 +25,17 @@ def main():
     ap.add_argument("--l0", type=float, default=0.02)
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--amplitude", type=float, default=0.004)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="override a case field, e.g. solver.gradient=classic (repeatable)")
     args = ap.parse_args()
-    c = cases.get("free-decay-2d").at_resolution(args.l0).override({"scene.initial_amplitude": 0.0})
+    overrides = {"scene.initial_amplitude": 0.0}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        try:
+            overrides[key] = float(value)
+        except ValueError:
+            overrides[key] = value
+    c = cases.get("free-decay-2d").at_resolution(args.l0).override(overrides)
     scene, model, _, _ = c.build()
     h, k, nf, dt = c.scene.depth, np.pi / c.scene.tank[0], scene.n_fluid, model.dt
     settled = np.asarray(settle(model, 2.0))

@@ -90,8 +90,19 @@ class ProbeSpec:
     position: tuple = ()  # horizontal (x[, y]) for wave probes; a point for pressure; () for wall-max
 
     def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"probes.name: {self.name!r} must be a non-empty string")
         if self.kind not in PROBE_KINDS:
             raise ValueError(f"probes.kind: {self.kind!r} (probe {self.name!r}) is not one of {PROBE_KINDS}")
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSpec:
+    frame_every: int = 0  # steps between saved frames (a multiple of time.chunk_steps); 0: every chunk
+
+    def __post_init__(self):
+        if not (isinstance(self.frame_every, int) and self.frame_every >= 0):
+            raise ValueError(f"output.frame_every: {self.frame_every!r} must be an integer number of steps >= 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +116,39 @@ class Case:
     probes: tuple = ()
     gravity: float = 9.81  # m/s^2, along -e_last
     motion: MotionSpec = MotionSpec()
+    output: OutputSpec = OutputSpec()
+
+    def __post_init__(self):
+        # cross-field checks: each names the field, the value and what is allowed
+        if not (isinstance(self.gravity, (int, float)) and self.gravity >= 0):
+            raise ValueError(f"gravity: {self.gravity!r} must be a number of m/s^2 >= 0")
+        s, t = self.scene, self.time
+        every = self.output.frame_every
+        if every and every % t.chunk_steps:
+            raise ValueError(f"output.frame_every: {every} steps must be a multiple of time.chunk_steps "
+                             f"= {t.chunk_steps} (frames are written between chunks)")
+        if s.type == "box":
+            if not s.blocks:
+                raise ValueError("scene.blocks: a box needs at least one fluid block [[lo...], [hi...]]")
+            for i, block in enumerate(s.blocks):
+                lo, hi = (np.asarray(b, float) for b in block) if len(block) == 2 else (None, None)
+                if lo is None or lo.shape != (s.dimension,) or hi.shape != (s.dimension,):
+                    raise ValueError(f"scene.blocks[{i}]: {_plain(block)} must be [[lo...], [hi...]] with "
+                                     f"{s.dimension} coordinates each")
+                if np.any(lo < -1e-12) or np.any(hi > np.asarray(s.tank) + 1e-12) or np.any(hi <= lo):
+                    raise ValueError(f"scene.blocks[{i}]: {_plain(block)} puts fluid outside the box "
+                                     f"[0, {list(s.tank)}] (or is empty): each block must satisfy 0 <= lo < hi <= tank")
+        if s.type in ("tank", "box"):
+            for p in self.probes:
+                _check_probe_inside(p, s)
+        speed, why = expected_speed(self)
+        if speed > 0:
+            courant = speed * t.dt / s.l0
+            if courant > self.solver.courant_max:
+                raise ValueError(
+                    f"time.dt: {t.dt!r} s is too large for l0 = {s.l0} m: the expected speed {speed:.3g} m/s "
+                    f"({why}) gives a Courant number {courant:.3g} above solver.courant_max = "
+                    f"{self.solver.courant_max}; use dt <= {self.solver.courant_max * s.l0 / speed:.3g} s")
 
     def build_scene(self):
         from . import scene as sc
@@ -158,14 +202,21 @@ class Case:
 
     def override(self, changes: dict) -> "Case":
         """A copy with fields replaced; keys are "section.field", e.g. {"scene.l0": 0.01}."""
-        out = self
+        # all changes first, one validation at the end: a change of l0 and dt together must not
+        # fail on the intermediate case
+        sections: dict = {}
+        top: dict = {}
         for key, value in changes.items():
             section, _, name = key.partition(".")
-            sub = getattr(out, section, None) if section else None
+            if not name and section in ("name", "description", "gravity"):
+                top[section] = value
+                continue
+            sub = getattr(self, section, None) if section else None
             if not dataclasses.is_dataclass(sub) or name not in {f.name for f in dataclasses.fields(sub)}:
                 raise ValueError(f"override: {key!r} is not a case field (section.field, e.g. 'scene.l0')")
-            out = dataclasses.replace(out, **{section: dataclasses.replace(sub, **{name: value})})
-        return out
+            sections.setdefault(section, {})[name] = value
+        replaced = {sec: dataclasses.replace(getattr(self, sec), **kv) for sec, kv in sections.items()}
+        return dataclasses.replace(self, **top, **replaced)
 
     def at_resolution(self, l0: float) -> "Case":
         """The same case at spacing l0, with dt scaled by the same factor (same Courant number)."""
@@ -210,6 +261,47 @@ class Case:
         return int(math.ceil(self.time.t_end / self.time.dt - 1e-9))
 
 
+def _plain(x):
+    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _check_probe_inside(p: ProbeSpec, s: SceneSpec):
+    """A wave probe's line must cross the fluid region; a pressure point must lie within reach
+    (1.5 l0) of the walls' particles, i.e. inside the tank grown by the wall layer."""
+    size = np.asarray(s.tank, float)
+    pos = np.asarray(p.position, float)
+    if p.kind in ("wave", "wave-column"):
+        if pos.shape != (s.dimension - 1,):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) must have "
+                             f"{s.dimension - 1} horizontal coordinate(s) in {s.dimension}D")
+        if np.any(pos < 0) or np.any(pos > size[:-1]):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) is outside the tank: "
+                             f"each coordinate must lie in [0, {' x '.join(f'{v:g}' for v in size[:-1])}] m")
+    elif p.kind == "pressure":
+        if pos.shape != (s.dimension,):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) must be a point with "
+                             f"{s.dimension} coordinates")
+        reach = 2.0 * s.l0
+        if np.any(pos < -reach) or np.any(pos > size + reach):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) is outside the tank: "
+                             f"a wall-pressure point must lie within {reach:g} m of the tank "
+                             f"[0, {_plain(size.tolist())}] m")
+
+
+def expected_speed(case: Case) -> tuple[float, str]:
+    """A speed scale for the Courant check of a case before it runs, and what it is made of.
+    Tank: the shallow-water wave speed sqrt(g h) plus the tank's velocity amplitudes; box: the
+    free-fall speed sqrt(2 g H) of the tallest fluid block; drop: none (0)."""
+    s, m, g = case.scene, case.motion, case.gravity
+    if s.type == "tank":
+        v = math.sqrt(g * s.depth) + m.heave_amplitude * m.heave_omega + m.sway_amplitude * m.sway_omega
+        return v, "sqrt(g depth) + tank velocity amplitudes"
+    if s.type == "box" and s.blocks:
+        height = max(float(hi[-1]) for _, hi in s.blocks)
+        return math.sqrt(2 * g * height), "free fall from the top of the tallest block, sqrt(2 g H)"
+    return 0.0, ""
+
+
 def _still_water_2d():
     return Case("still-water-2d", "2D tank at rest: hydrostatic pressure, no spurious flow",
                 SceneSpec("tank", 2, (1.0, 0.4), 0.2, 0.02), time=TimeSpec(2e-3, 5.0, 100),
@@ -243,7 +335,7 @@ def _tank_case(name, description, dimension, l0, dt, t_end, motion=MotionSpec(),
                height=0.6, chunk=100, settle=2.0):
     size = (B, height) if dimension == 2 else (B, B, height)
     centre = (B / 2,) if dimension == 2 else (B / 2, B / 2)
-    wall_pt = (-0.5 * l0, 0.5 * l0) if dimension == 2 else (-0.5 * l0, B / 2, 0.5 * l0)
+    wall_pt = (0.0, 0.01) if dimension == 2 else (0.0, B / 2, 0.01)  # on the x = 0 wall, 1 cm up
     side = (0.1 * B,) if dimension == 2 else (0.1 * B, B / 2)
     probes = (ProbeSpec("probe-1", "wave", centre), ProbeSpec("probe-1-column", "wave-column", centre),
               ProbeSpec("side", "wave", side), ProbeSpec("side-column", "wave-column", side),

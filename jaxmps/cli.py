@@ -1,8 +1,14 @@
-"""Command line: `jaxmps run NAME [-o DIR] [--quiet]`, `jaxmps cases`.
+"""Command line, entry point `jaxmps`:
 
-Heavy imports (jax, jax-md) happen inside the commands, so `jaxmps --help` answers at once.
-Exit codes: 0 completed, 1 the run stopped (unstable, solver failure) or was interrupted,
-2 bad input (reported before anything compiles).
+    jaxmps run NAME|FILE.toml [-o DIR] [--set section.key=value ...] [--resume] [--quiet]
+    jaxmps cases                 the built-in cases
+    jaxmps show-case NAME|FILE   a case as commented TOML, to copy and edit
+    jaxmps info RUN.h5           what a run file holds
+    jaxmps plot RUN.h5 [-o DIR]  probe histories, spectra, diagnostics and snapshots as PNG
+
+Heavy imports (jax, jax-md) happen inside the commands that need them, so `jaxmps --help` and
+every input check answer at once. Exit codes: 0 completed, 1 the run stopped (unstable, solver
+failure) or was interrupted, 2 bad input (reported before anything compiles).
 """
 from __future__ import annotations
 
@@ -15,12 +21,28 @@ from pathlib import Path
 def _parser():
     p = argparse.ArgumentParser(prog="jaxmps", description="MPS free-surface flow solver (JAX)")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a built-in case")
-    r.add_argument("case", help="built-in case name (see `jaxmps cases`)")
+    r = sub.add_parser("run", help="run a built-in case or a case file")
+    r.add_argument("case", help="built-in case name (see `jaxmps cases`) or a .toml case file")
     r.add_argument("-o", "--output", default=None, help="output folder (default results/NAME)")
+    r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="change one case field, e.g. --set scene.l0=0.01 (repeatable)")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the stopped run in the output folder from its last completed chunk")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("cases", help="list the built-in cases")
+    s = sub.add_parser("show-case", help="print a case as TOML (to copy and edit)")
+    s.add_argument("case", help="built-in case name or a .toml case file")
+    s.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    i = sub.add_parser("info", help="summarise a run file")
+    i.add_argument("run", help="path to run.h5")
+    pl = sub.add_parser("plot", help="plot a run file (PNG)")
+    pl.add_argument("run", help="path to run.h5")
+    pl.add_argument("-o", "--output", default=None, help="folder for the PNGs (default: beside the run file)")
     return p
+
+
+class BadInput(Exception):
+    pass
 
 
 def _fail(msg: str) -> int:
@@ -28,70 +50,187 @@ def _fail(msg: str) -> int:
     return 2
 
 
+def resolve_case(name_or_file: str, sets=()):
+    """A built-in case by name, or a case file; then the `--set` changes. Raises BadInput."""
+    from . import casefile, cases
+    try:
+        if name_or_file.endswith(".toml") or Path(name_or_file).is_file():
+            case = casefile.load(name_or_file)
+        else:
+            case = cases.get(name_or_file)
+        return casefile.apply_sets(case, sets) if sets else case
+    except KeyError as e:
+        raise BadInput(str(e.args[0])) from None
+    except ValueError as e:
+        raise BadInput(str(e)) from None
+
+
 def cmd_cases() -> int:
     from . import cases
     for name, c in cases.CASES.items():
-        print(f"{name:24s} {c.description}")
+        print(f"{name:32s} {c.description}")
     return 0
 
 
-def cmd_run(args) -> int:
-    from . import cases
+def cmd_show_case(args) -> int:
+    from .casefile import dumps
     try:
-        case = cases.get(args.case)
+        case = resolve_case(args.case, args.set)
+    except BadInput as e:
+        return _fail(str(e))
+    sys.stdout.write(dumps(case))
+    return 0
+
+
+def cmd_info(args) -> int:
+    import h5py
+    path = Path(args.run)
+    if not path.is_file():
+        return _fail(f"info: {str(path)!r} does not exist")
+    from .io import read_case
+    with h5py.File(path, "r") as f:
+        case = read_case(f)
+        kind = f["kind"][:]
+        t = f["diagnostics/time"][:]
+        ft = f["frames/time"][:]
+        print(f"{path}: case {case.name!r} ({case.scene.dimension}D {case.scene.type}, l0 = {case.scene.l0} m, "
+              f"dt = {case.time.dt} s, {case.solver.precision})")
+        print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
+        print(f"  particles: {len(kind)} ({(kind == 0).sum()} fluid, {(kind == 1).sum()} wall, {(kind == 2).sum()} ghost)")
+        span = f"t = {t[0]:.6g} .. {t[-1]:.6g} s" if len(t) else "none"
+        print(f"  steps: {len(t)} of {case.n_steps()} ({span}); frames: {len(ft)}")
+        if len(t):
+            d = f["diagnostics"]
+            print(f"  max speed {d['max_speed'][:].max():.4g} m/s, max Courant {d['courant'][:].max():.3g}, "
+                  f"CG iterations median {int(sorted(d['cg_iterations'][:])[len(t) // 2])}, "
+                  f"max residual {d['cg_residual'][:].max():.3g}")
+        for n in f["probes"]:
+            if n != "time" and len(t):
+                v = f["probes"][n][:]
+                print(f"  probe {n}: min {v.min():.4g}, max {v.max():.4g}, last {v[-1]:.4g}")
+        print(f"  resumable: {'yes, from t = %.6g s' % f['restart/time'][()] if 'restart' in f else 'no'}")
+        print(f"  config: jaxmps {f['config'].attrs.get('jaxmps_version')}, jax {f['config'].attrs.get('jax_version')}; "
+              f"{f['config'].attrs.get('velocity_frame')}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    path = Path(args.run)
+    if not path.is_file():
+        return _fail(f"plot: {str(path)!r} does not exist")
+    from .plots import plot_run
+    out = Path(args.output) if args.output else path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    for p in plot_run(path, out):
+        print(f"plot: {p}")
+    return 0
+
+
+class _StopAfterChunk(Exception):
+    pass
+
+
+def cmd_run(args) -> int:
+    try:
+        case = resolve_case(args.case, args.set)
         scene = case.build_scene()
-        probes = case.build_probes(scene)
-    except (KeyError, ValueError) as e:
-        return _fail(str(e).strip("'\""))
+        case.build_probes(scene)
+    except BadInput as e:
+        return _fail(str(e))
+    except ValueError as e:
+        return _fail(str(e))
     out = Path(args.output or f"results/{case.name}")
+    path = out / "run.h5"
+    if args.resume:
+        if not path.is_file():
+            return _fail(f"--resume: {str(path)!r} does not exist; run without --resume first")
     out.mkdir(parents=True, exist_ok=True)
 
+    import jax.numpy as jnp
     from tqdm import tqdm
 
-    from .io import RunWriter
+    from .io import INTERRUPTED, RunWriter
     from .plots import plot_run
     from .simulate import Simulation
-    from .step import Diagnostics
+    from .step import Diagnostics, State
 
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    path = out / "run.h5"
-    writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields)
-    total = case.n_steps()
-    bar = tqdm(total=round(total * case.time.dt, 6), unit="s", disable=args.quiet, desc=case.name,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}, {postfix}]")
-    state0 = case.initial_state(sim, scene)
-    writer.frame(state0)
-    last = {"step": 0}
-
-    def on_chunk(state, diag, probe_values, times):
-        writer.chunk(diag, probe_values, times)
+    if args.resume:
+        try:
+            writer, stored, restart = RunWriter.resume(path)
+        except ValueError as e:
+            return _fail(str(e))
+        changed = [k for k in ("scene", "fluid", "solver", "motion", "probes", "gravity", "output")
+                   if getattr(stored, k) != getattr(case, k)]
+        if stored.name != case.name or changed or stored.time.dt != case.time.dt:
+            writer.close()
+            return _fail(f"--resume: {str(path)!r} holds case {stored.name!r}; only time.t_end may change on resume "
+                         f"(differs: {', '.join(changed) or 'name or time.dt'})")
+        scene, model, probes, excitation = case.build()
+        sim = Simulation(model, case.time.chunk_steps, probes)
+        dtype = model.solver.dtype
+        state = State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
+                      jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32))
+        nbrs = sim.builder.restore(state.position, restart["neighbors"])
+    else:
+        scene, model, probes, excitation = case.build()
+        sim = Simulation(model, case.time.chunk_steps, probes)
+        writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields)
+        state, nbrs = case.initial_state(sim, scene), None
         writer.frame(state)
-        steps = int(state.step)
-        elapsed = bar.format_dict["elapsed"]
-        bar.set_postfix_str(f"{steps / elapsed if elapsed else 0.0:.0f} steps/s")
-        bar.update(round((steps - last["step"]) * case.time.dt, 6))
-        last["step"] = steps
 
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
-    old = signal.signal(signal.SIGTERM, on_term)
+    dt, total = case.time.dt, case.n_steps()
+    every = case.output.frame_every
+    start = int(state.step)
+    bar = tqdm(total=round(total * dt, 6), initial=round(start * dt, 6), unit="s", disable=args.quiet,
+               desc=case.name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
+                                           "[{elapsed}<{remaining}, {postfix}]")
+    progress = {"step": start, "frame_step": start, "stop": 0}
+
+    def on_chunk(chunk):
+        writer.chunk(chunk.diagnostics, chunk.probes, chunk.time)
+        steps = int(chunk.state.step)
+        if every == 0 or steps % every == 0 or steps >= total:
+            writer.frame(chunk.state)
+            progress["frame_step"] = steps
+        writer.checkpoint(chunk.state, chunk.neighbors)  # last: a resume never runs ahead of the series
+        elapsed = bar.format_dict["elapsed"]
+        bar.set_postfix_str(f"{(steps - start) / elapsed if elapsed else 0.0:.0f} steps/s")
+        bar.update(round((steps - progress["step"]) * dt, 6))
+        progress["step"] = steps
+        if progress["stop"]:
+            raise _StopAfterChunk
+
+    def on_signal(signum, frame):
+        progress["stop"] += 1
+        if progress["stop"] > 1:
+            raise KeyboardInterrupt
+        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk "
+              "(again to stop now)", file=sys.stderr)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        result = sim.run(t_end=case.time.t_end, state=state0, excitation=excitation, on_chunk=on_chunk)
-    except KeyboardInterrupt:
+        result = sim.run(t_end=case.time.t_end, state=state, excitation=excitation, on_chunk=on_chunk,
+                         neighbors=nbrs)
+    except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
-        writer.status(-1, f"interrupted at t = {last['step'] * case.time.dt:.6g} s; completed chunks are saved")
+        t_saved = progress["step"] * dt
+        writer.status(INTERRUPTED, f"interrupted at t = {t_saved:.6g} s; completed chunks are saved "
+                                   "(continue with --resume)")
         writer.close()
-        print(f"jaxmps: interrupted; everything up to step {last['step']} is in {path}", file=sys.stderr)
+        print(f"jaxmps: interrupted; everything up to step {progress['step']} (t = {t_saved:.6g} s) is in "
+              f"{path}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
     bar.close()
+    if progress["frame_step"] != int(result.state.step):
+        writer.frame(result.state)  # the last good state is always a frame
     writer.status(result.status, result.message)
     writer.close()
     pngs = plot_run(path, out)
-    print(f"{case.name}: {result.message} ({int(result.state.step)} steps in {result.wall_seconds:.1f} s)")
-    print(f"results: {path}")
+    print(f"{case.name}: {result.message} ({int(result.state.step) - start} steps in {result.wall_seconds:.1f} s)")
+    print(f"results: {path} (ParaView: {path.with_suffix('.xdmf')})")
     for p in pngs:
         print(f"plot:    {p}")
     return 0 if result.ok else 1
@@ -99,9 +238,9 @@ def cmd_run(args) -> int:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    if args.command == "cases":
-        return cmd_cases()
-    return cmd_run(args)
+    commands = {"cases": lambda a: cmd_cases(), "show-case": cmd_show_case, "info": cmd_info, "plot": cmd_plot,
+                "run": cmd_run}
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

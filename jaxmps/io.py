@@ -1,46 +1,65 @@
-"""Run output: one HDF5 file, written per chunk and flushed, so a killed run keeps every
-completed chunk. Layout (see docs/output.md):
+"""Run output: `run.h5`, written per chunk and flushed, and `run.xdmf` beside it, so a killed
+run keeps every completed chunk and ParaView opens it as a time series of points. Layout in
+docs/output.md:
 
-/config            attrs: case (TOML-like text), versions, units, velocity frame
+/config            attrs: case (the resolved case as TOML), versions, units, velocity frame
 /kind              (N,) 0 fluid, 1 wall, 2 ghost
 /diagnostics/<n>   (T,) per accepted step; /diagnostics/time (T,)
 /probes/time (T,), /probes/<name> (T,)
 /frames/time (F,), /frames/position (F, N, D), velocity (F, N, D), pressure (F, N), surface (F, N)
-/status            attrs: code, message
+/restart           the last completed chunk's full state and neighbour list (for --resume)
+root attrs         status_code, status_message
 """
 from __future__ import annotations
 
-import dataclasses
-import json
+import os
+from pathlib import Path
 
 import h5py
 import numpy as np
 
+INTERRUPTED = -1
+RUNNING = -2
+
 
 def case_text(case) -> str:
-    """The resolved case as JSON text (stable, readable, round-trips through json.loads)."""
-    def plain(x):
-        if dataclasses.is_dataclass(x):
-            return {f.name: plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
-        if isinstance(x, (tuple, list)):
-            return [plain(v) for v in x]
-        return x
-    return json.dumps(plain(case), indent=2)
+    """The resolved case as TOML text (`jaxmps.casefile.loads` reads it back)."""
+    from .casefile import dumps
+    return dumps(case)
+
+
+def read_case(f):
+    """The case stored in an open run file."""
+    from .casefile import loads
+    return loads(f["config"].attrs["case"], "run file /config")
 
 
 class RunWriter:
-    def __init__(self, path, case, scene, probe_names, diagnostic_names):
+    """Writes one run. `frame` appends a saved frame, `chunk` the per-step series, `checkpoint`
+    the state to resume from; each flushes. `RunWriter.resume(path)` reopens a stopped run."""
+
+    def __init__(self, path, case, scene, probe_names, diagnostic_names, *, _file=None):
+        self.path = Path(path)
+        self.xdmf_path = self.path.with_suffix(".xdmf")
+        if _file is not None:
+            self.f = _file
+            self._series = {(g, n): self.f[g][n] for g in ("diagnostics", "probes") for n in self.f[g]}
+            self._frames = {n: self.f["frames"][n] for n in self.f["frames"]}
+            return
         import jax
-        self.f = h5py.File(path, "w")
+
+        from . import __version__
+        self.f = h5py.File(self.path, "w")
         cfg = self.f.create_group("config")
         cfg.attrs["case"] = case_text(case)
         cfg.attrs["jax_version"] = jax.__version__
-        from . import __version__
         cfg.attrs["jaxmps_version"] = __version__
+        cfg.attrs["precision"] = case.solver.precision
         cfg.attrs["units"] = "SI: m, s, kg, Pa"
         cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
         self.f.create_dataset("kind", data=np.asarray(scene.kind, np.int8))
         n, d = scene.position.shape
+
         self._series = {}
         for group, names in (("diagnostics", ["time", *diagnostic_names]), ("probes", ["time", *probe_names])):
             g = self.f.create_group(group)
@@ -54,8 +73,9 @@ class RunWriter:
             "pressure": fr.create_dataset("pressure", shape=(0, n), maxshape=(None, n), dtype="f4", chunks=(1, n)),
             "surface": fr.create_dataset("surface", shape=(0, n), maxshape=(None, n), dtype="i1", chunks=(1, n)),
         }
-        self.status(0, "running")
+        self.status(RUNNING, "running")
 
+    # ---- writing -------------------------------------------------------------------------
     @staticmethod
     def _append(ds, values):
         values = np.asarray(values)
@@ -78,6 +98,22 @@ class RunWriter:
         self._append(self._frames["surface"], np.asarray(state.surface, np.int8)[None])
         self._append(self._frames["time"], [float(state.time)])
         self.f.flush()
+        write_xdmf(self.f, self.xdmf_path)
+
+    def checkpoint(self, state, neighbors):
+        """The full state (native precision) and the neighbour list after a completed chunk:
+        with both, a resumed run repeats the uninterrupted one bit for bit."""
+        if "restart" in self.f:
+            del self.f["restart"]
+        g = self.f.create_group("restart")
+        for name in ("position", "velocity", "pressure", "surface", "time", "step"):
+            g.create_dataset(name, data=np.asarray(getattr(state, name)))
+        from .neighbors import snapshot
+        for key, value in snapshot(neighbors).items():
+            g.create_dataset(f"neighbors_{key}", data=value)
+        g.attrs["n_series"] = self._series[("diagnostics", "time")].shape[0]
+        g.attrs["n_frames"] = self._frames["time"].shape[0]
+        self.f.flush()
 
     def status(self, code, message):
         self.f.attrs["status_code"] = int(code)
@@ -87,3 +123,79 @@ class RunWriter:
     def close(self):
         if self.f.id.valid:
             self.f.close()
+
+    # ---- resuming ------------------------------------------------------------------------
+    @classmethod
+    def resume(cls, path):
+        """Reopen a stopped run: (writer, case, restart) with the series and frames cut back to
+        the last checkpoint. Raises ValueError when there is nothing to resume."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"--resume: {str(path)!r} does not exist; run without --resume first")
+        f = h5py.File(path, "r+")
+        try:
+            case = read_case(f)
+            if "restart" not in f:
+                raise ValueError(f"--resume: {str(path)!r} has no completed chunk to resume from")
+            g = f["restart"]
+            restart = {k: g[k][()] for k in g if not k.startswith("neighbors_")}
+            restart["neighbors"] = {k[len("neighbors_"):]: g[k][()] for k in g if k.startswith("neighbors_")}
+            n_series, n_frames = int(g.attrs["n_series"]), int(g.attrs["n_frames"])
+            for grp in ("diagnostics", "probes"):
+                for ds in f[grp].values():
+                    ds.resize(n_series, axis=0)
+            for ds in f["frames"].values():
+                ds.resize(n_frames, axis=0)
+        except Exception:
+            f.close()
+            raise
+        writer = cls(path, case, None, (), (), _file=f)
+        writer.status(RUNNING, "running (resumed)")
+        write_xdmf(f, writer.xdmf_path)
+        return writer, case, restart
+
+
+def _slab(path_in_file, h5name, k, shape, dtype, precision):
+    """XDMF hyperslab selecting frame k of an (F, ...) dataset, as a (1, ...) array."""
+    rest = shape[1:]
+    start = " ".join(["%d" % k] + ["0"] * len(rest))
+    stride = " ".join(["1"] * len(shape))
+    count = " ".join(["1"] + [str(s) for s in rest])
+    return (f'<DataItem ItemType="HyperSlab" Type="HyperSlab" Dimensions="{count}">'
+            f'<DataItem Dimensions="3 {len(shape)}" Format="XML">{start} {stride} {count}</DataItem>'
+            f'<DataItem Dimensions="{" ".join(str(s) for s in shape)}" NumberType="{dtype}" '
+            f'Precision="{precision}" Format="HDF">{h5name}:{path_in_file}</DataItem></DataItem>')
+
+
+def write_xdmf(f, xdmf_path):
+    """An XDMF index of the frames in `f`: a temporal collection of one Polyvertex grid per
+    frame whose arrays are hyperslabs of the HDF5 datasets. 2D positions are read as XY (z = 0).
+    Checked with ParaView's XDMF reader (tests/test_cli.py)."""
+    xdmf_path = Path(xdmf_path)
+    h5name = Path(f.filename).name
+    times = f["frames/time"][:]
+    pos = f["frames/position"]
+    n_frames, n, d = pos.shape
+    geometry = "XYZ" if d == 3 else "XY"
+    grids = []
+    for k in range(n_frames):
+        grids.append(
+            f'<Grid Name="frame {k}" GridType="Uniform"><Time Value="{float(times[k])!r}"/>'
+            f'<Topology TopologyType="Polyvertex" NodesPerElement="{n}" NumberOfElements="1"/>'
+            f'<Geometry GeometryType="{geometry}">{_slab("/frames/position", h5name, k, pos.shape, "Float", 4)}'
+            f'</Geometry>'
+            f'<Attribute Name="velocity" AttributeType="Vector" Center="Node">'
+            f'{_slab("/frames/velocity", h5name, k, pos.shape, "Float", 4)}</Attribute>'
+            f'<Attribute Name="pressure" AttributeType="Scalar" Center="Node">'
+            f'{_slab("/frames/pressure", h5name, k, (n_frames, n), "Float", 4)}</Attribute>'
+            f'<Attribute Name="surface" AttributeType="Scalar" Center="Node">'
+            f'{_slab("/frames/surface", h5name, k, (n_frames, n), "Char", 1)}</Attribute>'
+            f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
+            f'<DataItem Dimensions="{n}" NumberType="Char" Precision="1" Format="HDF">{h5name}:/kind</DataItem>'
+            f'</Attribute></Grid>')
+    text = ('<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n<Xdmf Version="2.0">\n<Domain>\n'
+            '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+            + "\n".join(grids) + "\n</Grid>\n</Domain>\n</Xdmf>\n")
+    tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, xdmf_path)  # atomic: a reader never sees half a file

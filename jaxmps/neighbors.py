@@ -48,10 +48,26 @@ class NeighborBuilder:
         """Update inside jit; shapes are kept, an overflow sets a sticky flag."""
         return neighbors.update(position - self.origin.astype(position.dtype))
 
+    def restore(self, position, saved: dict):
+        """The list `snapshot` saved, rebuilt exactly: its pairs, its reference positions and
+        the cell-list and row capacities (a list allocated afresh would differ in capacity and
+        so in the order of the pairs in a row, and a run continued with it would differ from
+        the uninterrupted one in the last float32 digits)."""
+        import jax.numpy as jnp
+        nbrs = self.allocate(position)
+        return nbrs.set(idx=jnp.asarray(saved["idx"]), reference_position=jnp.asarray(saved["reference_position"]),
+                        cell_list_capacity=int(saved["cell_list_capacity"]), max_occupancy=int(saved["max_occupancy"]))
+
     def inside_domain(self, position, xp=np):
         """Whether each position is inside the box the cell list covers."""
         o = self.origin.astype(position.dtype)
         return xp.all((position > o) & (position < o + self.box.astype(position.dtype)), axis=-1)
+
+
+def snapshot(neighbors) -> dict:
+    """What `NeighborBuilder.restore` needs to rebuild this list exactly (host arrays and ints)."""
+    return {"idx": np.asarray(neighbors.idx), "reference_position": np.asarray(neighbors.reference_position),
+            "cell_list_capacity": int(neighbors.cell_list_capacity or 0), "max_occupancy": int(neighbors.max_occupancy)}
 
 
 def capacity(neighbors) -> int:

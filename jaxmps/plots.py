@@ -1,4 +1,4 @@
-"""Plots of a run file: snapshots, probe histories and diagnostics (PNG)."""
+"""Plots of a run file: snapshots, probe histories, wave-probe spectra and diagnostics (PNG)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -56,4 +56,35 @@ def plot_run(path, out_dir=None, snapshots: int = 4) -> list[Path]:
             written.append(out_dir / "probes.png")
             fig.savefig(written[-1], dpi=110)
             plt.close(fig)
+            spec = _spectrum_plot(f, names, tp, plt)
+            if spec is not None:
+                written.append(out_dir / "spectrum.png")
+                spec.savefig(written[-1], dpi=110)
+                plt.close(spec)
     return written
+
+
+def _spectrum_plot(f, names, t, plt):
+    """Amplitude spectra of the wave probes (the paper's Fig. 6 style): in units of omega_1 of
+    the tank along x for a tank case, in rad/s otherwise. None without wave probes or samples."""
+    from . import analysis
+    from .io import read_case
+    case = read_case(f)
+    waves = [p.name for p in case.probes if p.kind in ("wave", "wave-column") and p.name in names]
+    if not waves or len(t) < 16:
+        return None
+    unit, label = 1.0, "omega [rad/s]"
+    if case.scene.type == "tank":
+        from .theory import omega_n
+        unit = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
+        label = "omega / omega_1"
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for n in waves:
+        om, amp = analysis.spectrum(t, f["probes"][n][:], unit=unit)
+        keep = om <= (6.0 if unit != 1.0 else om.max())
+        ax.plot(om[keep], 1e3 * amp[keep], label=n)
+    ax.set_xlabel(label)
+    ax.set_ylabel("amplitude [mm]")
+    ax.legend()
+    ax.set_title(f"{case.name}: wave-probe spectra (Hann window, t = {t[0]:.3g}-{t[-1]:.3g} s)")
+    return fig

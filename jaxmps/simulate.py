@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time as _time
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,6 +50,16 @@ class Result:
     @property
     def ok(self) -> bool:
         return self.status == OK
+
+
+class Chunk(NamedTuple):
+    """What `on_chunk` receives after each completed chunk (accepted steps only)."""
+
+    state: State  # the state at the chunk's end (the last good one if it stopped)
+    neighbors: object  # the neighbour list that goes with it (saved for a bit-exact resume)
+    diagnostics: Diagnostics  # (steps,) arrays
+    probes: dict  # name -> (steps,) readings
+    time: np.ndarray  # (steps,)
 
 
 def _select(pred, new, old):
@@ -102,10 +112,11 @@ class Simulation:
         return state, neighbors, code, overflow, out
 
     def run(self, t_end: float | None = None, *, n_steps: int | None = None, state: State | None = None,
-            physics=None, excitation=None, on_chunk: Callable | None = None, progress=None,
+            physics=None, excitation=None, on_chunk: Callable | None = None,
             throw: bool = False, neighbors=None) -> Result:
-        """Advance to `t_end` (or by `n_steps`). `on_chunk(state, chunk_result)` is called after
-        each completed chunk (saving, progress). With `throw` a failure raises RunFailed."""
+        """Advance to `t_end` (or by `n_steps`). `on_chunk(Chunk)` is called after each completed
+        chunk (saving, progress; an exception raised there stops the run after that chunk).
+        With `throw` a failure raises RunFailed."""
         model = self.model
         dt = model.dt
         state = self.init_fn() if state is None else state
@@ -140,9 +151,7 @@ class Simulation:
             state, nbrs = new_state, new_nbrs
             code = int(code)
             if on_chunk is not None:
-                on_chunk(state, diags[-1], probe_chunks[-1], times[-1])
-            if progress is not None:
-                progress(state)
+                on_chunk(Chunk(state, nbrs, diags[-1], probe_chunks[-1], times[-1]))
             if code != OK:
                 status = code
                 fail = int(np.argmax(np.asarray(active) & ~accept))

@@ -31,9 +31,9 @@ def run_still(name, t_end, average_over, chunk):
     sim = Simulation(m, chunk, c.build_probes(s))
     velocities = []
 
-    def keep(state, diag, probes, times):
-        if times[-1] > t_end - average_over - 1e-9:
-            velocities.append(np.asarray(state.velocity[: s.n_fluid]))
+    def keep(chunk):
+        if chunk.time[-1] > t_end - average_over - 1e-9:
+            velocities.append(np.asarray(chunk.state.velocity[: s.n_fluid]))
 
     r = sim.run(t_end=t_end, on_chunk=keep)
     return c, s, r, np.stack(velocities)

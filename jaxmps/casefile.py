@@ -1,0 +1,283 @@
+"""Case files in TOML: read (stdlib `tomllib`) into the frozen `Case` dataclasses and validated;
+written back as commented TOML (`jaxmps show-case`), and changed field by field (`--set`).
+
+One mechanism serves all three: a case is turned into plain data (`to_dict`), edited, and
+rebuilt by `from_dict`, which checks every key and type before any dataclass is built, so a
+case file, a `--set` and `show-case` output all meet the same checks and the same messages.
+No jax import here: a bad file is reported at once.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import tomllib
+from pathlib import Path
+
+from . import cases as _cases
+from .config import Fluid, Solver
+
+# section -> dataclass; `probes` is an array of tables, the top level holds name, description, gravity
+SECTIONS = {"scene": _cases.SceneSpec, "fluid": Fluid, "time": _cases.TimeSpec, "motion": _cases.MotionSpec,
+            "solver": Solver, "output": _cases.OutputSpec}
+TOP = ("name", "description", "gravity")
+PROBE_FIELDS = ("name", "kind", "position")
+
+# every field a user can type: (unit, meaning). tests/test_casefile.py checks this covers them all.
+FIELDS = {
+    "name": ("", "case name, used for the default output folder"),
+    "description": ("", "one line saying what the case is"),
+    "gravity": ("m/s^2", "gravitational acceleration, along -z (the last axis)"),
+    "scene.type": ("", "tank (open-top tank filled to depth) | box (closed box holding fluid blocks) | drop (free fluid body)"),
+    "scene.dimension": ("", "2 or 3"),
+    "scene.tank": ("m", "inner size [width, (length,) height] of the tank or box"),
+    "scene.depth": ("m", "still-water depth of a tank"),
+    "scene.l0": ("m", "initial particle spacing"),
+    "scene.blocks": ("m", "box: fluid blocks [[lo...], [hi...]], inside the box"),
+    "scene.radius": ("m", "drop: radius (half-width for a square)"),
+    "scene.shape": ("", "drop: circle | square"),
+    "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
+    "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
+    "fluid.density": ("kg/m^3", "fluid density"),
+    "fluid.viscosity": ("m^2/s", "kinematic viscosity"),
+    "fluid.surface_tension": ("N/m", "surface-tension coefficient sigma; 0 compiles no surface-tension code"),
+    "time.dt": ("s", "time step"),
+    "time.t_end": ("s", "simulated end time"),
+    "time.chunk_steps": ("steps", "steps per compiled chunk: checks, saving and progress happen between chunks"),
+    "time.settle": ("s", "damped relaxation of the lattice start before t = 0 (0: none)"),
+    "motion.heave_amplitude": ("m", "vertical tank motion a_v: z_tank = a_v cos(omega_v t); 0: off"),
+    "motion.heave_omega": ("rad/s", "heave angular frequency omega_v"),
+    "motion.sway_amplitude": ("m", "horizontal perturbation a_h: x_tank = a_h sin(omega_h t), tapered off; 0: off"),
+    "motion.sway_omega": ("rad/s", "sway angular frequency omega_h"),
+    "motion.sway_duration": ("s", "sway duration; the last part is a smooth taper to rest"),
+    "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
+    "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
+    "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),
+    "solver.re_density": ("l0", "radius of number density, gradient and surface detection"),
+    "solver.re_laplacian": ("l0", "radius of the Laplacian (pressure equation, viscosity)"),
+    "solver.kernel": ("", "improved (eq. 3) | classic (re/r - 1)"),
+    "solver.gradient": ("", "symmetric (the paper's p_j + p_i) | classic (p_j - p_min)"),
+    "solver.clamp_negative_pressure": ("", "negative pressure enters the gradient as 0"),
+    "solver.ghost_pressure": ("", "hydrostatic (from the nearest wall particle) | copy (its value)"),
+    "solver.surface_low": ("", "eq. 10: n/n0 below this is free surface"),
+    "solver.surface_high": ("", "eq. 10: n/n0 above this is interior"),
+    "solver.surface_alpha": ("", "eq. 11: in between, surface when |F| > alpha |F|0"),
+    "solver.courant_max": ("", "a run stops when max|u| dt / l0 passes this"),
+    "solver.neighbor_skin": ("l0", "neighbour-list skin"),
+    "solver.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
+    "solver.precision": ("", "float32 | float64"),
+    "output.frame_every": ("steps", "steps between saved frames, a multiple of time.chunk_steps; 0: every chunk"),
+    "probes.name": ("", "probe name (the dataset /probes/<name>)"),
+    "probes.kind": ("", "wave (highest particle) | wave-column (smooth) | wall-max | pressure"),
+    "probes.position": ("m", "wave: horizontal [x(, y)]; pressure: a point near a wall; wall-max: []"),
+}
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _type_name(default) -> str:
+    if isinstance(default, bool):
+        return "a boolean (true or false)"
+    if isinstance(default, int):
+        return "an integer"
+    if isinstance(default, float):
+        return "a number"
+    if isinstance(default, str):
+        return "a string"
+    return "an array"
+
+
+def _coerce(field: str, value, default):
+    """A TOML value as the type of the field's default, or a ValueError naming field, value and type."""
+    bad = ValueError(f"{field}: {value!r} must be {_type_name(default)}")
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        return _as_tuple(field, value)
+    raise bad
+
+
+def _as_tuple(field, value):
+    out = []
+    for v in value:
+        if isinstance(v, (list, tuple)):
+            out.append(_as_tuple(field, v))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out.append(float(v))
+        else:
+            raise ValueError(f"{field}: {value!r} must hold numbers only")
+    return tuple(out)
+
+
+def to_dict(case) -> dict:
+    """The case as plain TOML-compatible data (tuples as lists)."""
+    def plain(x):
+        if isinstance(x, (tuple, list)):
+            return [plain(v) for v in x]
+        return x
+    d = {k: getattr(case, k) for k in TOP}
+    for sec in SECTIONS:
+        obj = getattr(case, sec)
+        d[sec] = {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    d["probes"] = [{f: plain(getattr(p, f)) for f in PROBE_FIELDS} for p in case.probes]
+    return d
+
+
+def from_dict(data: dict, source: str = "case"):
+    """Build and validate a Case from plain data; every error names the field and the value."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: a case must be a table")
+    allowed = (*TOP, *SECTIONS, "probes")
+    for key in data:
+        if key not in allowed:
+            raise ValueError(f"{key}: unknown key{_suggest(key, allowed)}; a case has {', '.join(allowed)}")
+    defaults = _cases.Case("")
+    top = {}
+    for key in TOP:
+        if key in data:
+            top[key] = _coerce(key, data[key], getattr(defaults, key))
+    if not top.get("name"):
+        if source.endswith(".toml"):
+            top["name"] = Path(source).stem
+        else:
+            raise ValueError("name: missing; a case needs a name (a string)")
+    sections = {}
+    for sec, cls in SECTIONS.items():
+        table = data.get(sec, {})
+        if not isinstance(table, dict):
+            raise ValueError(f"{sec}: {table!r} must be a table [{sec}]")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        values = {}
+        for key, value in table.items():
+            if key not in fields:
+                raise ValueError(f"{sec}.{key}: unknown key{_suggest(key, fields)}; [{sec}] has "
+                                 f"{', '.join(fields)}")
+            values[key] = _coerce(f"{sec}.{key}", value, fields[key].default)
+        sections[sec] = cls(**values)
+    probes = data.get("probes", [])
+    if not isinstance(probes, list):
+        raise ValueError(f"probes: {probes!r} must be an array of tables [[probes]]")
+    built = []
+    for i, p in enumerate(probes):
+        if not isinstance(p, dict):
+            raise ValueError(f"probes[{i}]: {p!r} must be a table")
+        for key in p:
+            if key not in PROBE_FIELDS:
+                raise ValueError(f"probes.{key}: unknown key{_suggest(key, PROBE_FIELDS)}; a probe has "
+                                 f"{', '.join(PROBE_FIELDS)}")
+        for key in ("name", "kind"):
+            if key not in p:
+                raise ValueError(f"probes[{i}].{key}: missing")
+        built.append(_cases.ProbeSpec(_coerce("probes.name", p["name"], ""), _coerce("probes.kind", p["kind"], ""),
+                                      _coerce("probes.position", p.get("position", []), ())))
+    names = [p.name for p in built]
+    for n in names:
+        if names.count(n) > 1:
+            raise ValueError(f"probes.name: {n!r} is used twice; probe names must be unique")
+    return _cases.Case(**top, **sections, probes=tuple(built))
+
+
+def loads(text: str, source: str = "case"):
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{source}: not valid TOML: {e}") from None
+    return from_dict(data, source)
+
+
+def load(path):
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"case file: {str(path)!r} does not exist")
+    return loads(path.read_text(), str(path))
+
+
+def parse_value(text: str):
+    """A `--set` value as TOML (numbers, booleans, arrays, quoted strings); a bare word is a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_sets(case, assignments):
+    """`--set section.key=value` changes, through the same checks as a case file."""
+    data = to_dict(case)
+    for item in assignments:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq:
+            raise ValueError(f"--set: {item!r} must be section.key=value, e.g. scene.l0=0.01")
+        section, dot, name = key.partition(".")
+        if section == "probes":
+            raise ValueError(f"--set: {key!r}: probes are edited in a case file (jaxmps show-case NAME > case.toml)")
+        if not dot:
+            if section not in TOP:
+                raise ValueError(f"{key}: unknown key{_suggest(key, [*TOP, *(f'{s}.' for s in SECTIONS)])}")
+            data[section] = parse_value(text)
+            continue
+        if section not in SECTIONS:
+            raise ValueError(f"{section}: unknown section{_suggest(section, SECTIONS)}; sections are "
+                             f"{', '.join(SECTIONS)}")
+        data[section][name] = parse_value(text)
+    return from_dict(data, "--set")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _comment(key):
+    unit, meaning = FIELDS[key]
+    return f"  # {meaning}" + (f" [{unit}]" if unit else "")
+
+
+def dumps(case) -> str:
+    """The case as TOML, every field present and commented (unit, meaning); `loads(dumps(c)) == c`."""
+    d = to_dict(case)
+    lines = [f"# jaxmps case {case.name!r}. Units SI; edit and run with: jaxmps run FILE.toml", ""]
+    for key in TOP:
+        lines.append(f"{key} = {_toml_value(d[key])}{_comment(key)}")
+    for sec in SECTIONS:
+        lines += ["", f"[{sec}]"]
+        for key, value in d[sec].items():
+            lines.append(f"{key} = {_toml_value(value)}{_comment(f'{sec}.{key}')}")
+    for p in d["probes"]:
+        lines += ["", "[[probes]]"]
+        for key in PROBE_FIELDS:
+            lines.append(f"{key} = {_toml_value(p[key])}{_comment(f'probes.{key}')}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,82 @@
+"""Case files (TOML): round trip, documentation of every field, and one clear error per bad input."""
+import dataclasses
+
+import pytest
+
+from jaxmps import casefile, cases
+
+
+def all_keys():
+    keys = list(casefile.TOP)
+    for sec, cls in casefile.SECTIONS.items():
+        keys += [f"{sec}.{f.name}" for f in dataclasses.fields(cls)]
+    keys += [f"probes.{k}" for k in casefile.PROBE_FIELDS]
+    return keys
+
+
+def test_every_field_is_documented_with_unit_and_meaning():
+    assert set(casefile.FIELDS) == set(all_keys())
+    assert all(meaning for _, meaning in casefile.FIELDS.values())
+
+
+@pytest.mark.parametrize("name", list(cases.CASES))
+def test_every_builtin_case_round_trips_through_toml(name):
+    c = cases.get(name)
+    assert casefile.loads(casefile.dumps(c)) == c
+
+
+def test_a_minimal_file_takes_defaults_and_its_name_from_the_file(tmp_path):
+    p = tmp_path / "my-tank.toml"
+    p.write_text('[scene]\nl0 = 0.04\n[time]\ndt = 4e-3\n[[probes]]\nname = "mid"\nkind = "wave"\nposition = [0.5]\n')
+    c = casefile.load(p)
+    assert c.name == "my-tank" and c.scene.l0 == 0.04 and c.time.dt == 0.004
+    assert c.probes == (cases.ProbeSpec("mid", "wave", (0.5,)),)
+    assert c.solver == cases.Solver() and c.scene.depth == cases.SceneSpec().depth
+
+
+def test_sets_go_through_the_same_checks_and_parse_toml_values():
+    base = cases.get("still-water-2d")
+    c = casefile.apply_sets(base, ["scene.l0=0.01", "time.dt=1e-3", "solver.gradient=classic",
+                                   "solver.clamp_negative_pressure=false", "scene.tank=[1.0, 0.5]"])
+    assert (c.scene.l0, c.time.dt, c.solver.gradient) == (0.01, 0.001, "classic")
+    assert c.solver.clamp_negative_pressure is False and c.scene.tank == (1.0, 0.5)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[scene]\nl0 = 0.0\n", "scene.l0: 0.0 must be a positive length"),
+    ("[scene]\nl0 = -0.02\n", "scene.l0: -0.02 must be a positive length"),
+    ("[scene]\nlo = 0.02\n", "scene.lo: unknown key (did you mean 'l0'?)"),
+    ("[solver]\ngama = 0.1\n", "solver.gama: unknown key (did you mean 'gamma'?)"),
+    ("[scen]\nl0 = 0.02\n", "scen: unknown key (did you mean 'scene'?)"),
+    ("[time]\nchunk_steps = 10.5\n", "time.chunk_steps: 10.5 must be an integer"),
+    ("[time]\ndt = \"small\"\n", "time.dt: 'small' must be a number"),
+    ("[solver]\nclamp_negative_pressure = 1\n", "solver.clamp_negative_pressure: 1 must be a boolean"),
+    ("[time]\ndt = 0.01\n", "time.dt: 0.01 s is too large for l0 = 0.02 m"),
+    ("[scene]\ndepth = 0.7\n", "scene.depth: 0.7 m must be in (0, tank height 0.4 m]"),
+    ("[scene]\ntype = \"box\"\ntank = [1.0, 0.6]\nblocks = [[[0.0, 0.0], [1.2, 0.5]]]\n",
+     "scene.blocks[0]: [[0.0, 0.0], [1.2, 0.5]] puts fluid outside the box"),
+    ("[[probes]]\nname = \"p\"\nkind = \"wave\"\nposition = [1.5]\n", "probes.position: [1.5] (probe 'p') is outside the tank"),
+    ("[[probes]]\nname = \"p\"\nkind = \"pressure\"\nposition = [0.5, -0.3]\n", "probes.position: [0.5, -0.3] (probe 'p') is outside"),
+    ("[[probes]]\nname = \"p\"\nkind = \"gauge\"\n", "probes.kind: 'gauge' (probe 'p') is not one of"),
+    ("[output]\nframe_every = 150\n", "output.frame_every: 150 steps must be a multiple of time.chunk_steps = 100"),
+    ("[scene\n", "not valid TOML"),
+])
+def test_bad_input_is_one_clear_error(text, message):
+    with pytest.raises(ValueError) as e:
+        casefile.loads(text, "case.toml")
+    assert message in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_a_missing_file_is_named():
+    with pytest.raises(ValueError, match="case file: 'nowhere.toml' does not exist"):
+        casefile.load("nowhere.toml")
+
+
+def test_the_case_file_docs_list_every_field_and_their_example_loads():
+    from pathlib import Path
+    text = (Path(__file__).parents[1] / "docs" / "case-files.md").read_text()
+    assert all(f"| `{k}` |" in text for k in casefile.FIELDS)
+    example = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    c = casefile.loads(example, "docs example")
+    assert c.name == "shallow-faraday" and c.motion.heave_omega == 7.4 and len(c.probes) == 2

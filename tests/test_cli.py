@@ -1,0 +1,170 @@
+"""The command line as a user meets it, run as a subprocess on a tiny case: exit codes, the HDF5
+layout, --set in /config, an interrupt that keeps every completed chunk, a bit-identical
+--resume, bad input before any compile, and the XDMF read by ParaView's own reader."""
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from jaxmps import casefile
+
+JAXMPS = [sys.executable, "-m", "jaxmps"]
+# 80 fluid particles, 5 ms steps, 10-step chunks: each run is mostly the compile (about 8 s)
+TINY = ["--set", "scene.l0=0.05", "--set", "time.dt=0.005", "--set", "time.chunk_steps=10"]
+
+
+def cli(*args, cwd, timeout=300):
+    return subprocess.run([*JAXMPS, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def tiny_case(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    r = cli("show-case", "still-water-2d", *TINY, "--set", "time.t_end=1.5", "--set", "output.frame_every=50", cwd=d)
+    assert r.returncode == 0, r.stderr
+    (d / "tiny.toml").write_text(r.stdout)
+    return d
+
+
+@pytest.fixture(scope="module")
+def full_run(tiny_case):
+    r = cli("run", "tiny.toml", "-o", "full", "--quiet", cwd=tiny_case)
+    return tiny_case, r
+
+
+def test_help_answers_without_importing_jax():
+    t0 = time.perf_counter()
+    r = subprocess.run([*JAXMPS, "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "show-case" in r.stdout
+    r = subprocess.run([sys.executable, "-c", "import sys, jaxmps.cli, jaxmps.casefile; "
+                        "print('jax' in sys.modules, 'jax_md' in sys.modules)"], capture_output=True, text=True)
+    assert r.stdout.split() == ["False", "False"], r.stdout + r.stderr
+    assert time.perf_counter() - t0 < 30  # generous: two interpreter starts on a loaded machine
+
+
+def test_run_writes_the_documented_layout(full_run):
+    d, r = full_run
+    assert r.returncode == 0, r.stderr
+    assert "results: full/run.h5" in r.stdout
+    with h5py.File(d / "full/run.h5") as f:
+        case = casefile.loads(f["config"].attrs["case"])
+        assert case.scene.l0 == 0.05 and case.time.dt == 0.005  # the --set values reached /config
+        assert f["config"].attrs["velocity_frame"] == "velocities are relative to the tank"
+        n, t = len(f["kind"]), len(f["probes/time"])
+        assert t == 300 and len(f["diagnostics/time"]) == t
+        assert all(f["probes"][p.name].shape == (t,) for p in case.probes)
+        frames = len(f["frames/time"])
+        assert frames == 1 + 300 // 50  # the start and every 50 steps
+        assert f["frames/position"].shape == (frames, n, 2) and f["frames/velocity"].shape == (frames, n, 2)
+        assert f["frames/pressure"].shape == (frames, n) and f["frames/surface"].shape == (frames, n)
+        assert set(np.unique(f["kind"][:])) == {0, 1, 2}
+        assert f.attrs["status_code"] == 0
+    for png in ("snapshots.png", "probes.png", "diagnostics.png"):
+        assert (d / "full" / png).stat().st_size > 1000
+    info = cli("info", "full/run.h5", cwd=d)
+    assert info.returncode == 0 and "steps: 300 of 300" in info.stdout and "frames: 7" in info.stdout
+
+
+def _frames_in(xdmf: Path) -> int:
+    try:
+        return xdmf.read_text().count('<Grid Name="frame')
+    except FileNotFoundError:
+        return 0
+
+
+def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
+    d, r = full_run
+    assert r.returncode == 0, r.stderr
+    shutil.rmtree(d / "cut", ignore_errors=True)
+    # frames every chunk here, so the XDMF (rewritten atomically per frame) shows progress
+    p = subprocess.Popen([*JAXMPS, "run", "tiny.toml", "-o", "cut", "--quiet", "--set", "output.frame_every=10"],
+                         cwd=d, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while _frames_in(d / "cut/run.xdmf") < 4 and p.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err
+    assert "interrupted" in err and "--resume" in err
+    with h5py.File(d / "cut/run.h5") as f:  # readable, consistent, short of the end
+        steps = len(f["diagnostics/time"])
+        assert 30 <= steps < 300 and steps % 10 == 0
+        assert len(f["probes/time"]) == steps and f["restart/step"][()] == steps
+        assert f.attrs["status_code"] == -1
+    r2 = cli("run", "tiny.toml", "-o", "cut", "--resume", "--quiet", "--set", "output.frame_every=10", cwd=d)
+    assert r2.returncode == 0, r2.stderr
+    with h5py.File(d / "full/run.h5") as a, h5py.File(d / "cut/run.h5") as b:
+        for k in ("probes/time", "probes/bottom-centre", "probes/centre", "diagnostics/cg_iterations",
+                  "diagnostics/cg_residual", "restart/position", "restart/velocity", "restart/pressure"):
+            assert np.array_equal(a[k][()], b[k][()]), k  # bit for bit (same machine, same build)
+        assert b.attrs["status_code"] == 0
+
+
+def test_resume_refuses_a_changed_case(full_run):
+    d, _ = full_run
+    r = cli("run", "tiny.toml", "-o", "full", "--resume", "--set", "solver.gamma=0.02", cwd=d)
+    assert r.returncode == 2 and "only time.t_end may change on resume" in r.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "still-water-2d", "--set", "scene.l0=0"], "scene.l0: 0.0 must be a positive length"),
+    (["run", "still-water-2d", "--set", "scene.l0=-0.02"], "scene.l0: -0.02 must be a positive length"),
+    (["run", "still-water-2d", "--set", "time.dt=0.01"], "time.dt: 0.01 s is too large"),
+    (["run", "still-water-2d", "--set", "scene.depth=0.5"], "scene.depth: 0.5 m must be in (0, tank height 0.4 m]"),
+    (["run", "dam-break-2d", "--set", "scene.blocks=[[[0.0, 0.0], [0.25, 0.7]]]"], "scene.blocks[0]"),
+    (["run", "still-water-2d", "--set", "scene.colour=1"], "scene.colour: unknown key"),
+    (["run", "still-water-2d", "--set", "time.chunk_steps=ten"], "time.chunk_steps: 'ten' must be an integer"),
+    (["run", "missing.toml"], "case file: 'missing.toml' does not exist"),
+    (["run", "still-watr-2d"], "did you mean 'still-water-2d'?"),
+    (["run", "still-water-2d", "-o", "nowhere", "--resume"], "--resume:"),
+    (["info", "nowhere.h5"], "does not exist"),
+])
+def test_bad_input_exits_2_with_one_line_before_any_compile(tmp_path, args, message):
+    t0 = time.perf_counter()
+    r = cli(*args, cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], r.stderr
+    assert time.perf_counter() - t0 < 20  # no compile happened (a compile alone takes longer here)
+
+
+def test_a_probe_outside_the_tank_is_refused(tmp_path):
+    (tmp_path / "p.toml").write_text('[[probes]]\nname = "far"\nkind = "wave"\nposition = [1.5]\n')
+    r = cli("run", "p.toml", cwd=tmp_path)
+    assert r.returncode == 2 and "probes.position: [1.5] (probe 'far') is outside the tank" in r.stderr
+
+
+@pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView's pvpython is not installed")
+def test_paraview_reads_the_xdmf(full_run):
+    d, r = full_run
+    assert r.returncode == 0, r.stderr
+    script = d / "pv_check.py"
+    script.write_text(
+        "import sys\n"
+        "from paraview.simple import XDMFReader\n"
+        "from paraview import servermanager as sm\n"
+        "r = XDMFReader(FileNames=[sys.argv[1]])\n"
+        "tv = r.TimestepValues\n"
+        "times = list(tv) if hasattr(tv, '__len__') else [tv]\n"
+        "r.UpdatePipeline(times[-1])\n"
+        "d = sm.Fetch(r)\n"
+        "pd = d.GetPointData()\n"
+        "names = sorted(pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays()))\n"
+        "print('RESULT', len(times), d.GetNumberOfPoints(), ','.join(names), pd.GetArray('velocity').GetNumberOfComponents())\n")
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    pv = subprocess.run(["pvpython", str(script), str(d / "full/run.xdmf")], capture_output=True, text=True,
+                        timeout=300, env=env)
+    line = [ln for ln in pv.stdout.splitlines() if ln.startswith("RESULT")]
+    assert line, pv.stdout + pv.stderr
+    _, n_times, n_points, names, components = line[0].split()
+    with h5py.File(d / "full/run.h5") as f:
+        assert int(n_times) == len(f["frames/time"]) and int(n_points) == len(f["kind"])
+    assert names.split(",") == ["kind", "pressure", "surface", "velocity"]
+    assert components == "3"  # 2D vectors padded to 3D by the reader
