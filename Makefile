@@ -3,7 +3,7 @@
 # jax >= 0.11 needs it, and older jax silently miscomputes on CPU under jit).
 VENV := .venv
 PY := $(VENV)/bin/python
-CASE ?= dam-break-2d
+CASE ?= faraday-validation-probe-2d
 OUT ?= results/$(CASE)
 
 .PHONY: run test test-slow bench venv clean
