@@ -23,10 +23,10 @@ def dominant_frequency(t, signal, *, unit: float = 1.0, min_omega: float = 0.0) 
     om, amp = spectrum(t, signal, unit=unit)
     ok = om * unit > min_omega
     k = int(np.argmax(np.where(ok, amp, -1.0)))
-    if 0 < k < len(amp) - 1:
+    if 0 < k < len(amp) - 1 and amp[k] >= amp[k - 1] and amp[k] >= amp[k + 1]:
         a, b, c = amp[k - 1], amp[k], amp[k + 1]
         shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
-        return float(om[k] + shift * (om[1] - om[0]))
+        return float(om[k] + np.clip(shift, -0.5, 0.5) * (om[1] - om[0]))
     return float(om[k])
 
 

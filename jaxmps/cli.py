@@ -5,6 +5,8 @@
     jaxmps show-case NAME|FILE   a case as commented TOML, to copy and edit
     jaxmps info RUN.h5           what a run file holds
     jaxmps plot RUN.h5 [-o DIR]  probe histories, spectra, diagnostics and snapshots as PNG
+    jaxmps sweep NAME|FILE --omega START:STOP:COUNT [--omega-unit omega_1|rad/s]
+                 [--amplitude A,...|--kappa K,...] [-o DIR] [--set ...] [--quiet]
 
 Heavy imports (jax, jax-md) happen inside the commands that need them, so `jaxmps --help` and
 every input check answer at once. Exit codes: 0 completed, 1 the run stopped (unstable, solver
@@ -29,6 +31,18 @@ def _parser():
     r.add_argument("--resume", action="store_true",
                    help="continue the stopped run in the output folder from its last completed chunk")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    w = sub.add_parser("sweep", help="run a batch of heave frequencies (and amplitudes) as one program")
+    w.add_argument("case", help="built-in case name or a .toml case file (it must have heave)")
+    w.add_argument("--omega", required=True, metavar="START:STOP:COUNT",
+                   help="heave frequencies, evenly spaced (or a comma list)")
+    w.add_argument("--omega-unit", choices=("omega_1", "rad/s"), default="omega_1",
+                   help="unit of --omega: the tank's first natural frequency (default) or rad/s")
+    g = w.add_mutually_exclusive_group()
+    g.add_argument("--amplitude", metavar="A,...", help="heave amplitudes a_v in m (default: the case's)")
+    g.add_argument("--kappa", metavar="K,...", help="heave accelerations kappa_v = a_v omega_v^2 / g")
+    w.add_argument("-o", "--output", default=None, help="output folder (default results/NAME-sweep)")
+    w.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("cases", help="list the built-in cases")
     s = sub.add_parser("show-case", help="print a case as TOML (to copy and edit)")
     s.add_argument("case", help="built-in case name or a .toml case file")
@@ -236,10 +250,128 @@ def cmd_run(args) -> int:
     return 0 if result.ok else 1
 
 
+def _numbers(text: str, field: str):
+    """START:STOP:COUNT (evenly spaced, both ends included) or a comma list, all finite."""
+    import math
+    try:
+        if ":" in text:
+            start, stop, count = text.split(":")
+            count = int(count)
+            if count < 1:
+                raise ValueError
+            start, stop = float(start), float(stop)
+            values = [start] if count == 1 else [start + (stop - start) * i / (count - 1) for i in range(count)]
+        else:
+            values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise BadInput(f"{field}: {text!r} must be START:STOP:COUNT (COUNT >= 1) or a comma list of numbers") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise BadInput(f"{field}: {text!r} must give at least one finite number")
+    if any(v <= 0 for v in values):
+        raise BadInput(f"{field}: {text!r} has values <= 0; frequencies and amplitudes must be positive")
+    return values
+
+
+def sweep_members(case, args):
+    """The (omega_v, a_v) grid of a sweep command line, with kappa_v beside it."""
+    from .theory import amplitude_from_kappa, omega_n
+    if case.scene.type != "tank":
+        raise BadInput(f"sweep: scene.type {case.scene.type!r}: a heave sweep needs a tank")
+    if case.motion.heave_amplitude <= 0:
+        raise BadInput("sweep: the case has no heave (motion.heave_amplitude = 0); give it one, e.g. "
+                       "--set motion.heave_amplitude=0.01 --set motion.heave_omega=8")
+    w1 = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
+    omegas = [w * (w1 if args.omega_unit == "omega_1" else 1.0) for w in _numbers(args.omega, "--omega")]
+    if args.kappa:
+        pairs = [(w, amplitude_from_kappa(k, w, case.gravity), k) for w in omegas for k in _numbers(args.kappa, "--kappa")]
+    else:
+        amps = _numbers(args.amplitude, "--amplitude") if args.amplitude else [case.motion.heave_amplitude]
+        pairs = [(w, a, a * w * w / case.gravity) for w in omegas for a in amps]
+    return ({"motion.heave_omega": [p[0] for p in pairs], "motion.heave_amplitude": [p[1] for p in pairs]},
+            [p[2] for p in pairs])
+
+
+def cmd_sweep(args) -> int:
+    try:
+        case = resolve_case(args.case, args.set)
+        changes, kappas = sweep_members(case, args)
+        scene = case.build_scene()
+        case.build_probes(scene)
+    except (BadInput, ValueError) as e:
+        return _fail(str(e))
+    from tqdm import tqdm
+
+    from . import sweep
+    from .io import INTERRUPTED, SweepWriter
+    from .plots import plot_sweep
+    from .step import Diagnostics
+    _, model, probes, _ = case.build()
+    try:
+        sweep.members(case, model, changes)  # every member checked before anything compiles
+    except ValueError as e:
+        return _fail(str(e))
+    out = Path(args.output or f"results/{case.name}-sweep")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "sweep.h5"
+    writer = SweepWriter(path, case, {**changes, "kappa_v": kappas}, [p.name for p in probes], Diagnostics._fields)
+    dt, total = case.time.dt, case.n_steps()
+    b = len(kappas)
+    bar = tqdm(total=round(total * dt, 6), unit="s", disable=args.quiet, desc=f"{case.name} x {b}",
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}, {postfix}]")
+    progress = {"step": 0, "stop": 0}
+
+    def on_chunk(chunk):
+        writer.chunk(chunk)
+        steps = int(max(chunk.state.step))
+        elapsed = bar.format_dict["elapsed"]
+        bar.set_postfix_str(f"{b * steps / elapsed if elapsed else 0.0:.0f} member-steps/s")
+        bar.update(round((steps - progress["step"]) * dt, 6))
+        progress["step"] = steps
+        if progress["stop"]:
+            raise _StopAfterChunk
+
+    def on_signal(signum, frame):
+        progress["stop"] += 1
+        if progress["stop"] > 1:
+            raise KeyboardInterrupt
+        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk (again to stop now)", file=sys.stderr)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        result = sweep.run(case, changes, on_chunk=on_chunk)
+    except (_StopAfterChunk, KeyboardInterrupt):
+        bar.close()
+        writer.f.attrs["status_code"] = INTERRUPTED
+        writer.f.attrs["status_message"] = f"interrupted at t = {progress['step'] * dt:.6g} s; completed chunks are saved"
+        writer.close()
+        print(f"jaxmps: interrupted; every member up to step {progress['step']} is in {path}", file=sys.stderr)
+        return 1
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    bar.close()
+    failed = int((result.status != 0).sum())
+    writer.finish(result, 0, f"completed; {b - failed} of {b} members ran to the end")
+    writer.close()
+    pngs = plot_sweep(path, out)
+    print(f"{case.name}: {b} members, {b - failed} completed, {failed} stopped early "
+          f"({result.batch.wall_seconds:.1f} s)")
+    print(f"{'omega_v/omega_1':>15} {'a_v [m]':>9} {'kappa_v':>8} {'max wall [mm]':>13} {'response/omega_1':>16} "
+          f"{'growth [1/s]':>12}  status")
+    for m in range(b):
+        print(f"{changes['motion.heave_omega'][m] / result.omega_1:15.3f} {changes['motion.heave_amplitude'][m]:9.4g} "
+              f"{kappas[m]:8.3f} {1e3 * result.summary['max_wall_elevation'][m]:13.2f} "
+              f"{result.summary['response_omega'][m]:16.3f} {result.summary['growth_rate'][m]:12.3f}  {result.message[m]}")
+    print(f"results: {path}")
+    for p in pngs:
+        print(f"plot:    {p}")
+    return 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     commands = {"cases": lambda a: cmd_cases(), "show-case": cmd_show_case, "info": cmd_info, "plot": cmd_plot,
-                "run": cmd_run}
+                "run": cmd_run, "sweep": cmd_sweep}
     return commands[args.command](args)
 
 

@@ -199,3 +199,89 @@ def write_xdmf(f, xdmf_path):
     tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, xdmf_path)  # atomic: a reader never sees half a file
+
+
+class SweepWriter:
+    """`sweep.h5`, written per chunk and flushed (a killed sweep keeps its completed chunks):
+
+    /config                 attrs as in run.h5 (the base case as TOML)
+    /members/<field>        (B,) the varied values, e.g. /members/motion.heave_omega
+    /probes/time            (T,) the common time axis
+    /probes/<name>          (B, T) per-member readings; NaN after a member stopped (see /steps)
+    /diagnostics/<name>     (B, T) likewise
+    /steps, /status, /message, /last_good_time   (B,) per member; written at the end
+    /summary/<name>         (B,) max_wall_elevation [m], response_omega [omega_1], growth_rate [1/s]
+    """
+
+    def __init__(self, path, case, values: dict, probe_names, diagnostic_names):
+        import jax
+
+        from . import __version__
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "w")
+        cfg = self.f.create_group("config")
+        cfg.attrs["case"] = case_text(case)
+        cfg.attrs["jax_version"] = jax.__version__
+        cfg.attrs["jaxmps_version"] = __version__
+        cfg.attrs["precision"] = case.solver.precision
+        cfg.attrs["units"] = "SI: m, s, kg, Pa; response_omega in units of omega_1"
+        cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
+        g = self.f.create_group("members")
+        for k, v in values.items():
+            g.create_dataset(k, data=np.asarray(v, float))
+        self.size = len(next(iter(values.values())))
+        b = self.size
+        self._time = self.f.create_group("probes").create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
+        self._series = {}
+        for group, names in (("probes", probe_names), ("diagnostics", diagnostic_names)):
+            grp = self.f.require_group(group)
+            for n in names:
+                self._series[(group, n)] = grp.create_dataset(n, shape=(b, 0), maxshape=(b, None), dtype="f8",
+                                                              chunks=(b, 256))
+        self.f.attrs["status_code"] = RUNNING
+        self.f.attrs["status_message"] = "running"
+        self.f.flush()
+
+    def chunk(self, chunk):
+        """A batched Chunk: (B, steps) arrays with the accepted mask; rejected steps become NaN."""
+        accepted = np.asarray(chunk.accepted)
+        any_step = accepted.any(axis=0)  # the steps some member took
+        if not any_step.any():
+            return
+        times = np.asarray(chunk.time)[accepted.argmax(axis=0), np.arange(accepted.shape[1])][any_step]
+        k = self._time.shape[0]
+        self._time.resize(k + len(times), axis=0)
+        self._time[k:] = times
+        for (group, name), ds in self._series.items():
+            src = chunk.probes[name] if group == "probes" else getattr(chunk.diagnostics, name)
+            v = np.where(accepted, np.asarray(src, float), np.nan)[:, any_step]
+            ds.resize(k + v.shape[1], axis=1)
+            ds[:, k:] = v
+        self.f.flush()
+
+    def finish(self, result, code: int, message: str):
+        b = self.result_arrays(result)
+        for k, v in b.items():
+            if k in self.f:
+                del self.f[k]
+            self.f.create_dataset(k, data=v)
+        s = self.f.require_group("summary")
+        for k, v in result.summary.items():
+            if k in s:
+                del s[k]
+            s.create_dataset(k, data=np.asarray(v, float))
+        self.f.attrs["omega_1"] = result.omega_1
+        self.f.attrs["status_code"] = int(code)
+        self.f.attrs["status_message"] = message
+        self.f.flush()
+
+    @staticmethod
+    def result_arrays(result):
+        batch = result.batch
+        return {"steps": np.asarray(batch.steps), "status": np.asarray(batch.status),
+                "message": np.array([m.encode() for m in batch.message]),
+                "last_good_time": np.asarray(result.summary["last_good_time"], float)}
+
+    def close(self):
+        if self.f.id.valid:
+            self.f.close()

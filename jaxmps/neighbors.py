@@ -34,6 +34,15 @@ class NeighborBuilder:
         return cls(cutoff, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):
+        # one set of functions per builder and dtype: they are static metadata of the list, so
+        # lists from separate allocations stack (batches) and share compiled code
+        cache = self.__dict__.setdefault("_fn_cache", {})
+        key = np.dtype(dtype).name
+        if key not in cache:
+            cache[key] = self._make_fns(dtype)
+        return cache[key]
+
+    def _make_fns(self, dtype):
         displacement, _ = space.free()
         return partition.neighbor_list(
             displacement, np.asarray(self.box, dtype), r_cutoff=self.cutoff, dr_threshold=self.skin,

@@ -86,5 +86,84 @@ def _spectrum_plot(f, names, t, plt):
     ax.set_xlabel(label)
     ax.set_ylabel("amplitude [mm]")
     ax.legend()
+    fig.tight_layout()
     ax.set_title(f"{case.name}: wave-probe spectra (Hann window, t = {t[0]:.3g}-{t[-1]:.3g} s)")
     return fig
+
+
+def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
+    """A sweep file's figures: the maximum wall elevation against omega_v / omega_1 (the paper's
+    Fig. 9), one line per amplitude (or kappa_v), and a stability map, kappa_v against
+    omega_v / omega_1 with each member marked grown (envelope growth rate above `grown_rate`
+    1/s over the second half of its record) or not, failed members as red crosses, and the
+    first Mathieu tongues of modes 1-6 from linear theory drawn over it."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import theory
+    from .io import read_case
+    path = Path(path)
+    out_dir = Path(out_dir or path.parent)
+    written = []
+    with h5py.File(path, "r") as f:
+        case = read_case(f)
+        w1 = float(f.attrs.get("omega_1", np.nan))
+        m = {k: f["members"][k][:] for k in f["members"]}
+        if "summary" not in f or "motion.heave_omega" not in m:
+            return written
+        s = {k: f["summary"][k][:] for k in f["summary"]}
+        status = f["status"][:]
+    omega = m["motion.heave_omega"] / w1
+    a_v = m.get("motion.heave_amplitude", np.full(len(omega), case.motion.heave_amplitude))
+    kappa = m.get("kappa_v", a_v * m["motion.heave_omega"] ** 2 / case.gravity)
+    groups = kappa if "kappa_v" in m else a_v
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for g in np.unique(groups):
+        sel = groups == g
+        order = np.argsort(omega[sel])
+        label = f"kappa_v = {g:.3g}" if "kappa_v" in m else f"a_v = {g * 1e3:.3g} mm"
+        ax.plot(omega[sel][order], 1e3 * s["max_wall_elevation"][sel][order], "o-", label=label)
+        bad = sel & (status != 0)
+        ax.plot(omega[bad], 1e3 * s["max_wall_elevation"][bad], "rx", ms=9)
+    ax.set_xlabel("omega_v / omega_1")
+    ax.set_ylabel("max elevation at the x = 0 wall [mm]")
+    ax.set_title(f"{case.name}: maximum wall elevation (red x: member stopped early)")
+    ax.legend()
+    fig.tight_layout()
+    written.append(out_dir / "sweep_wall_elevation.png")
+    fig.savefig(written[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    k_max = max(1.2 * float(np.max(kappa)), 0.1)
+    ks = np.linspace(0.005, k_max, 80)
+    B, h = case.scene.tank[0], case.scene.depth
+    x_lo, x_hi = min(omega.min(), 1.5) * 0.9, max(omega.max(), 2.5) * 1.05
+    drawn = False
+    for n in range(1, 7):
+        wn = theory.omega_n(n, B, h, case.gravity)
+        if not x_lo < 2 * wn / w1 < x_hi:
+            continue
+        edges = [theory.first_tongue(wn, k) for k in ks]
+        lo = np.array([e[0] if e else np.nan for e in edges]) / w1
+        hi = np.array([e[1] if e else np.nan for e in edges]) / w1
+        ax.plot(lo, ks, "k-", lw=0.8)
+        ax.plot(hi, ks, "k-", lw=0.8, label=None if drawn else "first Mathieu tongues (linear, undamped)")
+        drawn = True
+        ax.text(2 * wn / w1, k_max * 0.97, f"2w{n}", ha="center", va="top", fontsize=8)
+    grown = (s["growth_rate"] > grown_rate) & (status == 0)
+    ok = status == 0
+    ax.plot(omega[grown], kappa[grown], "o", color="tab:blue", label=f"grew (> {grown_rate} 1/s)")
+    ax.plot(omega[ok & ~grown], kappa[ok & ~grown], "o", mfc="none", color="tab:blue", label="did not grow")
+    ax.plot(omega[~ok], kappa[~ok], "rx", ms=9, label="stopped early")
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(0, k_max)
+    ax.set_xlabel("omega_v / omega_1")
+    ax.set_ylabel("kappa_v = a_v omega_v^2 / g")
+    ax.set_title(f"{case.name}: stability map")
+    ax.legend(fontsize=8)
+    written.append(out_dir / "sweep_stability.png")
+    fig.savefig(written[-1], dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return written

@@ -60,6 +60,9 @@ class Chunk(NamedTuple):
     diagnostics: Diagnostics  # (steps,) arrays
     probes: dict  # name -> (steps,) readings
     time: np.ndarray  # (steps,)
+    # batches (run_batch): the fields above are (B, chunk_steps), and this (B, chunk_steps) mask
+    # says which steps each member accepted; None for a single run (already filtered)
+    accepted: np.ndarray | None = None
 
 
 def _select(pred, new, old):
@@ -81,6 +84,7 @@ class Simulation:
         self.builder = NeighborBuilder.for_scene(model.scene, model.solver)
         self.init_fn, self.step_fn = stepper(model, self.builder)
         self.chunk = jax.jit(self._chunk)
+        self._batch_chunk = None
 
     def classify(self, diag: Diagnostics):
         s = self.model.solver
@@ -117,62 +121,156 @@ class Simulation:
         """Advance to `t_end` (or by `n_steps`). `on_chunk(Chunk)` is called after each completed
         chunk (saving, progress; an exception raised there stops the run after that chunk).
         With `throw` a failure raises RunFailed."""
-        model = self.model
-        dt = model.dt
         state = self.init_fn() if state is None else state
-        physics = model.physics() if physics is None else physics
-        start = int(state.step)
+        physics = self.model.physics() if physics is None else physics
+        total = self._total(t_end, n_steps, int(state.step))
+        nbrs = self.builder.allocate(state.position) if neighbors is None else neighbors
+        allocate = lambda st, extra: self.builder.allocate(st.position, extra_capacity=extra)
+        out = self._advance(self.chunk, state, nbrs, physics, excitation, total, allocate, on_chunk, batch=None)
+        result = Result(out["state"], out["diagnostics"][0], out["time"][0], int(out["status"][0]),
+                        out["message"][0], out["reallocations"], out["wall"], {k: v[0] for k, v in out["probes"].items()},
+                        out["neighbors"])
+        if result.status != OK and throw:
+            raise RunFailed(result)
+        return result
+
+    def run_batch(self, physics, excitation, t_end: float | None = None, *, n_steps: int | None = None,
+                  state: State | None = None, on_chunk: Callable | None = None, sharding=None) -> "BatchResult":
+        """Run B members of this scene as one compiled program (`jax.vmap` over the members'
+        traced parameters). `physics` and `excitation` are pytrees whose every leaf has the
+        batch as its leading axis (see `jaxmps.sweep.members`); `state` is one state for all
+        members (default: the lattice) or a batched one. The neighbour capacity is allocated from
+        the worst member and shared, and an overflow in any member reruns the chunk for all. A
+        member that fails (non-finite, CG, Courant, escaped) stops at its last good state with
+        its reason while the others go on: no exception. `sharding` (a `jax.sharding.Sharding`
+        of the batch axis) places the members across devices; results do not depend on it."""
+        b = int(jax.tree_util.tree_leaves(physics)[0].shape[0])
+        state = self.init_fn() if state is None else state
+        if np.ndim(state.step) == 0:
+            state = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b, *jnp.shape(a))), state)
+        total = self._total(t_end, n_steps, int(np.max(np.asarray(state.step))))
+        put = (lambda tree: jax.device_put(tree, sharding)) if sharding is not None else (lambda tree: tree)
+        physics, excitation = put(physics), put(excitation)
+
+        def allocate(st, extra):
+            return put(self._allocate_batch(np.asarray(st.position), extra))
+
+        out = self._advance(self.batch_chunk, put(state), allocate(state, 0), physics, excitation, total,
+                            allocate, on_chunk, batch=b)
+        return BatchResult(out["state"], out["diagnostics"], out["time"], np.asarray(out["status"]),
+                           list(out["message"]), out["reallocations"], out["wall"], out["probes"], out["steps"])
+
+    @property
+    def batch_chunk(self):
+        if self._batch_chunk is None:
+            # stop_step per member: a failed member is held at its last good state
+            self._batch_chunk = jax.jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)))
+        return self._batch_chunk
+
+    def _allocate_batch(self, positions, extra):
+        """One list per member with a shared capacity (the worst member's) and cell capacity,
+        stacked along the batch axis."""
+        lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra) for p in positions]
+        k = max(capacity(n) for n in lists)
+        cells = max(int(n.cell_list_capacity or 0) for n in lists)
+        lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra + k - capacity(n))
+                 for p, n in zip(positions, lists)]
+        # jax-md builds new cell-list functions per allocation; equal parameters make them
+        # interchangeable, and one shared set is what lets the lists stack as a pytree
+        lists = [n.set(cell_list_capacity=cells or None, max_occupancy=k, cell_list_fn=lists[0].cell_list_fn)
+                 for n in lists]
+        return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
+
+    def _total(self, t_end, n_steps, start):
         if n_steps is None:
             if t_end is None:
                 raise ValueError("run: give t_end or n_steps")
-            total = int(math.ceil(t_end / dt - 1e-9))
-        else:
-            total = start + int(n_steps)
-        nbrs = self.builder.allocate(state.position) if neighbors is None else neighbors
+            return int(math.ceil(t_end / self.model.dt - 1e-9))
+        return start + int(n_steps)
+
+    def _advance(self, chunk_fn, state, nbrs, physics, excitation, total, allocate, on_chunk, batch):
+        """The host loop shared by `run` (batch None) and `run_batch`: chunks until every member
+        reached `total` or failed; overflow repair; per-member bookkeeping on leading axes."""
+        model = self.model
+        dt = model.dt
+        b = 1 if batch is None else batch
+        lead = (lambda a: np.asarray(a)[None]) if batch is None else np.asarray
+        status = np.full(b, OK)
+        message = ["completed"] * b
+        diags, times, probe_chunks, accepts = [], [], [], []
         extra, reallocations = 0, 0
-        diags, times, probe_chunks = [], [], []
-        status, message = OK, "completed"
         t0 = _time.perf_counter()
-        while int(state.step) < total:
-            stop = jnp.int32(min(int(state.step) + self.chunk_steps, total))
-            new_state, new_nbrs, code, overflow, (diag, readings, tt, accept, active) = self.chunk(
-                state, nbrs, physics, excitation, stop)
-            if bool(overflow):
-                k = capacity(nbrs)
-                extra += max(8, k // 2)
-                reallocations += 1
-                nbrs = self.builder.allocate(state.position, extra_capacity=extra)
-                continue  # rerun the chunk from its start state with the larger list
-            accept = np.asarray(accept)
-            d = jax.tree_util.tree_map(np.asarray, diag)
-            diags.append(jax.tree_util.tree_map(lambda a: a[accept], d))
-            probe_chunks.append({k: np.asarray(v)[accept] for k, v in readings.items()})
-            times.append(np.asarray(tt)[accept])
-            state, nbrs = new_state, new_nbrs
-            code = int(code)
-            if on_chunk is not None:
-                on_chunk(Chunk(state, nbrs, diags[-1], probe_chunks[-1], times[-1]))
-            if code != OK:
-                status = code
-                fail = int(np.argmax(np.asarray(active) & ~accept))
-                values = {k: float(v[fail]) for k, v in d._asdict().items()}
-                step_no = int(state.step) + 1
-                message = (f"stopped at step {step_no} (t = {step_no * dt:.6g} s): {CAUSES[code]}; "
-                           f"max speed {values['max_speed']:.4g} m/s, Courant {values['courant']:.3g} "
-                           f"(bound {model.solver.courant_max}), CG {int(values['cg_iterations'])} iterations "
-                           f"to residual {values['cg_residual']:.3g} (tol {model.solver.cg_tol}); "
-                           f"the last good state is t = {float(state.time):.6g} s")
+        while True:
+            steps = lead(state.step)
+            running = (status == OK) & (steps < total)
+            if not running.any():
                 break
+            stop_each = np.where(running, np.minimum(steps + self.chunk_steps, total), steps).astype(np.int32)
+            stop = jnp.int32(stop_each[0]) if batch is None else jnp.asarray(stop_each)
+            new_state, new_nbrs, code, overflow, (diag, readings, tt, accept, active) = chunk_fn(
+                state, nbrs, physics, excitation, stop)
+            if bool(np.any(np.asarray(overflow))):
+                extra += max(8, capacity(nbrs) // 2)
+                reallocations += 1
+                nbrs = allocate(state, extra)
+                continue  # rerun the chunk from its start state with the larger list(s)
+            accept, active = lead(accept), lead(active)  # (B, chunk_steps)
+            d = jax.tree_util.tree_map(lead, diag)
+            diags.append(d)
+            accepts.append(accept)
+            probe_chunks.append({k: lead(v) for k, v in readings.items()})
+            times.append(lead(tt))
+            state, nbrs = new_state, new_nbrs
+            code = lead(code)
+            if on_chunk is not None:
+                sel = lambda a: a[0][accept[0]] if batch is None else a
+                on_chunk(Chunk(state, nbrs, jax.tree_util.tree_map(sel, d),
+                               {k: sel(v) for k, v in probe_chunks[-1].items()}, sel(times[-1]),
+                               None if batch is None else accept))
+            for m in np.nonzero((code != OK) & (status == OK))[0]:
+                status[m] = int(code[m])
+                fail = int(np.argmax(active[m] & ~accept[m]))
+                values = {k: float(v[m, fail]) for k, v in d._asdict().items()}
+                step_no = int(lead(state.step)[m]) + 1
+                message[m] = (f"stopped at step {step_no} (t = {step_no * dt:.6g} s): {CAUSES[int(code[m])]}; "
+                              f"max speed {values['max_speed']:.4g} m/s, Courant {values['courant']:.3g} "
+                              f"(bound {model.solver.courant_max}), CG {int(values['cg_iterations'])} iterations "
+                              f"to residual {values['cg_residual']:.3g} (tol {model.solver.cg_tol}); "
+                              f"the last good state is t = {float(lead(state.time)[m]):.6g} s")
         wall = _time.perf_counter() - t0
+        mask = np.concatenate(accepts, axis=1) if accepts else np.zeros((b, 0), bool)
+        keep = [mask[m] for m in range(b)]
+
+        def per_member(chunks):
+            full = np.concatenate(chunks, axis=1) if chunks else np.zeros((b, 0))
+            return [full[m][keep[m]] for m in range(b)]
+
         names = Diagnostics._fields
-        merged = {n: np.concatenate([getattr(d, n) for d in diags]) if diags else np.zeros(0) for n in names}
-        probes = {p.name: np.concatenate([c[p.name] for c in probe_chunks]) if probe_chunks else np.zeros(0)
-                  for p in self.probes}
-        result = Result(state, merged, np.concatenate(times) if times else np.zeros(0), status, message,
-                        reallocations, wall, probes, nbrs)
-        if status != OK and throw:
-            raise RunFailed(result)
-        return result
+        merged = [dict(zip(names, vals)) for vals in
+                  zip(*(per_member([getattr(c, n) for c in diags]) for n in names))] if b else []
+        probes = {p.name: per_member([c[p.name] for c in probe_chunks]) for p in self.probes}
+        return {"state": state, "neighbors": nbrs, "diagnostics": merged, "time": per_member(times),
+                "status": status, "message": message, "reallocations": reallocations, "wall": wall,
+                "probes": probes, "steps": mask.sum(axis=1)}
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """A batch of members: per-member lists (ragged: a failed member has fewer steps)."""
+
+    state: State  # batched: the last good state of every member
+    diagnostics: list  # [member] -> {name: (T_m,)}
+    time: list  # [member] -> (T_m,)
+    status: np.ndarray  # (B,) OK or a failure code
+    message: list  # [member] -> "completed" or the reason it stopped
+    neighbor_reallocations: int
+    wall_seconds: float
+    probes: dict  # name -> [member] -> (T_m,)
+    steps: np.ndarray  # (B,) accepted steps of each member
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == OK
 
 
 def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps: int = 100):

@@ -1,0 +1,100 @@
+"""Cost of a batched sweep: time per member-step for batch sizes 1, 2, 4, 8 run as one vmapped
+program, against the same members run one after another, with compile times apart.
+
+    .venv/bin/python benchmarks/sweep_cost.py [--l0 0.02] [--steps 100] [--repeats 3]
+
+Scene: parametric-2d (1 m x 0.6 m tank, 0.2 m deep, heave at about 2 omega_1), members that
+differ in heave frequency. Every figure is the median of `repeats` calls of one jitted chunk of
+`steps` steps after a warm-up call, with block_until_ready; compile time is the first call
+minus one run. Writes benchmarks/results/sweep_cost.md (device named in it).
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmps import cases, sweep
+from jaxmps.simulate import Simulation
+
+
+def timed(fn, repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        runs.append(time.perf_counter() - t0)
+    med = statistics.median(runs)
+    return med, max(first - med, 0.0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--l0", type=float, default=0.02)
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--sizes", default="1,2,4,8")
+    args = ap.parse_args()
+    case = cases.get("parametric-2d").at_resolution(args.l0).override({"time.settle": 0.0,
+                                                                        "time.chunk_steps": args.steps})
+    scene, model, probes, excitation = case.build()
+    sim = Simulation(model, args.steps, probes)
+    warm = sim.run(n_steps=args.steps, excitation=excitation)  # a moving state, not the lattice
+    assert warm.ok, warm.message
+    state = warm.state
+    base = case.motion.heave_omega
+    stop = jnp.int32(int(state.step) + args.steps)
+    rows = []
+    for b in (int(s) for s in args.sizes.split(",")):
+        omegas = list(base * np.linspace(0.9, 1.1, b)) if b > 1 else [base]
+        mem = sweep.members(case, model, {"motion.heave_omega": omegas})
+        states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b, *jnp.shape(a))), state)
+        nbrs = sim._allocate_batch(np.broadcast_to(np.asarray(state.position), (b, *state.position.shape)), 0)
+        stops = jnp.full(b, stop)
+        batched, batched_compile = timed(lambda: sim.batch_chunk(states, nbrs, mem.physics, mem.excitation, stops)[0],
+                                         args.repeats)
+        single_nbrs = sim.builder.allocate(state.position)
+        physics = model.physics()
+        excs = [jax.tree_util.tree_map(lambda a, m=m: a[m], mem.excitation) for m in range(b)]
+        seq, seq_compile = timed(lambda: [sim.chunk(state, single_nbrs, physics, e, stop)[0] for e in excs],
+                                 args.repeats)
+        per = lambda t: 1e3 * t / (b * args.steps)
+        rows.append((b, per(batched), per(seq), seq / batched, batched_compile, seq_compile))
+        print(f"B = {b}: batched {per(batched):.2f} ms per member-step, one after another {per(seq):.2f}; "
+              f"compile {batched_compile:.1f} s / {seq_compile:.1f} s", flush=True)
+    device = jax.devices()[0]
+    out = Path(__file__).parent / "results" / "sweep_cost.md"
+    out.parent.mkdir(exist_ok=True)
+    lines = [f"# Sweep cost: batched (vmap) against one after another",
+             "",
+             f"Command: `.venv/bin/python benchmarks/sweep_cost.py --l0 {args.l0} --steps {args.steps} "
+             f"--repeats {args.repeats} --sizes {args.sizes}`",
+             f"Device: {device.platform} ({device.device_kind}), {jax.device_count()} device(s), "
+             f"{platform.processor() or platform.machine()}; jax {jax.__version__}, Python {sys.version.split()[0]}",
+             f"Scene: parametric-2d at l0 = {args.l0} m ({scene.n_particles} particles, {scene.n_fluid} fluid), "
+             f"members differ in heave frequency; medians of {args.repeats} chunks of {args.steps} steps after warm-up.",
+             "",
+             "| batch B | batched [ms / member-step] | one after another [ms / member-step] | speed-up | "
+             "compile batched [s] | compile single [s] |",
+             "|---|---|---|---|---|---|"]
+    for b, pb, ps, ratio, cb, cs in rows:
+        lines.append(f"| {b} | {pb:.2f} | {ps:.2f} | {ratio:.2f} | {cb:.1f} | {cs:.1f} |")
+    lines += ["", "Under vmap the neighbour list's rebuild condition becomes a select, so a batched step "
+              "rebuilds the list every step where a single run rebuilds only when a particle moved half "
+              "the skin: on a CPU that extra work outweighs the batching; on a GPU the batch fills the device."]
+    out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,176 @@
+"""Batched sweeps: one scene, B members that differ only in traced parameters (tank motion,
+fluid properties, gravity), run as one compiled program with `jax.vmap`, sharded over the batch
+when there are several devices.
+
+    result = sweep.run(case, {"motion.heave_omega": [7.0, 8.3, 9.5]}, t_end=20.0)
+    result.summary["max_wall_elevation"], result.status, result.message
+
+Members are checked field by field before anything compiles (signs, types; a member may not
+switch on a motion the case has off, since which motions exist is compiled in). The pre-run
+Courant estimate of a single run is not applied per member: a sweep is how one finds where a
+tank goes unstable, so a member past the bound runs and stops with its reason (result codes,
+`throw=False` semantics) while the others finish.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from . import analysis
+from .cases import Case, MotionSpec
+from .config import Fluid
+
+MOTION_FIELDS = tuple(f.name for f in dataclasses.fields(MotionSpec))
+FLUID_FIELDS = ("density", "viscosity", "surface_tension")
+TRACED = (*(f"motion.{f}" for f in MOTION_FIELDS), *(f"fluid.{f}" for f in FLUID_FIELDS), "gravity")
+
+
+class Members(NamedTuple):
+    """The batch: per-member values of the varied fields, and the traced pytrees they make."""
+
+    values: dict  # "section.field" -> (B,) array
+    physics: object  # Physics with (B, ...) leaves
+    excitation: object  # Excitation with (B,) leaves, or None for a case without tank motion
+    size: int
+
+
+def grid(**axes) -> dict:
+    """The outer product of value lists: grid(**{"motion.heave_omega": w, "motion.heave_amplitude": a})
+    gives every (w, a) pair, omega varying slowest."""
+    keys = list(axes)
+    combos = list(itertools.product(*(list(axes[k]) for k in keys)))
+    return {k: [c[i] for c in combos] for i, k in enumerate(keys)}
+
+
+def members(case: Case, model, changes: dict) -> Members:
+    """Validate the members' values and build the batched Physics and Excitation."""
+    import jax.numpy as jnp
+
+    from .motion import Excitation
+    if not changes:
+        raise ValueError("sweep: give at least one field to vary, e.g. {'motion.heave_omega': [...]}")
+    sizes = set()
+    values = {}
+    for key, vals in changes.items():
+        if key not in TRACED:
+            raise ValueError(f"sweep: {key!r} cannot vary within one compiled batch; the traced fields are "
+                             f"{', '.join(TRACED)} (others change the compiled program: run them separately)")
+        arr = np.atleast_1d(np.asarray(vals, float))
+        if arr.ndim != 1 or not np.all(np.isfinite(arr)):
+            raise ValueError(f"sweep: {key}: {list(np.ravel(vals))} must be a list of finite numbers")
+        sizes.add(len(arr))
+        values[key] = arr
+    if len(sizes) != 1:
+        raise ValueError(f"sweep: the varied fields have different lengths {sorted(sizes)}; use sweep.grid(...) "
+                         "for an outer product")
+    b = sizes.pop()
+    for m in range(b):  # each member through the same field checks as a case file
+        motion = {f: values.get(f"motion.{f}", [getattr(case.motion, f)] * b)[m] for f in MOTION_FIELDS}
+        fluid = {f: values.get(f"fluid.{f}", [getattr(case.fluid, f)] * b)[m] for f in FLUID_FIELDS}
+        try:
+            MotionSpec(**{k: float(v) for k, v in motion.items()})
+            Fluid(**{k: float(v) for k, v in fluid.items()})
+        except ValueError as e:
+            raise ValueError(f"sweep member {m}: {e}") from None
+        for kind, on in (("heave", case.motion.heave_amplitude > 0), ("sway", case.motion.sway_amplitude > 0)):
+            if motion[f"{kind}_amplitude"] > 0 and not on:
+                raise ValueError(f"sweep member {m}: motion.{kind}_amplitude = {motion[f'{kind}_amplitude']} but "
+                                 f"the case has no {kind} (motion.{kind}_amplitude = 0 there), so none is compiled; "
+                                 f"give the case a {kind} first")
+        if ((case.fluid.surface_tension > 0) != (fluid["surface_tension"] > 0)) and "fluid.surface_tension" in values:
+            raise ValueError(f"sweep member {m}: fluid.surface_tension = {fluid['surface_tension']}: surface tension "
+                             "on or off is compiled in; vary it within > 0 for a case with surface tension")
+    dtype = model.solver.dtype
+    base = model.physics()
+    col = lambda key, default: jnp.asarray(values[key], dtype) if key in values else jnp.full(b, default, dtype)
+    gravity = base.gravity
+    if "gravity" in values:
+        g = jnp.zeros((b, model.dimension), dtype).at[:, -1].set(-jnp.asarray(values["gravity"], dtype))
+    else:
+        g = jnp.broadcast_to(gravity, (b, model.dimension))
+    physics = type(base)(col("fluid.density", case.fluid.density), col("fluid.viscosity", case.fluid.viscosity), g,
+                         col("fluid.surface_tension", case.fluid.surface_tension))
+    excitation = None
+    if model.tank_acceleration is not None:
+        excitation = Excitation(*(col(f"motion.{f}", getattr(case.motion, f)) for f in MOTION_FIELDS))
+    return Members(values, physics, excitation, b)
+
+
+def default_sharding(size: int):
+    """The batch axis over all devices when there are several and they divide the batch; else None."""
+    import jax
+    devices = jax.devices()
+    if len(devices) < 2 or size % len(devices):
+        return None
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    return NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
+
+
+@dataclasses.dataclass
+class SweepResult:
+    case: Case
+    values: dict  # "section.field" -> (B,)
+    batch: object  # simulate.BatchResult: per-member histories, status, messages
+    summary: dict  # name -> (B,)
+    omega_1: float  # rad/s, the tank's first natural frequency along x (nan for other scenes)
+
+    @property
+    def status(self):
+        return self.batch.status
+
+    @property
+    def message(self):
+        return self.batch.message
+
+
+def _response_probe(case) -> str | None:
+    names = [p.name for p in case.probes if p.kind in ("wave", "wave-column")]
+    for preferred in ("side", "side-column"):
+        if preferred in names:
+            return preferred  # off the centre line, where odd modes have their node
+    return names[0] if names else None
+
+
+def summarise(case, batch, omega_1: float, response: str | None = None) -> dict:
+    """Per member: the maximum wall elevation, the dominant response frequency (units of omega_1)
+    and the envelope growth rate of the response probe over the second half of its record."""
+    b = len(batch.status)
+    out = {"max_wall_elevation": np.full(b, np.nan), "response_omega": np.full(b, np.nan),
+           "growth_rate": np.full(b, np.nan), "last_good_time": np.array([t[-1] if len(t) else 0.0 for t in batch.time])}
+    walls = [p.name for p in case.probes if p.kind == "wall-max"]
+    response = response or _response_probe(case)
+    for m in range(b):
+        t = batch.time[m]
+        if walls and len(t):
+            out["max_wall_elevation"][m] = float(np.max(batch.probes[walls[0]][m]))
+        if response and len(t) > 32:
+            x = batch.probes[response][m]
+            unit = omega_1 if math.isfinite(omega_1) else 1.0
+            out["response_omega"][m] = analysis.dominant_frequency(t, x, unit=unit, min_omega=0.25 * unit)
+            try:
+                out["growth_rate"][m] = analysis.envelope_growth_rate(t, x, (0.5 * t[-1], t[-1]))
+            except ValueError:
+                pass  # too few extrema: left nan
+    return out
+
+
+def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto",
+        on_chunk: Callable | None = None, response: str | None = None) -> SweepResult:
+    """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case."""
+    from .simulate import Simulation
+    from .theory import omega_n
+    scene, model, probes, _ = case.build()
+    batch_members = members(case, model, changes)
+    sim = Simulation(model, case.time.chunk_steps, probes)
+    state = case.initial_state(sim, scene)
+    if sharding == "auto":
+        sharding = default_sharding(batch_members.size)
+    batch = sim.run_batch(batch_members.physics, batch_members.excitation,
+                          t_end=case.time.t_end if t_end is None else t_end, state=state, on_chunk=on_chunk,
+                          sharding=sharding)
+    w1 = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity) if case.scene.type == "tank" else math.nan
+    return SweepResult(case, batch_members.values, batch, summarise(case, batch, w1, response), w1)

@@ -1,0 +1,129 @@
+"""Batched sweeps (issue 6): a vmapped batch equals separate runs, a failing member does not
+take the others down, sharding over two host devices changes nothing, bad members are refused
+before anything compiles, and the CLI writes the sweep file and its plots."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import h5py
+import numpy as np
+import pytest
+
+from jaxmps import casefile, cases, sweep
+from jaxmps.simulate import COURANT, ESCAPED, NONFINITE, OK
+
+# 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test
+TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0"]
+OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
+T_END = 1.0
+# Tolerances (float32). vmap evaluates the same arithmetic in a different order (batched
+# reductions), and the pressure solve stops at a relative residual of 1e-5, so members agree
+# with separate runs to round-off amplified through 200 steps: measured 6e-7 m on the wave
+# probes and 0.06 Pa on a ~1 kPa wall pressure. Bounds: 1e-5 m (2e-4 l0) and 1 Pa.
+ATOL_M, ATOL_PA = 1e-5, 1.0
+
+
+def tiny_case():
+    return casefile.apply_sets(cases.get("parametric-2d"), TINY)
+
+
+def assert_same_probes(case, probes_a, probes_b):
+    kinds = {p.name: p.kind for p in case.probes}
+    for name, a in probes_a.items():
+        tol = ATOL_PA if kinds[name] == "pressure" else ATOL_M
+        np.testing.assert_allclose(a, probes_b[name], atol=tol, rtol=0, err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def batch():
+    c = tiny_case()
+    return c, sweep.run(c, {"motion.heave_omega": OMEGAS}, t_end=T_END, sharding=None)
+
+
+def test_a_batch_of_four_equals_four_separate_runs(batch):
+    c, r = batch
+    assert list(r.status) == [OK] * 4 and list(r.batch.steps) == [200] * 4
+    for m, omega in enumerate(OMEGAS):
+        single = c.override({"motion.heave_omega": omega}).run(T_END)
+        assert single.ok
+        assert_same_probes(c, single.probes, {k: v[m] for k, v in r.batch.probes.items()})
+    # the members did respond differently: the batch is not one run copied four times
+    assert np.ptp([r.batch.probes["side"][m][-1] for m in range(4)]) > 1e-4
+
+
+def test_a_member_with_an_absurd_amplitude_fails_alone(batch):
+    c, r = batch
+    # kappa_v = 5 at 10 rad/s: the tank accelerates at 5 g and throws the water out
+    absurd = 5 * 9.81 / OMEGAS[3] ** 2
+    amps = [c.motion.heave_amplitude] * 3 + [absurd]
+    bad = sweep.run(c, {"motion.heave_omega": OMEGAS, "motion.heave_amplitude": amps}, t_end=T_END, sharding=None)
+    assert list(bad.status[:3]) == [OK] * 3
+    assert bad.status[3] in (COURANT, ESCAPED, NONFINITE)
+    assert "stopped at step" in bad.message[3] and "the last good state is t =" in bad.message[3]
+    assert bad.batch.steps[3] < 200 and bad.summary["last_good_time"][3] < T_END
+    # the others are complete and equal to the batch without the absurd member
+    assert list(bad.batch.steps[:3]) == [200] * 3
+    for m in range(3):
+        assert_same_probes(c, {k: v[m] for k, v in r.batch.probes.items()},
+                           {k: v[m] for k, v in bad.batch.probes.items()})
+
+
+def test_members_are_checked_before_compiling():
+    c = tiny_case()
+    _, model, _, _ = c.build()
+    with pytest.raises(ValueError, match="'scene.l0' cannot vary within one compiled batch"):
+        sweep.members(c, model, {"scene.l0": [0.05, 0.04]})
+    with pytest.raises(ValueError, match=r"sweep member 1: motion.heave_amplitude: -0.01 must be a number >= 0"):
+        sweep.members(c, model, {"motion.heave_amplitude": [0.01, -0.01]})
+    with pytest.raises(ValueError, match="different lengths"):
+        sweep.members(c, model, {"motion.heave_omega": [7.0, 8.0], "motion.heave_amplitude": [0.01]})
+    still = casefile.apply_sets(cases.get("still-water-2d"), TINY)
+    _, model, _, _ = still.build()
+    with pytest.raises(ValueError, match="the case has no heave"):
+        sweep.members(still, model, {"motion.heave_amplitude": [0.01, 0.02], "motion.heave_omega": [8.0, 8.0]})
+
+
+def test_sharded_over_two_host_devices_equals_unsharded(tmp_path):
+    script = textwrap.dedent(f"""
+        import numpy as np, jax
+        from jaxmps import casefile, cases, sweep
+        assert jax.device_count() == 2, jax.devices()
+        c = casefile.apply_sets(cases.get("parametric-2d"), {TINY!r})
+        changes = {{"motion.heave_omega": {OMEGAS!r}}}
+        sharding = sweep.default_sharding(4)
+        assert sharding is not None
+        a = sweep.run(c, changes, t_end=0.5, sharding=sharding)
+        assert len(a.batch.state.position.sharding.device_set) == 2  # it was spread over both
+        b = sweep.run(c, changes, t_end=0.5, sharding=None)
+        worst = max(float(np.max(np.abs(np.asarray(a.batch.probes[k][m]) - np.asarray(b.batch.probes[k][m]))))
+                    for k in a.batch.probes if k != "wall-pressure" for m in range(4))
+        print("WORST", worst, a.status.tolist(), b.status.tolist())
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=600)
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("WORST")]
+    assert line, r.stdout + r.stderr
+    worst = float(line[0].split()[1])
+    assert worst <= ATOL_M, line[0]
+    assert "[0, 0, 0, 0] [0, 0, 0, 0]" in line[0]
+
+
+def test_the_sweep_command_writes_its_file_and_plots(tmp_path):
+    args = [sys.executable, "-m", "jaxmps", "sweep", "parametric-2d", "--omega", "1.9:2.1:2", "--kappa", "0.3",
+            "-o", "out", "--quiet", "--set", "time.t_end=0.5"]
+    for s in TINY:
+        args += ["--set", s]
+    r = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "out/sweep.h5") as f:
+        w = f["members/motion.heave_omega"][:]
+        assert len(w) == 2 and f["probes/side"].shape == (2, 100) and list(f["status"][:]) == [0, 0]
+        np.testing.assert_allclose(f["members/kappa_v"][:], 0.3)
+        np.testing.assert_allclose(f["members/motion.heave_amplitude"][:] * w**2 / 9.81, 0.3, rtol=1e-12)
+        assert f["summary/max_wall_elevation"].shape == (2,)
+    for png in ("sweep_wall_elevation.png", "sweep_stability.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 1000
+    bad = subprocess.run([sys.executable, "-m", "jaxmps", "sweep", "still-water-2d", "--omega", "1:2:3"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "the case has no heave" in bad.stderr
