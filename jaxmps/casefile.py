@@ -37,6 +37,7 @@ FIELDS = {
     "scene.blocks": ("m", "box: fluid blocks [[lo...], [hi...]], inside the box"),
     "scene.radius": ("m", "drop: radius (half-width for a square)"),
     "scene.shape": ("", "drop: circle | square"),
+    "scene.deformation": ("", "drop (circle): mode-2 deformation eps, r = R (1 + eps cos 2 theta) in 2D, R (1 + eps P2) in 3D"),
     "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
     "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
     "fluid.density": ("kg/m^3", "fluid density"),
@@ -69,8 +70,8 @@ FIELDS = {
     "solver.precision": ("", "float32 | float64"),
     "output.frame_every": ("steps", "steps between saved frames, a multiple of time.chunk_steps; 0: every chunk"),
     "probes.name": ("", "probe name (the dataset /probes/<name>)"),
-    "probes.kind": ("", "wave (highest particle) | wave-column (smooth) | wall-max | pressure"),
-    "probes.position": ("m", "wave: horizontal [x(, y)]; pressure: a point near a wall; wall-max: []"),
+    "probes.kind": ("", "wave (highest particle) | wave-column (smooth) | wall-max | pressure (wall) | fluid-pressure"),
+    "probes.position": ("m", "wave: horizontal [x(, y)]; pressure: a point near a wall; fluid-pressure: a point; wall-max: []"),
 }
 
 

@@ -14,7 +14,7 @@ from . import theory
 from .config import Fluid, Solver
 
 SCENE_TYPES = ("tank", "box", "drop")
-PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure")
+PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure", "fluid-pressure")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +27,7 @@ class SceneSpec:
     blocks: tuple = ()  # fluid blocks ((lo...), (hi...)) for "box"
     radius: float = 0.0  # drop radius, m
     shape: str = "circle"  # drop shape: circle | square
+    deformation: float = 0.0  # drop (circle): mode-2 deformation eps, r = R (1 + eps P2) (cos 2 theta in 2D)
     initial_mode: int = 0  # tank: start with the linear standing wave of mode n along x (0: at rest)
     initial_amplitude: float = 0.0  # tank: its surface amplitude A, m (eta = A sin(omega_n t) cos(n pi x / B))
 
@@ -86,7 +87,7 @@ class MotionSpec:
 @dataclasses.dataclass(frozen=True)
 class ProbeSpec:
     name: str
-    kind: str  # wave | wave-column | wall-max | pressure
+    kind: str  # wave | wave-column | wall-max | pressure | fluid-pressure
     position: tuple = ()  # horizontal (x[, y]) for wave probes; a point for pressure; () for wall-max
 
     def __post_init__(self):
@@ -160,13 +161,16 @@ class Case:
         r = s.radius
         if not r > 0:
             raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
+        if not (-0.5 < s.deformation < 0.5):
+            raise ValueError(f"scene.deformation: {s.deformation!r} must lie in (-0.5, 0.5)")
         if s.shape == "circle":
-            inside = lambda x: np.linalg.norm(x, axis=1) < r
+            inside = lambda x: np.linalg.norm(x, axis=1) < r * (1 + s.deformation * _mode2(x))
         elif s.shape == "square":
             inside = lambda x: np.all(np.abs(x) < r, axis=1)
         else:
             raise ValueError(f"scene.shape: {s.shape!r} is not one of ('circle', 'square')")
-        return sc.free_body(inside, (np.full(s.dimension, -r), np.full(s.dimension, r)), s.l0, name=self.name)
+        reach = r * (1 + abs(s.deformation))
+        return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=self.name)
 
     def build_probes(self, scene):
         from . import probes as pb
@@ -178,6 +182,8 @@ class Case:
                 out.append(pb.wave_column(p.name, scene, p.position))
             elif p.kind == "wall-max":
                 out.append(pb.wall_max_elevation(p.name, scene))
+            elif p.kind == "fluid-pressure":
+                out.append(pb.fluid_pressure(p.name, scene, p.position))
             else:
                 out.append(pb.wall_pressure(p.name, scene, p.position))
         return out
@@ -259,6 +265,16 @@ class Case:
 
     def n_steps(self) -> int:
         return int(math.ceil(self.time.t_end / self.time.dt - 1e-9))
+
+
+def _mode2(x):
+    """The mode-2 shape function at points x: cos(2 theta) in 2D (theta from the x axis), the
+    Legendre P2(cos theta) in 3D (theta from the z axis)."""
+    rr = np.maximum(np.linalg.norm(x, axis=1), 1e-300)
+    if x.shape[1] == 2:
+        return (x[:, 0] ** 2 - x[:, 1] ** 2) / rr**2
+    c = x[:, -1] / rr
+    return 0.5 * (3 * c**2 - 1)
 
 
 def _plain(x):
@@ -370,7 +386,28 @@ _VALIDATION = (
                mode=1, amplitude=0.003),
 )
 
-CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), *_VALIDATION, *_PAPER)}
+def _drops():
+    """Water drops without gravity or walls (surface tension, issue 5): R = 1 cm, l0 = R / 10.
+    Laplace pressure sigma / R (2D), 2 sigma / R (3D); mode-2 frequency
+    omega^2 = (n^3 - n) sigma / (rho R^3) in 2D, (n - 1) n (n + 2) sigma / (rho R^3) in 3D."""
+    fluid = Fluid(surface_tension=0.0728)
+    out = []
+    for d, l0 in ((2, 0.001), (3, 0.002)):
+        out.append(Case(f"drop-{d}d", f"{d}D water drop, R = 1 cm, 5% mode-2 deformation, oscillating under surface "
+                        "tension (no gravity, no walls)",
+                        SceneSpec("drop", d, tuple([0.02] * d), 0.01, l0, radius=0.01, deformation=0.05),
+                        fluid=fluid, gravity=0.0, time=TimeSpec(2.5e-4 * l0 / 0.001, 1.0, 100),
+                        probes=(ProbeSpec("centre-pressure", "fluid-pressure", tuple([0.0] * d)),)))
+        out.append(Case(f"drop-square-{d}d", f"{d}D square drop of half-width 1 cm relaxing to a circle (viscous: "
+                        "nu = 1e-4 m^2/s, so it settles within about a second)",
+                        SceneSpec("drop", d, tuple([0.02] * d), 0.01, l0, radius=0.01, shape="square"),
+                        fluid=Fluid(viscosity=1e-4, surface_tension=0.0728), gravity=0.0,
+                        time=TimeSpec(2.5e-4 * l0 / 0.001, 1.5, 100),
+                        probes=(ProbeSpec("centre-pressure", "fluid-pressure", tuple([0.0] * d)),)))
+    return tuple(out)
+
+
+CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), *_VALIDATION, *_PAPER, *_drops())}
 
 
 def get(name: str) -> Case:

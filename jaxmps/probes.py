@@ -99,3 +99,19 @@ def wall_pressure(name: str, scene: Scene, point, radius: float | None = None) -
         return jnp.mean(state.pressure[idx])
 
     return Probe(name, reading, "Pa", "wall pressure")
+
+
+def fluid_pressure(name: str, scene: Scene, point, radius: float | None = None) -> Probe:
+    """Mean pressure of the fluid particles within `radius` (default 2 l0) of a fixed point, a
+    set that changes as the fluid moves (0 when none is near). For the inside of a drop, or a
+    point in the bulk of a tank."""
+    point = jnp.asarray(np.asarray(point, float))
+    radius = 2.0 * scene.l0 if radius is None else radius
+    fluid = jnp.asarray(scene.kind == FLUID)
+
+    def reading(state):
+        near = fluid & (jnp.sum((state.position - point) ** 2, axis=-1) < radius**2)
+        count = jnp.sum(near)
+        return jnp.sum(jnp.where(near, state.pressure, 0.0)) / jnp.maximum(count, 1)
+
+    return Probe(name, reading, "Pa", "fluid pressure near a point")

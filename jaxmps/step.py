@@ -83,7 +83,11 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     l0 = scene.l0
     dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel)
     lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel)
-    return Model(scene, fluid, solver, float(dt), dref, lref, tuple(forces), float(gravity), tank_acceleration)
+    forces = tuple(forces)
+    if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
+        from .surface_tension import make_force
+        forces = (make_force(scene, solver, lref), *forces)
+    return Model(scene, fluid, solver, float(dt), dref, lref, forces, float(gravity), tank_acceleration)
 
 
 def stepper(model: Model, builder):
