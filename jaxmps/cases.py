@@ -142,6 +142,13 @@ class Case:
         if s.type in ("tank", "box"):
             for p in self.probes:
                 _check_probe_inside(p, s)
+        sigma = self.fluid.surface_tension
+        if sigma > 0:
+            # capillary waves at the particle scale (Brackbill, Kothe & Zemach 1992)
+            dt_cap = math.sqrt(self.fluid.density * s.l0**3 / (2 * math.pi * sigma))
+            if t.dt > dt_cap:
+                raise ValueError(f"time.dt: {t.dt!r} s is above the capillary bound sqrt(rho l0^3 / (2 pi sigma)) = "
+                                 f"{dt_cap:.3g} s for fluid.surface_tension = {sigma} N/m at l0 = {s.l0} m")
         speed, why = expected_speed(self)
         if speed > 0:
             courant = speed * t.dt / s.l0

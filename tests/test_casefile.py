@@ -80,3 +80,10 @@ def test_the_case_file_docs_list_every_field_and_their_example_loads():
     example = text.split("```toml\n", 1)[1].split("```", 1)[0]
     c = casefile.loads(example, "docs example")
     assert c.name == "shallow-faraday" and c.motion.heave_omega == 7.4 and len(c.probes) == 2
+
+
+def test_surface_tension_brings_the_capillary_time_step_bound():
+    text = "[fluid]\nsurface_tension = 0.0728\n[scene]\ntype = \"drop\"\nradius = 0.01\nl0 = 0.001\n[time]\ndt = 0.002\n"
+    with pytest.raises(ValueError, match=r"time.dt: 0.002 s is above the capillary bound"):
+        casefile.loads(text, "drop.toml")
+    assert casefile.loads(text.replace("0.002", "0.0005"), "drop.toml").time.dt == 0.0005
