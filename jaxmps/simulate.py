@@ -273,6 +273,21 @@ class BatchResult:
         return self.status == OK
 
 
+def rollout(simulation: Simulation, state: State, neighbors, physics, excitation, n_steps: int):
+    """`n_steps` steps as one pure function of (state, physics, excitation): jit-able and
+    differentiable (`jax.grad`, `jax.jvp`) through the scan and, by its adjoint, through the
+    pressure solve. No host checks happen inside: give it a neighbour list with head-room
+    (`builder.allocate(..., extra_capacity=...)`) and look at the returned flags.
+    Returns (final state, {probe: (n_steps,)}, Diagnostics of (n_steps,), overflow flag)."""
+    def body(carry, _):
+        st, nb = carry
+        new, nb, diag = simulation.step_fn(st, nb, physics, excitation)
+        return (new, nb), ({p.name: p.reading(new) for p in simulation.probes}, diag)
+
+    (state, neighbors), (readings, diags) = jax.lax.scan(body, (state, neighbors), None, length=n_steps)
+    return state, readings, diags, neighbors.did_buffer_overflow
+
+
 def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps: int = 100):
     """Relax the scene's lattice start to hydrostatic equilibrium: run `duration` seconds with
     a fraction `relaxation` of the fluid velocity removed each step, no tank motion. A lattice

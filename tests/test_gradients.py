@@ -1,0 +1,72 @@
+"""Gradients through a whole run (`simulate.rollout`), in float64: reverse mode equals forward
+mode, and both equal central finite differences, for each traced parameter (issue 7, first part).
+
+Loss: the mean square of a smooth probe over 40 steps, over its first value. Tolerances: grad
+against jvp 1e-6 (the same derivative two ways, through a forward tangent solve and an adjoint
+solve, each to cg_tol 1e-13: measured 3e-10 for a_v, 3e-7 for sigma), grad against central
+differences 1e-4 with a relative step of 1e-5 (1e-3 for viscosity, whose effect over 40 steps
+is so small that a 1e-5 step drowns in the solve's 1e-10 noise): truncation ~ h^2, noise
+~ 1e-13 / h. sigma is checked in the tank with surface tension on: a coarse drop (R = 5 l0,
+started on the lattice) is not smooth in sigma at the 1e-5 level (one-sided differences
+differ by 30%: band and surface flags of lattice particles sit on their thresholds), which
+matters for fitting sigma to drops and is noted for the calibration work."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import casefile, cases
+from jaxmps.simulate import Simulation, rollout
+
+F64 = ['solver.precision="float64"', "solver.cg_tol=1e-13"]
+STEPS = 40
+
+
+def tank(*extra):
+    c = casefile.apply_sets(cases.get("parametric-2d"), ["scene.l0=0.05", "time.dt=0.005", "time.settle=0.0",
+                                                          "scene.initial_amplitude=0.005", *F64, *extra])
+    scene, model, _, excitation = c.build()
+    probes = [p for p in c.build_probes(scene) if p.name == "side-column"]
+    return c, scene, model, probes, excitation
+
+
+def tank_with_surface_tension():
+    return tank("fluid.surface_tension=0.0728")
+
+
+def loss_of(build, parameter):
+    c, scene, model, probes, excitation = build()
+    sim = Simulation(model, STEPS, probes)
+    state = c.initial_state(sim, scene)
+    nbrs = sim.builder.allocate(state.position, extra_capacity=32)
+    physics = model.physics()
+    name = probes[0].name
+
+    def loss(value):
+        ph, ex = physics, excitation
+        if parameter in ("heave_amplitude", "heave_omega"):
+            ex = ex._replace(**{parameter: value})
+        else:
+            ph = ph._replace(**{parameter: value})
+        _, readings, diags, overflow = rollout(sim, state, nbrs, ph, ex, STEPS)
+        return jnp.mean(readings[name] ** 2) / jnp.mean(readings[name][:1] ** 2 + 1e-30), overflow, diags
+
+    x0 = (excitation if parameter.startswith("heave") else physics)._asdict()[parameter]
+    return loss, x0
+
+
+@pytest.mark.parametrize("build, parameter, step", [(tank, "heave_amplitude", 1e-5), (tank, "heave_omega", 1e-5),
+                                                    (tank, "viscosity", 1e-3),
+                                                    (tank_with_surface_tension, "surface_tension", 1e-5)])
+def test_gradient_equals_jvp_and_finite_differences(build, parameter, step):
+    loss, x0 = loss_of(build, parameter)
+    value = jax.jit(lambda x: loss(x)[0])
+    _, overflow, diags = jax.jit(loss)(x0)
+    assert not bool(overflow) and bool(jnp.all(diags.cg_residual <= 1e-13))
+    reverse = float(jax.jit(jax.grad(lambda x: loss(x)[0]))(x0))
+    forward = float(jax.jvp(lambda x: loss(x)[0], (x0,), (jnp.ones_like(x0),))[1])
+    h = step * float(x0)
+    central = float((value(x0 + h) - value(x0 - h)) / (2 * h))
+    assert reverse != 0.0 and np.isfinite(reverse)
+    assert forward == pytest.approx(reverse, rel=1e-6)
+    assert central == pytest.approx(reverse, rel=1e-4)
