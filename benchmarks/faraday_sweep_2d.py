@@ -8,7 +8,8 @@ The paper's tank (B = 1 m, h = 0.2 m) as a 2D slice, heave at kappa_v fixed, aft
 sway perturbation (0.2 mm at omega_1 for 2 s) and a 2 s settling. Eleven smooth (column-height)
 wave probes across the tank give the surface eta(x, t); its projection on cos(n pi x / B),
 n = 1..6, gives modal amplitudes, and the mode with the largest rms over the last third of the
-run is the one the tank picked. Members run through `jaxmps.sweep` in vmapped groups of
+run (its standard deviation: the time mean is a static shape, not a wave) is the one the tank
+picked. Members run through `jaxmps.sweep` in vmapped groups of
 `--group`. Writes benchmarks/results/faraday_sweep_2d.md (table) and .png (figure).
 """
 from __future__ import annotations
@@ -60,7 +61,9 @@ def main():
             eta = np.stack([r.batch.probes[p.name][m] for p in probes[:-1]])
             a = modal_amplitudes(t, eta)
             late = t > t[-1] * 2 / 3 if len(t) else slice(0)
-            rms = np.sqrt(np.mean(a[:, late] ** 2, axis=1)) if len(t) else np.full(N_MODES, np.nan)
+            # the time mean is a static surface shape (the column probes near the walls read a
+            # few mm of meniscus-like offset that projects on the even modes): not a wave
+            rms = np.std(a[:, late], axis=1) if len(t) else np.full(N_MODES, np.nan)
             n = int(np.nanargmax(rms)) + 1 if np.all(np.isfinite(rms)) else 0
             rows.append((om, amps[m], n, rms, r.summary["max_wall_elevation"][m], r.message[m]))
         print(f"{min(start + args.group, len(omegas))}/{len(omegas)} members, {time.perf_counter() - t0:.0f} s",
@@ -72,7 +75,8 @@ def main():
              f"Command: `.venv/bin/python benchmarks/faraday_sweep_2d.py --l0 {args.l0} --count {args.count} "
              f"--kappa {args.kappa} --t-end {args.t_end} --group {args.group}` ({wall:.0f} s on this machine)", "",
              f"Tank B = {B} m, h = {H} m, l0 = {args.l0} m, kappa_v = {args.kappa}, {args.t_end} s after settling; "
-             "modal rms amplitudes over the last third of each run, from 11 column-height probes.",
+             "modal rms amplitudes (standard deviation about the time mean) over the last third of each run, "
+             "from 11 column-height probes.",
              "Linear theory: " + ", ".join(f"2 omega_{n}/omega_1 = {2 * w[n - 1] / w[0]:.2f}" for n in range(1, 6)), "",
              "| omega_v / omega_1 | a_v [mm] | picked mode n | 2 omega_n / omega_1 | rms a_1..a_6 [mm] | "
              "max wall elevation [mm] | status |",

@@ -104,6 +104,17 @@ def cmd_info(args) -> int:
     from .io import read_case
     with h5py.File(path, "r") as f:
         case = read_case(f)
+        if "members" in f:  # a sweep file
+            members = {k: f["members"][k][:] for k in f["members"]}
+            b = len(next(iter(members.values())))
+            print(f"{path}: sweep of case {case.name!r}, {b} members over {', '.join(members)}")
+            print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
+            print(f"  steps recorded: {len(f['probes/time'])} of {case.n_steps()}")
+            if "status" in f:
+                for m in range(b):
+                    values = ", ".join(f"{k} = {v[m]:.4g}" for k, v in members.items())
+                    print(f"  member {m}: {values}: {f['message'][m].decode()}")
+            return 0
         kind = f["kind"][:]
         t = f["diagnostics/time"][:]
         ft = f["frames/time"][:]

@@ -124,6 +124,9 @@ def test_the_sweep_command_writes_its_file_and_plots(tmp_path):
         assert f["summary/max_wall_elevation"].shape == (2,)
     for png in ("sweep_wall_elevation.png", "sweep_stability.png"):
         assert (tmp_path / "out" / png).stat().st_size > 1000
+    info = subprocess.run([sys.executable, "-m", "jaxmps", "info", "out/sweep.h5"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert info.returncode == 0 and "sweep of case 'parametric-2d', 2 members" in info.stdout, info.stderr
     bad = subprocess.run([sys.executable, "-m", "jaxmps", "sweep", "still-water-2d", "--omega", "1:2:3"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "the case has no heave" in bad.stderr
