@@ -155,6 +155,34 @@ class _StopAfterChunk(Exception):
     pass
 
 
+class _Interrupts:
+    """SIGINT / SIGTERM while a run is inside: the first asks to stop after the running chunk
+    (`check()` raises then, from `on_chunk`, after the chunk is saved), a second stops at once."""
+
+    def __init__(self):
+        self.count = 0
+
+    def _handle(self, signum, frame):
+        self.count += 1
+        if self.count > 1:
+            raise KeyboardInterrupt
+        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk (again to stop now)",
+              file=sys.stderr)
+
+    def check(self):
+        if self.count:
+            raise _StopAfterChunk
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
+
+
 def cmd_run(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
@@ -209,7 +237,7 @@ def cmd_run(args) -> int:
     bar = tqdm(total=round(total * dt, 6), initial=round(start * dt, 6), unit="s", disable=args.quiet,
                desc=case.name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
                                            "[{elapsed}<{remaining}, {postfix}]")
-    progress = {"step": start, "frame_step": start, "stop": 0}
+    progress = {"step": start, "frame_step": start}
 
     def on_chunk(chunk):
         writer.chunk(chunk.diagnostics, chunk.probes, chunk.time)
@@ -222,20 +250,12 @@ def cmd_run(args) -> int:
         bar.set_postfix_str(f"{(steps - start) / elapsed if elapsed else 0.0:.0f} steps/s")
         bar.update(round((steps - progress["step"]) * dt, 6))
         progress["step"] = steps
-        if progress["stop"]:
-            raise _StopAfterChunk
+        interrupts.check()
 
-    def on_signal(signum, frame):
-        progress["stop"] += 1
-        if progress["stop"] > 1:
-            raise KeyboardInterrupt
-        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk "
-              "(again to stop now)", file=sys.stderr)
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        result = sim.run(t_end=case.time.t_end, state=state, excitation=excitation, on_chunk=on_chunk,
-                         neighbors=nbrs)
+        with _Interrupts() as interrupts:
+            result = sim.run(t_end=case.time.t_end, state=state, excitation=excitation, on_chunk=on_chunk,
+                             neighbors=nbrs)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         t_saved = progress["step"] * dt
@@ -245,9 +265,6 @@ def cmd_run(args) -> int:
         print(f"jaxmps: interrupted; everything up to step {progress['step']} (t = {t_saved:.6g} s) is in "
               f"{path}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
         return 1
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
     bar.close()
     if progress["frame_step"] != int(result.state.step):
         writer.frame(result.state)  # the last good state is always a frame
@@ -329,7 +346,7 @@ def cmd_sweep(args) -> int:
     b = len(kappas)
     bar = tqdm(total=round(total * dt, 6), unit="s", disable=args.quiet, desc=f"{case.name} x {b}",
                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}, {postfix}]")
-    progress = {"step": 0, "stop": 0}
+    progress = {"step": 0}
 
     def on_chunk(chunk):
         writer.chunk(chunk)
@@ -338,18 +355,11 @@ def cmd_sweep(args) -> int:
         bar.set_postfix_str(f"{b * steps / elapsed if elapsed else 0.0:.0f} member-steps/s")
         bar.update(round((steps - progress["step"]) * dt, 6))
         progress["step"] = steps
-        if progress["stop"]:
-            raise _StopAfterChunk
+        interrupts.check()
 
-    def on_signal(signum, frame):
-        progress["stop"] += 1
-        if progress["stop"] > 1:
-            raise KeyboardInterrupt
-        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk (again to stop now)", file=sys.stderr)
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        result = sweep.run(case, changes, on_chunk=on_chunk)
+        with _Interrupts() as interrupts:
+            result = sweep.run(case, changes, on_chunk=on_chunk)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         writer.f.attrs["status_code"] = INTERRUPTED
@@ -357,9 +367,6 @@ def cmd_sweep(args) -> int:
         writer.close()
         print(f"jaxmps: interrupted; every member up to step {progress['step']} is in {path}", file=sys.stderr)
         return 1
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
     bar.close()
     failed = int((result.status != 0).sum())
     writer.finish(result, 0, f"completed; {b - failed} of {b} members ran to the end")

@@ -28,6 +28,20 @@ def case_text(case) -> str:
     return dumps(case)
 
 
+def write_config(f, case, units: str = "SI: m, s, kg, Pa"):
+    """The /config group every output file starts with: the case as TOML and what reads it."""
+    import jax
+
+    from . import __version__
+    cfg = f.create_group("config")
+    cfg.attrs["case"] = case_text(case)
+    cfg.attrs["jax_version"] = jax.__version__
+    cfg.attrs["jaxmps_version"] = __version__
+    cfg.attrs["precision"] = case.solver.precision
+    cfg.attrs["units"] = units
+    cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
+
+
 def read_case(f):
     """The case stored in an open run file."""
     from .casefile import loads
@@ -46,17 +60,8 @@ class RunWriter:
             self._series = {(g, n): self.f[g][n] for g in ("diagnostics", "probes") for n in self.f[g]}
             self._frames = {n: self.f["frames"][n] for n in self.f["frames"]}
             return
-        import jax
-
-        from . import __version__
         self.f = h5py.File(self.path, "w")
-        cfg = self.f.create_group("config")
-        cfg.attrs["case"] = case_text(case)
-        cfg.attrs["jax_version"] = jax.__version__
-        cfg.attrs["jaxmps_version"] = __version__
-        cfg.attrs["precision"] = case.solver.precision
-        cfg.attrs["units"] = "SI: m, s, kg, Pa"
-        cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
+        write_config(self.f, case)
         self.f.create_dataset("kind", data=np.asarray(scene.kind, np.int8))
         n, d = scene.position.shape
 
@@ -214,18 +219,9 @@ class SweepWriter:
     """
 
     def __init__(self, path, case, values: dict, probe_names, diagnostic_names):
-        import jax
-
-        from . import __version__
         self.path = Path(path)
         self.f = h5py.File(self.path, "w")
-        cfg = self.f.create_group("config")
-        cfg.attrs["case"] = case_text(case)
-        cfg.attrs["jax_version"] = jax.__version__
-        cfg.attrs["jaxmps_version"] = __version__
-        cfg.attrs["precision"] = case.solver.precision
-        cfg.attrs["units"] = "SI: m, s, kg, Pa; response_omega in units of omega_1"
-        cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
+        write_config(self.f, case, "SI: m, s, kg, Pa; response_omega in units of omega_1")
         g = self.f.create_group("members")
         for k, v in values.items():
             g.create_dataset(k, data=np.asarray(v, float))
