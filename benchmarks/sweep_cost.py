@@ -89,9 +89,10 @@ def main():
              "|---|---|---|---|---|---|"]
     for b, pb, ps, ratio, cb, cs in rows:
         lines.append(f"| {b} | {pb:.2f} | {ps:.2f} | {ratio:.2f} | {cb:.1f} | {cs:.1f} |")
-    lines += ["", "Under vmap the neighbour list's rebuild condition becomes a select, so a batched step "
-              "rebuilds the list every step where a single run rebuilds only when a particle moved half "
-              "the skin: on a CPU that extra work outweighs the batching; on a GPU the batch fills the device."]
+    lines += ["", "Likely cause of a batch being slower here (not timed apart): JAX turns a vmapped `lax.cond` "
+              "with a batched predicate into a select, so the batched step evaluates jax-md's list-rebuild "
+              "branch every step, where a single run rebuilds only when a particle moved half the skin. "
+              "On a GPU the batch is what fills the device."]
     out.write_text("\n".join(lines) + "\n")
     print(f"wrote {out}")
 
