@@ -236,7 +236,7 @@ def cmd_run(args) -> int:
     start = int(state.step)
     bar = tqdm(total=round(total * dt, 6), initial=round(start * dt, 6), unit="s", disable=args.quiet,
                desc=case.name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
-                                           "[{elapsed}<{remaining}, {postfix}]")
+                                           "[{elapsed}<{remaining}{postfix}]")
     progress = {"step": start, "frame_step": start}
 
     def on_chunk(chunk):
@@ -345,7 +345,7 @@ def cmd_sweep(args) -> int:
     dt, total = case.time.dt, case.n_steps()
     b = len(kappas)
     bar = tqdm(total=round(total * dt, 6), unit="s", disable=args.quiet, desc=f"{case.name} x {b}",
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}, {postfix}]")
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
     progress = {"step": 0}
 
     def on_chunk(chunk):
