@@ -75,7 +75,7 @@ def main():
     device = jax.devices()[0]
     out = Path(__file__).parent / "results" / "sweep_cost.md"
     out.parent.mkdir(exist_ok=True)
-    lines = [f"# Sweep cost: batched (vmap) against one after another",
+    lines = ["# Sweep cost: batched (vmap) against one after another",
              "",
              f"Command: `.venv/bin/python benchmarks/sweep_cost.py --l0 {args.l0} --steps {args.steps} "
              f"--repeats {args.repeats} --sizes {args.sizes}`",

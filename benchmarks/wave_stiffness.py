@@ -15,7 +15,7 @@ import argparse
 
 import numpy as np
 
-from jaxmps import cases
+from jaxmps import casefile, cases
 from jaxmps import theory as th
 from jaxmps.simulate import Simulation, settle
 
@@ -28,14 +28,8 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="override a case field, e.g. solver.gradient=classic (repeatable)")
     args = ap.parse_args()
-    overrides = {"scene.initial_amplitude": 0.0}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        try:
-            overrides[key] = float(value)
-        except ValueError:
-            overrides[key] = value
-    c = cases.get("free-decay-2d").at_resolution(args.l0).override(overrides)
+    base = cases.get("free-decay-2d").at_resolution(args.l0).override({"scene.initial_amplitude": 0.0})
+    c = casefile.apply_sets(base, args.set)  # the CLI's --set: same parsing and checks
     scene, model, _, _ = c.build()
     h, k, nf, dt = c.scene.depth, np.pi / c.scene.tank[0], scene.n_fluid, model.dt
     settled = np.asarray(settle(model, 2.0))

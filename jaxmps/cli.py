@@ -155,6 +155,28 @@ class _StopAfterChunk(Exception):
     pass
 
 
+class _Progress:
+    """One tqdm bar per run, in simulated seconds, updated per chunk with a rate figure."""
+
+    def __init__(self, name, total_steps, dt, quiet, start_step=0, members=1):
+        from tqdm import tqdm
+        self.dt, self.start, self.step, self.members = dt, start_step, start_step, members
+        self.unit = "steps/s" if members == 1 else "member-steps/s"
+        self.bar = tqdm(total=round(total_steps * dt, 6), initial=round(start_step * dt, 6), unit="s", disable=quiet,
+                        desc=name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
+                                              "[{elapsed}<{remaining}{postfix}]")
+
+    def advance(self, step: int):
+        elapsed = self.bar.format_dict["elapsed"]
+        rate = self.members * (step - self.start) / elapsed if elapsed else 0.0
+        self.bar.set_postfix_str(f"{rate:.0f} {self.unit}")
+        self.bar.update(round((step - self.step) * self.dt, 6))
+        self.step = step
+
+    def close(self):
+        self.bar.close()
+
+
 class _Interrupts:
     """SIGINT / SIGTERM while a run is inside: the first asks to stop after the running chunk
     (`check()` raises then, from `on_chunk`, after the chunk is saved), a second stops at once."""
@@ -200,8 +222,6 @@ def cmd_run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     import jax.numpy as jnp
-    from tqdm import tqdm
-
     from .io import INTERRUPTED, RunWriter
     from .plots import plot_run
     from .simulate import Simulation
@@ -234,10 +254,8 @@ def cmd_run(args) -> int:
     dt, total = case.time.dt, case.n_steps()
     every = case.output.frame_every
     start = int(state.step)
-    bar = tqdm(total=round(total * dt, 6), initial=round(start * dt, 6), unit="s", disable=args.quiet,
-               desc=case.name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
-                                           "[{elapsed}<{remaining}{postfix}]")
-    progress = {"step": start, "frame_step": start}
+    bar = _Progress(case.name, total, dt, args.quiet, start)
+    progress = {"frame_step": start}
 
     def on_chunk(chunk):
         writer.chunk(chunk.diagnostics, chunk.probes, chunk.time)
@@ -246,10 +264,7 @@ def cmd_run(args) -> int:
             writer.frame(chunk.state)
             progress["frame_step"] = steps
         writer.checkpoint(chunk.state, chunk.neighbors)  # last: a resume never runs ahead of the series
-        elapsed = bar.format_dict["elapsed"]
-        bar.set_postfix_str(f"{(steps - start) / elapsed if elapsed else 0.0:.0f} steps/s")
-        bar.update(round((steps - progress["step"]) * dt, 6))
-        progress["step"] = steps
+        bar.advance(steps)
         interrupts.check()
 
     try:
@@ -258,11 +273,11 @@ def cmd_run(args) -> int:
                              neighbors=nbrs)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
-        t_saved = progress["step"] * dt
+        t_saved = bar.step * dt
         writer.status(INTERRUPTED, f"interrupted at t = {t_saved:.6g} s; completed chunks are saved "
                                    "(continue with --resume)")
         writer.close()
-        print(f"jaxmps: interrupted; everything up to step {progress['step']} (t = {t_saved:.6g} s) is in "
+        print(f"jaxmps: interrupted; everything up to step {bar.step} (t = {t_saved:.6g} s) is in "
               f"{path}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
         return 1
     bar.close()
@@ -327,8 +342,6 @@ def cmd_sweep(args) -> int:
         case.build_probes(scene)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
-    from tqdm import tqdm
-
     from . import sweep
     from .io import INTERRUPTED, SweepWriter
     from .plots import plot_sweep
@@ -344,17 +357,11 @@ def cmd_sweep(args) -> int:
     writer = SweepWriter(path, case, {**changes, "kappa_v": kappas}, [p.name for p in probes], Diagnostics._fields)
     dt, total = case.time.dt, case.n_steps()
     b = len(kappas)
-    bar = tqdm(total=round(total * dt, 6), unit="s", disable=args.quiet, desc=f"{case.name} x {b}",
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
-    progress = {"step": 0}
+    bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)
 
     def on_chunk(chunk):
         writer.chunk(chunk)
-        steps = int(max(chunk.state.step))
-        elapsed = bar.format_dict["elapsed"]
-        bar.set_postfix_str(f"{b * steps / elapsed if elapsed else 0.0:.0f} member-steps/s")
-        bar.update(round((steps - progress["step"]) * dt, 6))
-        progress["step"] = steps
+        bar.advance(int(max(chunk.state.step)))
         interrupts.check()
 
     try:
@@ -363,9 +370,9 @@ def cmd_sweep(args) -> int:
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         writer.f.attrs["status_code"] = INTERRUPTED
-        writer.f.attrs["status_message"] = f"interrupted at t = {progress['step'] * dt:.6g} s; completed chunks are saved"
+        writer.f.attrs["status_message"] = f"interrupted at t = {bar.step * dt:.6g} s; completed chunks are saved"
         writer.close()
-        print(f"jaxmps: interrupted; every member up to step {progress['step']} is in {path}", file=sys.stderr)
+        print(f"jaxmps: interrupted; every member up to step {bar.step} is in {path}", file=sys.stderr)
         return 1
     bar.close()
     failed = int((result.status != 0).sum())

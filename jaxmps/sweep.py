@@ -87,11 +87,10 @@ def members(case: Case, model, changes: dict) -> Members:
     dtype = model.solver.dtype
     base = model.physics()
     col = lambda key, default: jnp.asarray(values[key], dtype) if key in values else jnp.full(b, default, dtype)
-    gravity = base.gravity
     if "gravity" in values:
         g = jnp.zeros((b, model.dimension), dtype).at[:, -1].set(-jnp.asarray(values["gravity"], dtype))
     else:
-        g = jnp.broadcast_to(gravity, (b, model.dimension))
+        g = jnp.broadcast_to(base.gravity, (b, model.dimension))
     physics = type(base)(col("fluid.density", case.fluid.density), col("fluid.viscosity", case.fluid.viscosity), g,
                          col("fluid.surface_tension", case.fluid.surface_tension))
     excitation = None
