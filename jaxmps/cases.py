@@ -411,6 +411,15 @@ def _drops():
                         fluid=Fluid(viscosity=1e-4, surface_tension=0.0728), gravity=0.0,
                         time=TimeSpec(2.5e-4 * l0 / 0.001, 1.5, 100),
                         probes=(ProbeSpec("centre-pressure", "fluid-pressure", tuple([0.0] * d)),)))
+    # the calibration scene (issue 7): coarse enough for gradients through a whole window in a
+    # test, in float64 (cg_tol 1e-12) so that the derivative is not round-off; the column probe
+    # is smooth (differentiable) and reads the drop's height through its centre
+    out.append(Case("drop-coarse-2d", "2D water drop, R = 1 cm at R = 5 l0, 10% mode-2 deformation, float64: the "
+                    "surface-tension calibration scene (mode-2 period 0.30 s = 150 steps)",
+                    SceneSpec("drop", 2, (0.02, 0.02), 0.01, 0.002, radius=0.01, deformation=0.1),
+                    fluid=fluid, gravity=0.0, time=TimeSpec(2e-3, 0.08, 40),
+                    solver=Solver(precision="float64", cg_tol=1e-12),
+                    probes=(ProbeSpec("column", "wave-column", (0.0,)),)))
     return tuple(out)
 
 

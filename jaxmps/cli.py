@@ -43,6 +43,21 @@ def _parser():
     w.add_argument("-o", "--output", default=None, help="output folder (default results/NAME-sweep)")
     w.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    ft = sub.add_parser("fit", help="fit traced parameters (surface tension first) to probe records")
+    ft.add_argument("case", help="built-in case name or a .toml case file (its probes name the data's probes)")
+    ft.add_argument("--data", required=True, help="probe records: CSV (t, then one column per probe) or a run.h5")
+    ft.add_argument("--probe", default=None, help="which probe the data is (a CSV's single eta column), or which "
+                    "probe of a run file to fit")
+    ft.add_argument("--param", action="append", required=True, metavar="NAME=START",
+                    help="a parameter and its start value, e.g. surface_tension=0.05 (repeatable; names as in "
+                         "`fluid.surface_tension` or short)")
+    ft.add_argument("--window", default=None, metavar="T0:T1", help="fit only data with T0 <= t <= T1 [s]")
+    ft.add_argument("--iterations", type=int, default=40, help="optimiser iterations at most (default 40)")
+    ft.add_argument("--segment-steps", type=int, default=None, metavar="K",
+                    help="truncate the gradient into segments of K steps (long windows; docs/calibration.md)")
+    ft.add_argument("-o", "--output", default=None, help="output folder (default results/NAME-fit)")
+    ft.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ft.add_argument("--quiet", action="store_true", help="no per-iteration lines")
     sub.add_parser("cases", help="list the built-in cases")
     s = sub.add_parser("show-case", help="print a case as TOML (to copy and edit)")
     s.add_argument("case", help="built-in case name or a .toml case file")
@@ -393,10 +408,85 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _fit_parameters(items):
+    """NAME=START pairs into {"section.field": start}; short names (surface_tension) allowed."""
+    from .sweep import TRACED
+    short = {k.rpartition(".")[2]: k for k in TRACED}
+    out = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        full = name if name in TRACED else short.get(name)
+        if not eq or full is None:
+            raise BadInput(f"--param: {item!r} must be NAME=START with NAME one of {', '.join(TRACED)} "
+                           f"(or the part after the dot)")
+        try:
+            out[full] = float(value)
+        except ValueError:
+            raise BadInput(f"--param: {item!r}: the start value {value!r} is not a number") from None
+    return out
+
+
+def cmd_fit(args) -> int:
+    import math
+    try:
+        case = resolve_case(args.case, args.set)
+        parameters = _fit_parameters(args.param)
+        window = None
+        if args.window:
+            lo, _, hi = args.window.partition(":")
+            try:
+                window = (float(lo), float(hi))
+            except ValueError:
+                raise BadInput(f"--window: {args.window!r} must be T0:T1 in seconds") from None
+            if not (math.isfinite(window[0]) and math.isfinite(window[1]) and window[1] > window[0]):
+                raise BadInput(f"--window: {args.window!r} must have T0 < T1")
+    except BadInput as e:
+        return _fail(str(e))
+    if args.iterations < 1:
+        return _fail(f"--iterations: {args.iterations} must be >= 1")
+    from . import calibrate
+    try:
+        data = calibrate.load_data(args.data, args.probe)
+        calibrate.check_parameters(case, parameters)  # before jax loads: bad input answers at once
+        kinds = {p.name: p.kind for p in case.probes}
+        missing = [n for n in data.values if n not in kinds]
+        if missing:
+            raise ValueError(f"the data's probe {missing[0]!r} is not a probe of case {case.name!r} "
+                             f"(its probes: {', '.join(kinds) or 'none'}); use --probe or rename the column")
+    except ValueError as e:
+        return _fail(str(e))
+    out = Path(args.output or f"results/{case.name}-fit")
+    out.mkdir(parents=True, exist_ok=True)
+    from .plots import plot_fit
+
+    def report(k, values, loss):
+        if not args.quiet:
+            print(f"iteration {k:3d}  loss {loss:.4e}  " + "  ".join(f"{n} = {v:.6g}" for n, v in values.items()),
+                  flush=True)
+    try:
+        result = calibrate.fit(case, data, parameters, iterations=args.iterations, window=window,
+                               segment_steps=args.segment_steps, on_iteration=report)
+    except ValueError as e:
+        return _fail(str(e))
+    path = out / "fit.h5"
+    calibrate.write(path, result, case, data)
+    from .io import case_text
+    (out / "fitted.toml").write_text(case_text(result.case(case)))
+    pngs = plot_fit(path, out)
+    print(f"{case.name}: {result.message}; " + ", ".join(f"{n} = {v:.6g} (start {result.start[n]:.6g})"
+                                                         for n, v in result.parameters.items()))
+    print(f"results: {path}, {out / 'fitted.toml'} (compile {result.compile_seconds:.1f} s, "
+          f"total {result.wall_seconds:.1f} s)")
+    for p in pngs:
+        print(f"plot:    {p}")
+    return 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     commands = {"cases": lambda a: cmd_cases(), "show-case": cmd_show_case, "info": cmd_info, "plot": cmd_plot,
-                "run": cmd_run, "sweep": cmd_sweep}
+                "run": cmd_run, "sweep": cmd_sweep, "fit": cmd_fit}
     return commands[args.command](args)
 
 

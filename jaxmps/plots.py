@@ -167,3 +167,42 @@ def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
     fig.savefig(written[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     return written
+
+
+def plot_fit(path, out_dir=None) -> list[Path]:
+    """fit.png from a fit file (calibrate.write): loss and parameters against iteration, and the
+    data beside the fitted model."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    out_dir = Path(out_dir or path.parent)
+    with h5py.File(path, "r") as f:
+        h = {k: f["history"][k][:] for k in f["history"]}
+        names = [k for k in h if k != "loss" and not k.startswith("gradient:")]
+        probes = [k for k in f["data"] if k != "time"]
+        fig, axes = plt.subplots(1, 2 + len(probes), figsize=(4.5 * (2 + len(probes)), 3.6), squeeze=False)
+        ax = axes[0, 0]
+        ax.semilogy(h["loss"], "k.-")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("loss (mean square misfit / data variance)")
+        ax = axes[0, 1]
+        for n in names:
+            ax.plot(h[n] / h[n][0], ".-", label=f"{n} (start {h[n][0]:.4g})")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("value / start value")
+        ax.legend(fontsize=7)
+        t = f["data/time"][:]
+        for ax, p in zip(axes[0, 2:], probes):
+            ax.plot(t, f["data"][p][:], "k.", ms=3, label="data")
+            ax.plot(t, f["model"][p][:], "r-", label="fitted model")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(p)
+            ax.legend(fontsize=7)
+        fig.suptitle(str(f.attrs["message"]), fontsize=9)
+    fig.tight_layout()
+    out = out_dir / "fit.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return [out]

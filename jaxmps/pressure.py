@@ -111,11 +111,20 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
 def solve(system: PressureSystem, b, x0, tol: float, maxiter: int):
     """x with A x = b, differentiable by an adjoint solve (not by unrolling CG).
 
-    The warm start x0 only changes where CG starts; it carries no derivative."""
+    The warm start x0 only changes where CG starts; it carries no derivative. The same solve
+    serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other
+    directions and scales: each solve starts from the best multiple of x0 in the A-norm,
+    alpha x0 with alpha = x0.b / x0.A x0, which is x0 itself for the pressure (b ~ A x0) and
+    never a worse start than zero. (Starting the adjoint solve from x0 itself returned garbage
+    whenever the cotangent was small against x0: one gradient of -2.6e21 where forward mode
+    gave 0.38, on a drop; tests/test_pressure.py.)"""
     x0 = lax.stop_gradient(x0)
+    frozen = lax.stop_gradient(system)
 
     def _solve(mv, rhs):
-        return _pcg(lax.stop_gradient(system), rhs, x0, tol, maxiter)
+        a_x0 = matvec(frozen, x0)
+        alpha = jnp.sum(x0 * rhs) / jnp.maximum(jnp.sum(x0 * a_x0), jnp.finfo(rhs.dtype).tiny)
+        return _pcg(frozen, rhs, alpha * x0, tol, maxiter)
 
     return lax.custom_linear_solve(lambda v: matvec(system, v), b, _solve, symmetric=True, has_aux=True)
 

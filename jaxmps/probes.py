@@ -29,6 +29,12 @@ def _horizontal(point, scene: Scene):
     return point
 
 
+def _reference_level(scene: Scene) -> float:
+    """Elevations are read above still water; a scene without one (a drop) reads heights above
+    z = 0 (for a column probe: the column's height)."""
+    return 0.0 if scene.still_level is None else scene.still_level
+
+
 def wave_highest(name: str, scene: Scene, point, half_width: float | None = None) -> Probe:
     """Classic wave probe: the highest fluid particle whose horizontal distance to the probe line
     is below `half_width` (default l0), read as elevation above still water. A particle's top is
@@ -37,7 +43,7 @@ def wave_highest(name: str, scene: Scene, point, half_width: float | None = None
     x = jnp.asarray(_horizontal(point, scene))
     hw = scene.l0 if half_width is None else half_width
     fluid = jnp.asarray(scene.kind == FLUID)
-    level = scene.still_level
+    level = _reference_level(scene)
 
     def reading(state):
         r = state.position
@@ -59,7 +65,7 @@ def wave_column(name: str, scene: Scene, point, width: float | None = None) -> P
     dh = scene.dimension - 1
     volume = scene.l0 ** scene.dimension
     norm = (2.0 * np.pi * s * s) ** (dh / 2.0)  # integral of the Gaussian over the horizontal
-    level = scene.still_level
+    level = _reference_level(scene)
 
     def reading(state):
         d2 = jnp.sum((state.position[:, :-1] - x) ** 2, axis=-1)
@@ -76,7 +82,7 @@ def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low"
     plane = fluid_r[:, axis].min() - 0.5 * scene.l0 if side == "low" else fluid_r[:, axis].max() + 0.5 * scene.l0
     reach = 1.5 * scene.l0 if reach is None else reach
     fluid = jnp.asarray(scene.kind == FLUID)
-    level = scene.still_level
+    level = _reference_level(scene)
 
     def reading(state):
         r = state.position

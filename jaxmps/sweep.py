@@ -48,9 +48,6 @@ def grid(**axes) -> dict:
 
 def members(case: Case, model, changes: dict) -> Members:
     """Validate the members' values and build the batched Physics and Excitation."""
-    import jax.numpy as jnp
-
-    from .motion import Excitation
     if not changes:
         raise ValueError("sweep: give at least one field to vary, e.g. {'motion.heave_omega': [...]}")
     sizes = set()
@@ -84,19 +81,32 @@ def members(case: Case, model, changes: dict) -> Members:
         if ((case.fluid.surface_tension > 0) != (fluid["surface_tension"] > 0)) and "fluid.surface_tension" in values:
             raise ValueError(f"sweep member {m}: fluid.surface_tension = {fluid['surface_tension']}: surface tension "
                              "on or off is compiled in; vary it within > 0 for a case with surface tension")
+    physics, excitation = traced(case, model, {k: np.asarray(v) for k, v in values.items()})
+    return Members(values, physics, excitation, b)
+
+
+def traced(case: Case, model, values: dict):
+    """The traced pytrees (Physics, Excitation or None) with the given fields replaced: `values`
+    maps "section.field" names of TRACED to arrays of one common shape S (a batch (B,), or ()
+    for one run, traced values included, as calibrate passes them); the other fields take the
+    case's value. Leaves have shape S (gravity S + (D,))."""
+    import jax.numpy as jnp
+
+    from .motion import Excitation
     dtype = model.solver.dtype
+    shape = jnp.shape(next(iter(values.values()))) if values else ()
+    col = lambda key, default: jnp.asarray(values[key], dtype) if key in values else jnp.full(shape, default, dtype)
     base = model.physics()
-    col = lambda key, default: jnp.asarray(values[key], dtype) if key in values else jnp.full(b, default, dtype)
     if "gravity" in values:
-        g = jnp.zeros((b, model.dimension), dtype).at[:, -1].set(-jnp.asarray(values["gravity"], dtype))
+        g = jnp.zeros((*shape, model.dimension), dtype).at[..., -1].set(-jnp.asarray(values["gravity"], dtype))
     else:
-        g = jnp.broadcast_to(base.gravity, (b, model.dimension))
+        g = jnp.broadcast_to(base.gravity, (*shape, model.dimension))
     physics = type(base)(col("fluid.density", case.fluid.density), col("fluid.viscosity", case.fluid.viscosity), g,
                          col("fluid.surface_tension", case.fluid.surface_tension))
     excitation = None
     if model.tank_acceleration is not None:
         excitation = Excitation(*(col(f"motion.{f}", getattr(case.motion, f)) for f in MOTION_FIELDS))
-    return Members(values, physics, excitation, b)
+    return physics, excitation
 
 
 def default_sharding(size: int):

@@ -125,6 +125,10 @@ def test_resume_refuses_a_changed_case(full_run):
     (["run", "still-watr-2d"], "did you mean 'still-water-2d'?"),
     (["run", "still-water-2d", "-o", "nowhere", "--resume"], "--resume:"),
     (["info", "nowhere.h5"], "does not exist"),
+    (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "surface_tension=0.1"], "is not a file"),
+    (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "sigma=0.1"], "--param: 'sigma=0.1'"),
+    (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "surface_tension=0.1", "--window", "2:1"],
+     "--window"),
 ])
 def test_bad_input_exits_2_with_one_line_before_any_compile(tmp_path, args, message):
     t0 = time.perf_counter()
@@ -168,3 +172,20 @@ def test_paraview_reads_the_xdmf(full_run):
         assert int(n_times) == len(f["frames/time"]) and int(n_points) == len(f["kind"])
     assert names.split(",") == ["kind", "pressure", "surface", "velocity"]
     assert components == "3"  # 2D vectors padded to 3D by the reader
+
+
+def test_fit_writes_history_fitted_case_and_plot(tmp_path):
+    """`jaxmps fit` on the twin scene: data from a run of the case itself, two iterations."""
+    r = cli("run", "drop-coarse-2d", "-o", "truth", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = cli("fit", "drop-coarse-2d", "--data", "truth/run.h5", "--param", "surface_tension=0.1",
+            "--iterations", "2", "-o", "fit", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "iteration   1" in r.stdout
+    for name in ("fit.h5", "fitted.toml", "fit.png"):
+        assert (tmp_path / "fit" / name).is_file(), name
+    import h5py
+    with h5py.File(tmp_path / "fit/fit.h5") as f:
+        assert len(f["history/loss"]) == 2 and f["history/loss"][1] < f["history/loss"][0]
+    r = cli("fit", "drop-coarse-2d", "--data", "truth/run.h5", "--param", "heave_omega=8", cwd=tmp_path)
+    assert r.returncode == 2 and "has no heave" in r.stderr

@@ -70,3 +70,32 @@ def test_gradient_equals_jvp_and_finite_differences(build, parameter, step):
     assert reverse != 0.0 and np.isfinite(reverse)
     assert forward == pytest.approx(reverse, rel=1e-6)
     assert central == pytest.approx(reverse, rel=1e-4)
+
+
+def test_rematerialisation_and_segments_keep_values():
+    """checkpoint_every recomputes instead of storing: the same readings and gradient (to
+    round-off). segment_steps cuts the derivative's path through the state: same readings,
+    a segment as long as the run changes nothing, shorter ones give another (truncated)
+    gradient."""
+    c, scene, model, probes, excitation = tank()
+    sim = Simulation(model, STEPS, probes)
+    state = c.initial_state(sim, scene)
+    nbrs = sim.builder.allocate(state.position, extra_capacity=32)
+    physics = model.physics()
+    name = probes[0].name
+
+    def readings(a, **kw):
+        return rollout(sim, state, nbrs, physics, excitation._replace(heave_amplitude=a), STEPS, **kw)[1][name]
+
+    a0 = excitation.heave_amplitude
+    base = np.asarray(jax.jit(readings)(a0))
+    grads = {}
+    for label, kw in {"plain": {}, "remat": {"checkpoint_every": 7}, "long segment": {"segment_steps": STEPS},
+                      "segments": {"segment_steps": 10}}.items():
+        np.testing.assert_allclose(np.asarray(jax.jit(lambda a: readings(a, **kw))(a0)), base, rtol=0, atol=1e-12)
+        grads[label] = float(jax.jit(jax.grad(lambda a: jnp.sum(readings(a, **kw) ** 2)))(a0))
+    assert grads["remat"] == pytest.approx(grads["plain"], rel=1e-9)
+    assert grads["long segment"] == pytest.approx(grads["plain"], rel=1e-9)
+    assert abs(grads["segments"] - grads["plain"]) > 1e-3 * abs(grads["plain"])
+    with pytest.raises(ValueError, match="checkpoint_every"):
+        rollout(sim, state, nbrs, physics, excitation, STEPS, checkpoint_every=0)

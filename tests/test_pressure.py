@@ -75,3 +75,22 @@ def test_run_stops_when_cg_does_not_converge():
     assert "pressure solve did not converge" in r.message and "step 1 " in r.message
     assert int(r.state.step) == 0  # the last good state is the initial one
     np.testing.assert_array_equal(np.asarray(r.state.position), s.position.astype(np.float32))
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-12])
+def test_adjoint_solve_is_right_whatever_the_warm_start(scale, rng):
+    """The derivative of x(b) = A^-1 b, warm-started from a large x0, is A^-1 (cotangent) by
+    reverse mode and by forward mode, also when the cotangent is tiny against x0: the adjoint
+    solve used to start from x0 itself and returned the rest of x0 (a gradient of -2.6e21
+    where forward mode gave 0.38, seen while fitting sigma to a drop)."""
+    s, sys_, _ = system_of("still-water-2d", "float64")
+    A = np.asarray(ppe.dense_matrix(sys_), float)
+    b = jnp.asarray(rng.standard_normal(s.n_rows))
+    x0 = jnp.asarray(np.linalg.solve(A, np.asarray(b)) * 1.01)  # the warm start of a real run
+    c = jnp.asarray(rng.standard_normal(s.n_rows)) * scale
+    f = lambda b: jnp.sum(c * ppe.solve(sys_, b, x0, 1e-12, 4000)[0])
+    reverse = np.asarray(jax.grad(f)(b))
+    expect = np.linalg.solve(A.T, np.asarray(c))
+    np.testing.assert_allclose(reverse, expect, rtol=0, atol=1e-8 * np.abs(expect).max())
+    forward = float(jax.jvp(f, (b,), (c / scale,))[1])
+    assert forward == pytest.approx(float(np.dot(np.asarray(c / scale), expect)) , rel=1e-8)
