@@ -303,3 +303,41 @@ def write(path, result: FitResult, case: Case, data: ProbeData):
         for k, v in data.values.items():
             d.create_dataset(k, data=v)
             m.create_dataset(k, data=result.model[k])
+
+
+def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
+    """The per-step log growth of a random position tangent carried along the case's trajectory
+    by forward-mode differentiation of the step (renormalised each step): a finite-time Lyapunov
+    exponent of the discrete particle dynamics. Its mean lambda over the later steps sets how
+    long a window's exact gradient stays informative: over k steps, particle-scale sensitivity
+    is amplified by about e^(lambda k) (docs/calibration.md has lambda for the shipped scenes).
+    Norm: |dr| / l0 and |du| dt / l0 together. Returns (n_steps,) log growth factors."""
+    import jax
+    import jax.numpy as jnp
+
+    from .simulate import Simulation
+    scene, model, _, excitation = case.build()
+    sim = Simulation(model, 1, ())
+    state = case.initial_state(sim, scene)
+    neighbors = sim.builder.allocate(state.position, extra_capacity=64)
+    physics = model.physics()
+    l0, dt = scene.l0, case.time.dt
+
+    def advance(state, neighbors, tangent):
+        def f(r, u):
+            new, _, _ = sim.step_fn(state._replace(position=r, velocity=u), neighbors, physics, excitation)
+            return new.position, new.velocity
+        new, nb, _ = sim.step_fn(state, neighbors, physics, excitation)
+        _, t = jax.jvp(f, (state.position, state.velocity), tangent)
+        norm = jnp.sqrt(jnp.sum(t[0] ** 2) / l0**2 + jnp.sum(t[1] ** 2) * (dt / l0) ** 2)
+        return new, nb, (t[0] / norm, t[1] / norm), jnp.log(norm)
+
+    advance = jax.jit(advance)
+    r = jax.random.normal(jax.random.PRNGKey(seed), state.position.shape, state.position.dtype)
+    r = r.at[scene.n_fluid:].set(0.0)
+    tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity))
+    logs = []
+    for _ in range(n_steps):
+        state, neighbors, tangent, g = advance(state, neighbors, tangent)
+        logs.append(float(g))
+    return np.asarray(logs)

@@ -1,0 +1,229 @@
+"""Gradients through a run: their cost, their memory, and how far they stay informative.
+
+    .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick]
+
+1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
+   rollout (the ratio the issue targets at <= 3x), plain and rematerialised, after warm-up,
+   median of `repeats`, compile time apart: the twin scene (drop-coarse-2d, float64) and the
+   2D tank (parametric-2d at l0 = 0.02 m, float32).
+2. Memory: the compiled gradient's temporary buffer size (XLA's memory analysis, which is
+   what a run's peak adds to its inputs) at two horizons, with and without
+   `checkpoint_every`.
+3. Where gradients stay informative: the tangent growth rate lambda per scene
+   (calibrate.tangent_growth); for the tank with surface tension, the loss against sigma at
+   three horizons (twin data at sigma = 0.0728) and |d loss / d log sigma| against the horizon,
+   beside the large-scale secant slope between sigma = 0.05 and 0.1.
+4. The twin experiment at a larger size: drop-2d at R = 10 l0, fitting sigma from 0.2 N/m.
+
+Writes benchmarks/results/gradient_cost.md and gradient_horizon.png.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmps import calibrate, casefile, cases
+from jaxmps.cases import ProbeSpec
+from jaxmps.simulate import Simulation, rollout
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def timed(fn, repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        runs.append(time.perf_counter() - t0)
+    med = statistics.median(runs)
+    return med, max(first - med, 0.0)
+
+
+def tank_case(*sets):
+    return casefile.apply_sets(cases.get("parametric-2d"), ["time.settle=0.0", "fluid.surface_tension=0.0728",
+                                                           *sets])
+
+
+class Setup:
+    def __init__(self, case, probe):
+        self.case = case
+        scene, self.model, probes, self.excitation = case.build()
+        self.sim = Simulation(self.model, 100, [p for p in probes if p.name == probe])
+        self.state = case.initial_state(self.sim, scene)
+        self.nbrs = self.sim.builder.allocate(self.state.position, extra_capacity=64)
+        self.physics = self.model.physics()
+        self.probe = probe
+        self.n_fluid = scene.n_fluid
+        self.n_particles = scene.n_particles
+
+    def readings(self, sigma, n_steps, **kw):
+        ph = self.physics._replace(surface_tension=sigma)
+        return rollout(self.sim, self.state, self.nbrs, ph, self.excitation, n_steps, **kw)[1][self.probe]
+
+    def loss_fn(self, data, n_steps, **kw):
+        scale = jnp.var(data)
+        return lambda sigma: jnp.mean((self.readings(sigma, n_steps, **kw) - data) ** 2) / scale
+
+
+def cost_table(repeats, quick):
+    rows = []
+    for label, case, probe, steps in (
+            ("drop-coarse-2d (float64)", cases.get("drop-coarse-2d"), "column", 40),
+            ("parametric-2d l0 = 0.02 (float32)", tank_case(), "side-column", 100 if quick else 200)):
+        s = Setup(case, probe)
+        dtype = s.model.solver.dtype
+        sigma = jnp.asarray(0.0728, dtype)
+        data = jax.jit(lambda x: s.readings(x, steps))(sigma)
+        forward = jax.jit(s.loss_fn(data, steps))
+        t_fwd, c_fwd = timed(lambda: forward(sigma * 1.1), repeats)
+        for remat in (None, 10):
+            grad = jax.jit(jax.value_and_grad(s.loss_fn(data, steps, checkpoint_every=remat)))
+            t_grad, c_grad = timed(lambda: grad(sigma * 1.1), repeats)
+            rows.append((label, s.n_particles, steps, remat, t_fwd, c_fwd, t_grad, c_grad))
+    lines = ["| scene | particles | steps | checkpoint_every | forward s | forward compile s | gradient s | "
+             "gradient compile s | gradient / forward |", "|---|---|---|---|---|---|---|---|---|"]
+    for label, n, steps, remat, tf, cf, tg, cg in rows:
+        lines.append(f"| {label} | {n} | {steps} | {remat or '-'} | {tf:.3f} | {cf:.1f} | {tg:.3f} | {cg:.1f} | "
+                     f"{tg / tf:.2f} |")
+    return lines
+
+
+def memory_table(quick):
+    s = Setup(tank_case(), "side-column")
+    dtype = s.model.solver.dtype
+    sigma = jnp.asarray(0.0728, dtype)
+    lines = ["| horizon (steps) | checkpoint_every | gradient temporaries MiB | forward temporaries MiB |",
+             "|---|---|---|---|"]
+    for steps in ((100, 300) if quick else (200, 800)):
+        data = jnp.zeros(steps, dtype)
+        fwd = jax.jit(s.loss_fn(data, steps)).lower(sigma).compile().memory_analysis().temp_size_in_bytes
+        for remat in (None, int(round(np.sqrt(steps)))):
+            grad = jax.jit(jax.grad(s.loss_fn(data, steps, checkpoint_every=remat)))
+            mem = grad.lower(sigma).compile().memory_analysis().temp_size_in_bytes
+            lines.append(f"| {steps} | {remat or '-'} | {mem / 2**20:.1f} | {fwd / 2**20:.1f} |")
+    return lines
+
+
+def growth_table(quick):
+    lines = ["| scene | lambda per step (mean of steps 40-80) | steps for e^10 |", "|---|---|---|"]
+    for name, sets in (("still-water-2d", []), ("parametric-2d", ["time.settle=0.0", "motion.heave_amplitude=0.0"]),
+                       ("parametric-2d", ["time.settle=0.0"]),
+                       ("parametric-2d + sigma 0.0728", ["time.settle=0.0", "fluid.surface_tension=0.0728"]),
+                       ("drop-coarse-2d", []), ("drop-coarse-2d", ['solver.gradient="classic"']),
+                       ("drop-2d", ["scene.deformation=0.1", "time.dt=5e-4"])):
+        base = name.split(" ")[0]
+        c = casefile.apply_sets(cases.get(base), ['solver.precision="float64"', "solver.cg_tol=1e-12", *sets])
+        lam = float(np.mean(calibrate.tangent_growth(c, 80)[40:]))
+        label = f"{base} " + " ".join(sets)
+        lines.append(f"| {label} | {lam:+.3f} | {10 / lam:.0f} |" if lam > 0 else f"| {label} | {lam:+.3f} | - |")
+    return lines
+
+
+def horizon_study(quick):
+    """Loss against sigma at three horizons, gradient size against horizon (tank with sigma)."""
+    s = Setup(tank_case('solver.precision="float64"', "solver.cg_tol=1e-12"), "side-column")
+    horizons = (25, 100, 400) if not quick else (25, 100)
+    sigmas = np.geomspace(0.02, 0.3, 9 if not quick else 5)
+    out = {"loss": {}, "grad": [], "secant": []}
+    longest = max(horizons)
+    truth = np.asarray(jax.jit(lambda x: s.readings(x, longest))(0.0728))
+    for n in horizons:
+        f = jax.jit(s.loss_fn(jnp.asarray(truth[:n]), n))
+        out["loss"][n] = [float(f(x)) for x in sigmas]
+    grad_horizons = (10, 25, 50, 100, 200, 400) if not quick else (10, 25, 50, 100)
+    for n in grad_horizons:
+        f = s.loss_fn(jnp.asarray(truth[:n]), n)
+        g = jax.jit(jax.grad(lambda th: f(jnp.exp(th))))
+        out["grad"].append(abs(float(g(jnp.log(0.1)))))
+        fj = jax.jit(f)
+        out["secant"].append(abs(float((fj(0.1) - fj(0.05)) / np.log(2.0))))
+    return horizons, sigmas, grad_horizons, out
+
+
+def twin_large(quick):
+    case = casefile.apply_sets(cases.get("drop-2d"), ["scene.deformation=0.1", 'solver.precision="float64"',
+                                                      "solver.cg_tol=1e-12", "time.dt=1e-3", "time.t_end=0.04"])
+    case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
+    scene, model, probes, _ = case.build()
+    sim = Simulation(model, 40, probes)
+    res = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
+    data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
+    r = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=30 if quick else 80)
+    return scene.n_fluid, case.n_steps(), r
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="shorter horizons and fewer points (a smoke run)")
+    args = ap.parse_args()
+    device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
+    t0 = time.perf_counter()
+    md = ["# Gradients through a run: cost, memory, horizon", "",
+          f"Measured by `benchmarks/gradient_cost.py{' --quick' if args.quick else ''}` on {device}; "
+          "medians of {} calls after a warm-up, compile times apart.".format(args.repeats), ""]
+    md += ["## Cost of one gradient against one forward run", ""] + cost_table(args.repeats, args.quick)
+    md += ["", "## Memory of the gradient, with and without rematerialisation", "",
+           "Temporary buffers of the compiled `jax.grad` (XLA memory analysis): what reverse mode stores "
+           "for the backward pass. `checkpoint_every = sqrt(horizon)` stores one state per block and "
+           "recomputes the block.", ""] + memory_table(args.quick)
+    md += ["", "## Tangent growth (calibrate.tangent_growth, float64)", "",
+           "lambda: mean log growth per step of a random position tangent along the trajectory. The exact "
+           "gradient of a window of k steps carries particle-scale sensitivity amplified by about "
+           "e^(lambda k).", ""] + growth_table(args.quick)
+    horizons, sigmas, grad_h, study = horizon_study(args.quick)
+    md += ["", "## Tank with surface tension (parametric-2d, sigma = 0.0728 N/m twin data, float64)", "",
+           "| horizon (steps) | " + " | ".join(f"loss at sigma = {x:.3g}" for x in sigmas) + " |",
+           "|---|" + "---|" * len(sigmas)]
+    for n in horizons:
+        md.append(f"| {n} | " + " | ".join(f"{v:.2e}" for v in study["loss"][n]) + " |")
+    md += ["", "| horizon (steps) | abs d loss / d log sigma at 0.1 (exact gradient) | abs secant 0.05..0.1 |",
+           "|---|---|---|"]
+    for n, g, sct in zip(grad_h, study["grad"], study["secant"]):
+        md.append(f"| {n} | {g:.3e} | {sct:.3e} |")
+    n_fluid, n_steps, r = twin_large(args.quick)
+    md += ["", "## Twin experiment, larger: drop-2d at R = 10 l0 (float64, dt = 1 ms, 40 steps)", "",
+           f"{n_fluid} fluid particles; start sigma = 0.2 N/m, truth 0.0728 N/m: fitted "
+           f"{r.parameters['fluid.surface_tension']:.5g} N/m "
+           f"({100 * (r.parameters['fluid.surface_tension'] / 0.0728 - 1):+.1f}%) after "
+           f"{len(r.history['loss'])} iterations ({r.message}); loss {r.history['loss'][0]:.3e} -> "
+           f"{r.history['loss'][-1]:.3e}; compile {r.compile_seconds:.1f} s, total {r.wall_seconds:.1f} s."]
+    md += ["", f"Total benchmark time {time.perf_counter() - t0:.0f} s."]
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for n in horizons:
+        a.loglog(sigmas, study["loss"][n], "o-", label=f"{n} steps ({n * 2e-3:.2f} s)")
+    a.axvline(0.0728, color="k", lw=0.8)
+    a.set_xlabel("sigma [N/m]")
+    a.set_ylabel("loss (twin data at 0.0728)")
+    a.legend(fontsize=8)
+    a.set_title("tank (parametric-2d): loss against sigma", fontsize=9)
+    b.semilogy(grad_h, study["grad"], "o-", label="|exact gradient| at sigma = 0.1")
+    b.semilogy(grad_h, study["secant"], "s--", label="|secant slope| 0.05..0.1")
+    b.set_xlabel("horizon [steps]")
+    b.set_ylabel("|d loss / d log sigma|")
+    b.legend(fontsize=8)
+    b.set_title("gradient size against horizon", fontsize=9)
+    fig.tight_layout()
+    RESULTS.mkdir(exist_ok=True)
+    fig.savefig(RESULTS / "gradient_horizon.png", dpi=110)
+    (RESULTS / "gradient_cost.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
