@@ -153,10 +153,10 @@ def horizon_study(quick):
 
 def twin_large(quick):
     case = casefile.apply_sets(cases.get("drop-2d"), ["scene.deformation=0.1", 'solver.precision="float64"',
-                                                      "solver.cg_tol=1e-12", "time.dt=1e-3", "time.t_end=0.04"])
+                                                      "solver.cg_tol=1e-12", "time.dt=5e-4", "time.t_end=0.025"])
     case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
     scene, model, probes, _ = case.build()
-    sim = Simulation(model, 40, probes)
+    sim = Simulation(model, 50, probes)
     res = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
     data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
     r = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=30 if quick else 80)
@@ -173,15 +173,22 @@ def main():
     md = ["# Gradients through a run: cost, memory, horizon", "",
           f"Measured by `benchmarks/gradient_cost.py{' --quick' if args.quick else ''}` on {device}; "
           "medians of {} calls after a warm-up, compile times apart.".format(args.repeats), ""]
+    RESULTS.mkdir(exist_ok=True)
+
+    def save():  # after every section: a late failure keeps what was measured
+        (RESULTS / "gradient_cost.md").write_text("\n".join(md) + "\n")
     md += ["## Cost of one gradient against one forward run", ""] + cost_table(args.repeats, args.quick)
+    save()
     md += ["", "## Memory of the gradient, with and without rematerialisation", "",
            "Temporary buffers of the compiled `jax.grad` (XLA memory analysis): what reverse mode stores "
            "for the backward pass. `checkpoint_every = sqrt(horizon)` stores one state per block and "
            "recomputes the block.", ""] + memory_table(args.quick)
+    save()
     md += ["", "## Tangent growth (calibrate.tangent_growth, float64)", "",
            "lambda: mean log growth per step of a random position tangent along the trajectory. The exact "
            "gradient of a window of k steps carries particle-scale sensitivity amplified by about "
            "e^(lambda k).", ""] + growth_table(args.quick)
+    save()
     horizons, sigmas, grad_h, study = horizon_study(args.quick)
     md += ["", "## Tank with surface tension (parametric-2d, sigma = 0.0728 N/m twin data, float64)", "",
            "| horizon (steps) | " + " | ".join(f"loss at sigma = {x:.3g}" for x in sigmas) + " |",
@@ -192,13 +199,15 @@ def main():
            "|---|---|---|"]
     for n, g, sct in zip(grad_h, study["grad"], study["secant"]):
         md.append(f"| {n} | {g:.3e} | {sct:.3e} |")
+    save()
     n_fluid, n_steps, r = twin_large(args.quick)
-    md += ["", "## Twin experiment, larger: drop-2d at R = 10 l0 (float64, dt = 1 ms, 40 steps)", "",
+    md += ["", "## Twin experiment, larger: drop-2d at R = 10 l0 (float64, dt = 0.5 ms, 50 steps)", "",
            f"{n_fluid} fluid particles; start sigma = 0.2 N/m, truth 0.0728 N/m: fitted "
            f"{r.parameters['fluid.surface_tension']:.5g} N/m "
            f"({100 * (r.parameters['fluid.surface_tension'] / 0.0728 - 1):+.1f}%) after "
            f"{len(r.history['loss'])} iterations ({r.message}); loss {r.history['loss'][0]:.3e} -> "
            f"{r.history['loss'][-1]:.3e}; compile {r.compile_seconds:.1f} s, total {r.wall_seconds:.1f} s."]
+    save()
     md += ["", f"Total benchmark time {time.perf_counter() - t0:.0f} s."]
 
     import matplotlib
@@ -221,7 +230,7 @@ def main():
     fig.tight_layout()
     RESULTS.mkdir(exist_ok=True)
     fig.savefig(RESULTS / "gradient_horizon.png", dpi=110)
-    (RESULTS / "gradient_cost.md").write_text("\n".join(md) + "\n")
+    save()
     print("\n".join(md))
 
 

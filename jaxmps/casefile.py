@@ -65,6 +65,8 @@ FIELDS = {
     "solver.surface_high": ("", "eq. 10: n/n0 above this is interior"),
     "solver.surface_alpha": ("", "eq. 11: in between, surface when |F| > alpha |F|0"),
     "solver.courant_max": ("", "a run stops when max|u| dt / l0 passes this"),
+    "solver.max_escaped": ("", "fraction of the fluid particles that may leave the domain (frozen, out of the flow, "
+                           "counted) before a run stops"),
     "solver.neighbor_skin": ("l0", "neighbour-list skin"),
     "solver.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
     "solver.precision": ("", "float32 | float64"),

@@ -257,12 +257,13 @@ def cmd_run(args) -> int:
         sim = Simulation(model, case.time.chunk_steps, probes)
         dtype = model.solver.dtype
         state = State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
-                      jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32))
+                      jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32),
+                      jnp.asarray(restart["escaped"]))
         nbrs = sim.builder.restore(state.position, restart["neighbors"])
     else:
         scene, model, probes, excitation = case.build()
         sim = Simulation(model, case.time.chunk_steps, probes)
-        writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields)
+        writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields, terms=model.terms)
         state, nbrs = case.initial_state(sim, scene), None
         writer.frame(state)
 
@@ -369,7 +370,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.output or f"results/{case.name}-sweep")
     out.mkdir(parents=True, exist_ok=True)
     path = out / "sweep.h5"
-    writer = SweepWriter(path, case, {**changes, "kappa_v": kappas}, [p.name for p in probes], Diagnostics._fields)
+    writer = SweepWriter(path, case, {**changes, "kappa_v": kappas}, [p.name for p in probes], Diagnostics._fields,
+                         model.terms)
     dt, total = case.time.dt, case.n_steps()
     b = len(kappas)
     bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)

@@ -38,6 +38,7 @@ class Solver:
     surface_high: float = 0.97  # eq. 10: n/n0 above this is interior
     surface_alpha: float = 0.9  # eq. 11: |F| > alpha |F|0 is surface
     courant_max: float = 0.2  # stop when max|u| dt / l0 passes this
+    max_escaped: float = 0.01  # fraction of the fluid particles that may leave the domain before a run stops
     neighbor_skin: float = 0.5  # neighbour-list skin, units of l0 (rebuild when a particle moved skin/2)
     capacity_multiplier: float = 1.25  # neighbour capacity over the count at allocation
     precision: str = "float32"
@@ -45,6 +46,8 @@ class Solver:
     def __post_init__(self):
         for f in ("cg_tol", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
             _positive(f"solver.{f}", getattr(self, f))
+        if not (isinstance(self.max_escaped, (int, float)) and 0.0 <= self.max_escaped <= 1.0):
+            raise ValueError(f"solver.max_escaped: {self.max_escaped!r} must be a fraction in [0, 1]")
         if not (0.0 <= self.gamma <= 1.0):
             raise ValueError(f"solver.gamma: {self.gamma!r} must lie in [0, 1]")
         if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):

@@ -28,8 +28,9 @@ def case_text(case) -> str:
     return dumps(case)
 
 
-def write_config(f, case, units: str = "SI: m, s, kg, Pa"):
-    """The /config group every output file starts with: the case as TOML and what reads it."""
+def write_config(f, case, units: str = "SI: m, s, kg, Pa", terms: dict | None = None):
+    """The /config group every output file starts with: the case as TOML and what reads it;
+    `terms` (Model.terms): what the run compiled in, as attributes compiled_<name>."""
     import jax
 
     from . import __version__
@@ -40,6 +41,8 @@ def write_config(f, case, units: str = "SI: m, s, kg, Pa"):
     cfg.attrs["precision"] = case.solver.precision
     cfg.attrs["units"] = units
     cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
+    for name, value in (terms or {}).items():
+        cfg.attrs[f"compiled_{name}"] = value
 
 
 def read_case(f):
@@ -52,7 +55,7 @@ class RunWriter:
     """Writes one run. `frame` appends a saved frame, `chunk` the per-step series, `checkpoint`
     the state to resume from; each flushes. `RunWriter.resume(path)` reopens a stopped run."""
 
-    def __init__(self, path, case, scene, probe_names, diagnostic_names, *, _file=None):
+    def __init__(self, path, case, scene, probe_names, diagnostic_names, *, terms=None, _file=None):
         self.path = Path(path)
         self.xdmf_path = self.path.with_suffix(".xdmf")
         if _file is not None:
@@ -61,7 +64,7 @@ class RunWriter:
             self._frames = {n: self.f["frames"][n] for n in self.f["frames"]}
             return
         self.f = h5py.File(self.path, "w")
-        write_config(self.f, case)
+        write_config(self.f, case, terms=terms)
         self.f.create_dataset("kind", data=np.asarray(scene.kind, np.int8))
         n, d = scene.position.shape
 
@@ -111,7 +114,7 @@ class RunWriter:
         if "restart" in self.f:
             del self.f["restart"]
         g = self.f.create_group("restart")
-        for name in ("position", "velocity", "pressure", "surface", "time", "step"):
+        for name in ("position", "velocity", "pressure", "surface", "time", "step", "escaped"):
             g.create_dataset(name, data=np.asarray(getattr(state, name)))
         from .neighbors import snapshot
         for key, value in snapshot(neighbors).items():
@@ -218,10 +221,10 @@ class SweepWriter:
     /summary/<name>         (B,) max_wall_elevation [m], response_omega [omega_1], growth_rate [1/s]
     """
 
-    def __init__(self, path, case, values: dict, probe_names, diagnostic_names):
+    def __init__(self, path, case, values: dict, probe_names, diagnostic_names, terms=None):
         self.path = Path(path)
         self.f = h5py.File(self.path, "w")
-        write_config(self.f, case, "SI: m, s, kg, Pa; response_omega in units of omega_1")
+        write_config(self.f, case, "SI: m, s, kg, Pa; response_omega in units of omega_1", terms)
         g = self.f.create_group("members")
         for k, v in values.items():
             g.create_dataset(k, data=np.asarray(v, float))

@@ -26,12 +26,15 @@ class Pairs(NamedTuple):
     w_laplacian: jnp.ndarray  # (N, K) W(r_ij) at re_laplacian, 0 for padding
 
 
-def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel) -> Pairs:
-    """Pair geometry from positions and a Dense jax-md index (padded with N)."""
+def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active=None) -> Pairs:
+    """Pair geometry from positions and a Dense jax-md index (padded with N). `active` (N,)
+    bool, when given, drops every pair with an inactive end (escaped particles)."""
     n = position.shape[0]
     rows = neighbor_index.shape[0]
     row = jnp.arange(rows)[:, None]
     valid = neighbor_index < n
+    if active is not None:
+        valid = valid & active[jnp.minimum(neighbor_index, n - 1)] & active[:rows, None]
     j = jnp.where(valid, neighbor_index, row)
     offset = position[j] - position[:rows, None, :]
     # clamp before the root: sqrt(0) has an infinite derivative (PITFALLS).

@@ -1,4 +1,5 @@
-"""Probes: scalar readings taken every step inside the scan (no host callbacks).
+"""Probes: scalar readings taken every step inside the scan (no host callbacks). Escaped
+particles (State.escaped) are left out of every reading.
 
 A probe is a name and a pure function `reading(state) -> scalar`, built by a factory that
 closes over the scene's static data (the `SaveAt(fn=...)` pattern: statistics instead of full
@@ -47,7 +48,7 @@ def wave_highest(name: str, scene: Scene, point, half_width: float | None = None
 
     def reading(state):
         r = state.position
-        near = fluid & (jnp.sqrt(jnp.sum((r[:, :-1] - x) ** 2, axis=-1)) < hw)
+        near = fluid & ~state.escaped & (jnp.sqrt(jnp.sum((r[:, :-1] - x) ** 2, axis=-1)) < hw)
         top = jnp.max(jnp.where(near, r[:, -1], -jnp.inf))
         return top + 0.5 * scene.l0 - level
 
@@ -69,7 +70,7 @@ def wave_column(name: str, scene: Scene, point, width: float | None = None) -> P
 
     def reading(state):
         d2 = jnp.sum((state.position[:, :-1] - x) ** 2, axis=-1)
-        k = jnp.where(fluid, jnp.exp(-0.5 * d2 / (s * s)), 0.0)
+        k = jnp.where(fluid & ~state.escaped, jnp.exp(-0.5 * d2 / (s * s)), 0.0)
         return volume * jnp.sum(k) / norm - level
 
     return Probe(name, reading, "m", "column-height wave probe")
@@ -86,7 +87,7 @@ def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low"
 
     def reading(state):
         r = state.position
-        near = fluid & (jnp.abs(r[:, axis] - plane) < reach)
+        near = fluid & ~state.escaped & (jnp.abs(r[:, axis] - plane) < reach)
         return jnp.max(jnp.where(near, r[:, -1], -jnp.inf)) + 0.5 * scene.l0 - level
 
     return Probe(name, reading, "m", "maximum elevation at a wall")
@@ -116,7 +117,7 @@ def fluid_pressure(name: str, scene: Scene, point, radius: float | None = None) 
     fluid = jnp.asarray(scene.kind == FLUID)
 
     def reading(state):
-        near = fluid & (jnp.sum((state.position - point) ** 2, axis=-1) < radius**2)
+        near = fluid & ~state.escaped & (jnp.sum((state.position - point) ** 2, axis=-1) < radius**2)
         count = jnp.sum(near)
         return jnp.sum(jnp.where(near, state.pressure, 0.0)) / jnp.maximum(count, 1)
 

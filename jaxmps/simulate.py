@@ -25,7 +25,8 @@ CAUSES = {
     NONFINITE: "the state went non-finite (NaN or inf in position, velocity or pressure)",
     CG_FAILED: "the pressure solve did not converge",
     COURANT: "the Courant number passed its bound",
-    ESCAPED: "a fluid particle left the domain",
+    ESCAPED: "more fluid particles left the domain than solver.max_escaped allows (they are frozen and "
+             "taken out of the flow; a run that loses this much fluid no longer conserves it)",
 }
 
 
@@ -92,7 +93,7 @@ class Simulation:
         # checked from least to most severe so that the most severe cause wins
         code = jnp.where(diag.cg_residual > s.cg_tol, CG_FAILED, code)
         code = jnp.where(diag.courant > s.courant_max, COURANT, code)
-        code = jnp.where(~diag.inside, ESCAPED, code)
+        code = jnp.where(diag.escaped > s.max_escaped * self.model.scene.n_fluid, ESCAPED, code)
         code = jnp.where(~diag.finite, NONFINITE, code)
         return code
 
@@ -237,6 +238,11 @@ class Simulation:
                               f"(bound {model.solver.courant_max}), CG {int(values['cg_iterations'])} iterations "
                               f"to residual {values['cg_residual']:.3g} (tol {model.solver.cg_tol}); "
                               f"the last good state is t = {float(lead(state.time)[m]):.6g} s")
+        escaped = lead(jnp.sum(state.escaped, axis=-1))
+        for m in range(b):
+            if escaped[m]:
+                message[m] += (f"; {int(escaped[m])} fluid particle(s) left the domain and were frozen out of the "
+                               f"flow (solver.max_escaped allows {model.solver.max_escaped * model.scene.n_fluid:.0f})")
         wall = _time.perf_counter() - t0
         mask = np.concatenate(accepts, axis=1) if accepts else np.zeros((b, 0), bool)
         keep = [mask[m] for m in range(b)]

@@ -27,6 +27,9 @@ class State(NamedTuple):
     surface: jnp.ndarray  # (N,) bool, free-surface flags of the last step
     time: jnp.ndarray  # scalar, s
     step: jnp.ndarray  # scalar int32
+    # (N,) bool: fluid particles that left the domain (a splash above the head-room): frozen
+    # where they last were inside, at rest, and out of every pair, probe and pressure row
+    escaped: jnp.ndarray
 
 
 class Diagnostics(NamedTuple):
@@ -38,7 +41,7 @@ class Diagnostics(NamedTuple):
     cg_residual: jnp.ndarray  # true relative residual of the pressure solve
     surface_count: jnp.ndarray  # fluid particles flagged free surface
     finite: jnp.ndarray  # bool: position, velocity and pressure all finite
-    inside: jnp.ndarray  # bool: every fluid particle inside the neighbour domain
+    escaped: jnp.ndarray  # int32: fluid particles that have left the domain so far (State.escaped)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -64,6 +67,24 @@ class Model:
     @property
     def dimension(self) -> int:
         return self.scene.dimension
+
+    @property
+    def terms(self) -> dict:
+        """What this model compiled in (written to every output file's /config): a scene
+        computes only what it needs, and this says what that was."""
+        motion = getattr(self.tank_acceleration, "__self__", None)
+        return {"dimension": self.dimension,
+                "surface_tension": self.fluid.surface_tension > 0,
+                "extra_forces": len(self.forces) - (self.fluid.surface_tension > 0),
+                "heave": bool(getattr(motion, "heave", False)),
+                "sway": bool(getattr(motion, "sway", False)),
+                "motion_history": bool(getattr(motion, "history", False)),
+                "tank_motion": self.tank_acceleration is not None,
+                "ghost_layers": self.scene.n_particles > self.scene.n_rows,
+                "wall_particles": self.scene.n_rows > self.scene.n_fluid,
+                "gradient": self.solver.gradient,
+                "kernel": self.solver.kernel,
+                "precision": self.solver.precision}
 
     def physics(self) -> Physics:
         """Default traced parameters of this model (gravity along -e_last)."""
@@ -114,7 +135,8 @@ def stepper(model: Model, builder):
         r = jnp.asarray(scene.position if position is None else position, dtype)
         u = jnp.zeros_like(r) if velocity is None else jnp.asarray(velocity, dtype)
         n = r.shape[0]
-        return State(r, u, jnp.zeros(n, dtype), jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32))
+        return State(r, u, jnp.zeros(n, dtype), jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32),
+                     jnp.zeros(n, bool))
 
     def effective_gravity(t, physics, excitation):
         g = physics.gravity
@@ -124,21 +146,23 @@ def stepper(model: Model, builder):
 
     def step_fn(state: State, neighbors, physics: Physics, excitation=None):
         r, u = state.position, state.velocity
+        active = ~state.escaped
         t = state.step.astype(dtype) * dt  # not an accumulated sum: exact restarts, no drift
         rho = physics.density
         g_eff = effective_gravity(t, physics, excitation)
 
         # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only)
-        p_n = ops.pairs(r, neighbors.idx[:n_fluid], l0, re_d, re_l, solver.kernel)
+        p_n = ops.pairs(r, neighbors.idx[:n_fluid], l0, re_d, re_l, solver.kernel, active)
         acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
         for force in model.forces:
             acc = acc + force(r, u, p_n, state.surface, physics, model)
-        u_star = u.at[:n_fluid].add(dt * acc)
+        u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
         r_star = r + dt * u_star
 
         # 2. number density and free surface at r*, for fluid and wall rows
         neighbors = builder.update(r_star, neighbors)
-        pr = ops.pairs(r_star, neighbors.idx[:n_rows], l0, re_d, re_l, solver.kernel)
+        # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
+        pr = ops.pairs(r_star, neighbors.idx[:n_rows], l0, re_d, re_l, solver.kernel, active)
         n_star = ops.number_density(pr.w_density)
         n_lap = ops.number_density(pr.w_laplacian)
         surface = free_surface(n_star / dref.n0, ops.surface_asymmetry(pr, dref, D), True, solver,
@@ -167,14 +191,21 @@ def stepper(model: Model, builder):
         if model.relaxation:
             u_new = u_new * (1.0 - model.relaxation)
         r_new = r_star + dt * (u_new - u_star)
+        # a fluid particle leaving the domain is frozen at its last position inside: the cell
+        # list covers only the domain, and a thrown droplet says nothing about the tank's flow
+        fluid = jnp.arange(n) < n_fluid
+        leaving = fluid & active & ~builder.inside_domain(r_new, jnp)
+        escaped = state.escaped | leaving
+        r_new = jnp.where(escaped[:, None], r, r_new)
+        u_new = jnp.where(escaped[:, None], 0.0, u_new)
 
         speed = jnp.sqrt(jnp.max(jnp.sum(u_new[:n_fluid] ** 2, axis=-1)))
         finite = jnp.all(jnp.isfinite(r_new)) & jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p))
-        inside = jnp.all(builder.inside_domain(r_new[:n_fluid], jnp))
         surface_all = jnp.zeros(n, bool).at[:n_rows].set(surface)
         diag = Diagnostics(speed, speed * dt / l0, info.iterations, info.residual,
-                           jnp.sum(surface[:n_fluid]).astype(jnp.int32), finite, inside)
-        new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1)
+                           jnp.sum(surface[:n_fluid] & active[:n_fluid]).astype(jnp.int32), finite,
+                           jnp.sum(escaped).astype(jnp.int32))
+        new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1, escaped)
         return new, neighbors, diag
 
     return init_fn, step_fn

@@ -57,6 +57,10 @@ def test_run_writes_the_documented_layout(full_run):
         case = casefile.loads(f["config"].attrs["case"])
         assert case.scene.l0 == 0.05 and case.time.dt == 0.005  # the --set values reached /config
         assert f["config"].attrs["velocity_frame"] == "velocities are relative to the tank"
+        # what was compiled in: still water has walls and ghosts, no motion, no surface tension
+        cfg = f["config"].attrs
+        assert cfg["compiled_dimension"] == 2 and cfg["compiled_ghost_layers"] and cfg["compiled_wall_particles"]
+        assert not cfg["compiled_surface_tension"] and not cfg["compiled_tank_motion"] and not cfg["compiled_heave"]
         n, t = len(f["kind"]), len(f["probes/time"])
         assert t == 300 and len(f["diagnostics/time"]) == t
         assert all(f["probes"][p.name].shape == (t,) for p in case.probes)

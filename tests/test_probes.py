@@ -12,7 +12,7 @@ def state_of(scene, position=None, pressure=None):
     r = jnp.asarray(scene.position if position is None else position, jnp.float32)
     n = r.shape[0]
     p = jnp.zeros(n, jnp.float32) if pressure is None else jnp.asarray(pressure, jnp.float32)
-    return State(r, jnp.zeros_like(r), p, jnp.zeros(n, bool), jnp.asarray(0.0), jnp.asarray(0))
+    return State(r, jnp.zeros_like(r), p, jnp.zeros(n, bool), jnp.asarray(0.0), jnp.asarray(0), jnp.zeros(n, bool))
 
 
 @pytest.mark.parametrize("dimension", [2, 3])
