@@ -152,63 +152,42 @@ def horizon_study(quick):
 
 
 def twin_large(quick):
-    case = casefile.apply_sets(cases.get("drop-2d"), ["scene.deformation=0.1", 'solver.precision="float64"',
-                                                      "solver.cg_tol=1e-12", "time.dt=5e-4", "time.t_end=0.025"])
-    case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
-    scene, model, probes, _ = case.build()
-    sim = Simulation(model, 50, probes)
-    res = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
-    data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
-    r = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=30 if quick else 80)
-    return scene.n_fluid, case.n_steps(), r
+    """drop-2d at R = 10 l0: full gradients over 15 and 25 steps, and 50 steps cut into 10-step
+    segments, each from sigma = 0.2 and 0.03 (truth 0.0728)."""
+    lines = ["| window (steps) | segment_steps | start sigma | fitted sigma | error | iterations | message | "
+             "loss start -> end | wall s |", "|---|---|---|---|---|---|---|---|---|"]
+    n_fluid = 0
+    for steps, segment in ((15, None), (25, None), (50, 10)):
+        case = casefile.apply_sets(cases.get("drop-2d"), ["scene.deformation=0.1", 'solver.precision="float64"',
+                                                          "solver.cg_tol=1e-12", "time.dt=5e-4",
+                                                          f"time.t_end={steps * 5e-4}"])
+        case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
+        scene, model, probes, _ = case.build()
+        n_fluid = scene.n_fluid
+        sim = Simulation(model, steps, probes)
+        res = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
+        data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
+        for start in (0.2, 0.03):
+            r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=30 if quick else 80,
+                              segment_steps=segment)
+            sigma = r.parameters["fluid.surface_tension"]
+            lines.append(f"| {steps} | {segment or '-'} | {start} | {sigma:.5g} | {100 * (sigma / 0.0728 - 1):+.1f}% | "
+                         f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
+                         f"{r.history['loss'][-1]:.3g} | {r.wall_seconds:.0f} |")
+    return [f"{n_fluid} fluid particles, float64, dt = 0.5 ms (mode-2 period 0.30 s = 600 steps), truth 0.0728 N/m.",
+            ""] + lines
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--quick", action="store_true", help="shorter horizons and fewer points (a smoke run)")
-    args = ap.parse_args()
-    device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
-    t0 = time.perf_counter()
-    md = ["# Gradients through a run: cost, memory, horizon", "",
-          f"Measured by `benchmarks/gradient_cost.py{' --quick' if args.quick else ''}` on {device}; "
-          "medians of {} calls after a warm-up, compile times apart.".format(args.repeats), ""]
-    RESULTS.mkdir(exist_ok=True)
-
-    def save():  # after every section: a late failure keeps what was measured
-        (RESULTS / "gradient_cost.md").write_text("\n".join(md) + "\n")
-    md += ["## Cost of one gradient against one forward run", ""] + cost_table(args.repeats, args.quick)
-    save()
-    md += ["", "## Memory of the gradient, with and without rematerialisation", "",
-           "Temporary buffers of the compiled `jax.grad` (XLA memory analysis): what reverse mode stores "
-           "for the backward pass. `checkpoint_every = sqrt(horizon)` stores one state per block and "
-           "recomputes the block.", ""] + memory_table(args.quick)
-    save()
-    md += ["", "## Tangent growth (calibrate.tangent_growth, float64)", "",
-           "lambda: mean log growth per step of a random position tangent along the trajectory. The exact "
-           "gradient of a window of k steps carries particle-scale sensitivity amplified by about "
-           "e^(lambda k).", ""] + growth_table(args.quick)
-    save()
-    horizons, sigmas, grad_h, study = horizon_study(args.quick)
-    md += ["", "## Tank with surface tension (parametric-2d, sigma = 0.0728 N/m twin data, float64)", "",
-           "| horizon (steps) | " + " | ".join(f"loss at sigma = {x:.3g}" for x in sigmas) + " |",
-           "|---|" + "---|" * len(sigmas)]
+def horizon_lines(quick):
+    horizons, sigmas, grad_h, study = horizon_study(quick)
+    lines = ["| horizon (steps) | " + " | ".join(f"loss at sigma = {x:.3g}" for x in sigmas) + " |",
+             "|---|" + "---|" * len(sigmas)]
     for n in horizons:
-        md.append(f"| {n} | " + " | ".join(f"{v:.2e}" for v in study["loss"][n]) + " |")
-    md += ["", "| horizon (steps) | abs d loss / d log sigma at 0.1 (exact gradient) | abs secant 0.05..0.1 |",
-           "|---|---|---|"]
+        lines.append(f"| {n} | " + " | ".join(f"{v:.2e}" for v in study["loss"][n]) + " |")
+    lines += ["", "| horizon (steps) | abs d loss / d log sigma at 0.1 (exact gradient) | abs secant 0.05..0.1 |",
+              "|---|---|---|"]
     for n, g, sct in zip(grad_h, study["grad"], study["secant"]):
-        md.append(f"| {n} | {g:.3e} | {sct:.3e} |")
-    save()
-    n_fluid, n_steps, r = twin_large(args.quick)
-    md += ["", "## Twin experiment, larger: drop-2d at R = 10 l0 (float64, dt = 0.5 ms, 50 steps)", "",
-           f"{n_fluid} fluid particles; start sigma = 0.2 N/m, truth 0.0728 N/m: fitted "
-           f"{r.parameters['fluid.surface_tension']:.5g} N/m "
-           f"({100 * (r.parameters['fluid.surface_tension'] / 0.0728 - 1):+.1f}%) after "
-           f"{len(r.history['loss'])} iterations ({r.message}); loss {r.history['loss'][0]:.3e} -> "
-           f"{r.history['loss'][-1]:.3e}; compile {r.compile_seconds:.1f} s, total {r.wall_seconds:.1f} s."]
-    save()
-    md += ["", f"Total benchmark time {time.perf_counter() - t0:.0f} s."]
+        lines.append(f"| {n} | {g:.3e} | {sct:.3e} |")
 
     import matplotlib
     matplotlib.use("Agg")
@@ -228,9 +207,57 @@ def main():
     b.legend(fontsize=8)
     b.set_title("gradient size against horizon", fontsize=9)
     fig.tight_layout()
-    RESULTS.mkdir(exist_ok=True)
     fig.savefig(RESULTS / "gradient_horizon.png", dpi=110)
-    save()
+    plt.close(fig)
+    return lines
+
+
+SECTIONS = {
+    "cost": ("Cost of one gradient against one forward run", "", None),
+    "memory": ("Memory of the gradient, with and without rematerialisation",
+               "Temporary buffers of the compiled `jax.grad` (XLA memory analysis): what reverse mode stores for "
+               "the backward pass. `checkpoint_every = sqrt(horizon)` stores one state per block and recomputes "
+               "the block.", None),
+    "growth": ("Tangent growth (calibrate.tangent_growth, float64)",
+               "lambda: mean log growth per step of a random position tangent along the trajectory. The exact "
+               "gradient of a window of k steps carries particle-scale sensitivity amplified by about "
+               "e^(lambda k).", None),
+    "horizon": ("Tank with surface tension (parametric-2d, sigma = 0.0728 N/m twin data, float64)",
+                "Loss against sigma at three horizons, and the exact gradient's size against the horizon beside "
+                "the coarse secant slope (gradient_horizon.png).", None),
+    "twin": ("Twin experiment, larger: drop-2d at R = 10 l0", "", None),
+}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="shorter horizons and fewer points (a smoke run)")
+    ap.add_argument("--sections", default=",".join(SECTIONS), help=f"which to (re)measure, of {','.join(SECTIONS)}; "
+                    "the others keep their last results")
+    args = ap.parse_args()
+    device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
+    parts = RESULTS / "gradient_cost"
+    parts.mkdir(parents=True, exist_ok=True)
+    run = {"cost": lambda: cost_table(args.repeats, args.quick), "memory": lambda: memory_table(args.quick),
+           "growth": lambda: growth_table(args.quick), "horizon": lambda: horizon_lines(args.quick),
+           "twin": lambda: twin_large(args.quick)}
+    for name in args.sections.split(","):
+        if name not in SECTIONS:
+            raise SystemExit(f"--sections: {name!r} is not one of {', '.join(SECTIONS)}")
+        t0 = time.perf_counter()
+        lines = run[name]()
+        title, intro, _ = SECTIONS[name]
+        stamp = (f"Measured by `benchmarks/gradient_cost.py --sections {name}{' --quick' if args.quick else ''}` "
+                 f"on {device} in {time.perf_counter() - t0:.0f} s; timings are medians of {args.repeats} calls "
+                 "after a warm-up, compile times apart.")
+        (parts / f"{name}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
+                                                    *lines]) + "\n")
+    md = ["# Gradients through a run: cost, memory, horizon", ""]
+    for name in SECTIONS:
+        if (parts / f"{name}.md").is_file():
+            md += [(parts / f"{name}.md").read_text()]
+    (RESULTS / "gradient_cost.md").write_text("\n".join(md))
     print("\n".join(md))
 
 
