@@ -273,7 +273,12 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         quiet = quiet + 1 if float(jnp.max(jnp.abs(new - theta))) < xtol else 0
         theta = new
         if quiet >= patience:
-            converged, message = True, f"converged after {k + 1} iterations (relative steps below {xtol})"
+            if history["loss"][-1] < history["loss"][0] or k == 0:
+                converged, message = True, f"converged after {k + 1} iterations (relative steps below {xtol})"
+            else:  # small steps without any progress: noise, not a minimum
+                message = (f"stalled after {k + 1} iterations: the steps fell below {xtol} but the loss did not "
+                           f"fall ({history['loss'][0]:.4g} -> {history['loss'][-1]:.4g}); the gradient is not "
+                           "informative over this window (shorten it, or use segment_steps: docs/calibration.md)")
             break
     theta, model = best
     return FitResult({n: float(jnp.exp(theta[i])) for i, n in enumerate(obj.names)}, dict(parameters),

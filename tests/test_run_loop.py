@@ -67,3 +67,26 @@ def test_chunking_does_not_change_the_result():
     b = Simulation(m, 20).run(n_steps=50)  # 20 + 20 + 10: a short last chunk
     assert a.ok and b.ok and int(b.state.step) == 50
     np.testing.assert_array_equal(np.asarray(a.state.position), np.asarray(b.state.position))
+
+
+def test_capacity_exhausted_mid_run_is_repaired_and_equals_ample_capacity():
+    """A run continued from a mid-run state (a dam break 100 steps in, off the lattice) with
+    a neighbour list starved to half its row capacity and due for a rebuild: the overflow shows
+    at the rebuild inside the next chunk, the host reallocates and reruns that chunk, and the
+    result equals the same continuation with the ample list. Float64, 40 steps: the repaired
+    list orders pairs differently, and this flow amplifies that round-off fast (measured with a
+    fresh list against the carried one: 2e-14 m after 30 steps, 1.4e-11 m after 50, 1e-3 m after
+    100: surface flags flip), so the tolerance 1e-6 l0 holds at 40 steps and not at 100."""
+    s, m = dam_break(precision="float64", cg_tol=1e-11)
+    first = Simulation(m, 50).run(n_steps=100)
+    assert first.ok and first.neighbor_reallocations == 0
+    sim = Simulation(m, 20)
+    ample = first.neighbors
+    half = ample.idx.shape[1] // 2
+    starved = ample.set(idx=ample.idx[:, :half], max_occupancy=half,
+                        reference_position=ample.reference_position + 10 * s.l0)
+    a = sim.run(n_steps=40, state=first.state, neighbors=starved)
+    b = sim.run(n_steps=40, state=first.state, neighbors=ample)
+    assert a.ok and b.ok and int(a.state.step) == int(b.state.step) == 140
+    assert a.neighbor_reallocations >= 1 and b.neighbor_reallocations == 0
+    np.testing.assert_allclose(np.asarray(a.state.position), np.asarray(b.state.position), atol=1e-6 * s.l0)
