@@ -21,7 +21,7 @@ run: venv
 	$(VENV)/bin/jaxmps run $(CASE) -o $(OUT)
 
 test: venv
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q tests notebooks --nbmake
 
 test-slow: venv
 	$(PY) -m pytest -q -m slow

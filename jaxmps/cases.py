@@ -235,14 +235,30 @@ class Case:
         """The same case at spacing l0, with dt scaled by the same factor (same Courant number)."""
         return self.override({"scene.l0": l0, "time.dt": self.time.dt * l0 / self.scene.l0})
 
-    def run(self, t_end: float | None = None, **run_kwargs):
+    def run(self, t_end: float | None = None, *, progress: bool = False, **run_kwargs):
         """Build, settle if asked, start the initial wave and run to t_end (default time.t_end);
-        `run_kwargs` go to `Simulation.run` (on_chunk, throw, ...)."""
+        `progress` shows a bar (tqdm, in simulated seconds; also in Jupyter); `run_kwargs` go
+        to `Simulation.run` (on_chunk, throw, ...)."""
         from .simulate import Simulation
         scene, model, probes, excitation = self.build()
         sim = Simulation(model, self.time.chunk_steps, probes)
-        return sim.run(t_end=self.time.t_end if t_end is None else t_end, state=self.initial_state(sim, scene),
-                       excitation=excitation, **run_kwargs)
+        t_end = self.time.t_end if t_end is None else t_end
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=round(t_end, 6), unit="s", desc=self.name,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}]")
+            inner = run_kwargs.pop("on_chunk", None)
+
+            def on_chunk(chunk):
+                bar.update(round(float(chunk.state.time) - bar.n, 6))
+                if inner is not None:
+                    inner(chunk)
+            run_kwargs["on_chunk"] = on_chunk
+        try:
+            return sim.run(t_end=t_end, state=self.initial_state(sim, scene), excitation=excitation, **run_kwargs)
+        finally:
+            if progress:
+                bar.close()
 
     def initial_state(self, simulation, scene):
         """The state at t = 0: the lattice, settled for `time.settle` seconds if asked, with the
