@@ -258,7 +258,8 @@ def cmd_run(args) -> int:
         dtype = model.solver.dtype
         state = State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
                       jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32),
-                      jnp.asarray(restart["escaped"]))
+                      # files written before escape handling have no mask: nothing had escaped
+                      jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))))
         nbrs = sim.builder.restore(state.position, restart["neighbors"])
     else:
         scene, model, probes, excitation = case.build()
