@@ -6,14 +6,16 @@ independent reference, with the wall time, over resolution and solver variants.
 Scenes and references (2D, float32 unless the variant says otherwise):
 - still water (still-water-2d, settled 1 s, then 2 s): the time-averaged pressure of the bottom
   wall particles at the centre against hydrostatics rho g (h - z_wall), z_wall = -l0/2; and the
-  spurious flow, the mean fluid speed over the last second over sqrt(g h).
+  spurious flow: the largest particle speed of each step, averaged over the last second, over
+  sqrt(g h).
 - free decay (free-decay-2d: a 5 mm mode-1 wave, settled as the case says): the zero-crossing
   period of the side column probe over 2 linear periods against linear theory 2 pi / omega_1,
   omega_1^2 = g k tanh(k h), k = pi / B.
 - drop (drop-square-2d: a square of half-width 1 cm relaxing to a circle, 1.5 s): the centre
   pressure averaged over t > 0.9 s against Laplace, sigma / R with R from the fluid area.
 Variants: l0 at three values (dt scaled with l0, the same Courant number), and at the base l0:
-dt / 2, cg_tol 1e-7, float64 (cg_tol 1e-10), the classic gradient, the classic kernel.
+dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, and says so),
+float64 (cg_tol 1e-10), the classic gradient, the classic kernel.
 Per run: error, ms per step (median chunk after the first, so without compile), steps, total
 seconds (with compile and settling), particles. Writes benchmarks/results/accuracy.md (the table and
 the observed order of convergence in l0) and accuracy.png (error against total seconds).
@@ -31,7 +33,7 @@ import jax
 import numpy as np
 
 from jaxmps import analysis, casefile, cases, theory
-from jaxmps.simulate import Simulation
+from jaxmps.simulate import RunFailed, Simulation
 
 RESULTS = Path(__file__).parent / "results"
 G = 9.81
@@ -83,6 +85,7 @@ def variants(base, l0s, base_l0):
         out.append((f"l0 = {l0}", base.at_resolution(l0)))
     b = base.at_resolution(base_l0)
     out += [(f"l0 = {base_l0}, dt / 2", b.override({"time.dt": b.time.dt / 2})),
+            (f"l0 = {base_l0}, cg_tol 1e-6", b.override({"solver.cg_tol": 1e-6})),
             (f"l0 = {base_l0}, cg_tol 1e-7", b.override({"solver.cg_tol": 1e-7})),
             (f"l0 = {base_l0}, float64", casefile.apply_sets(b, ['solver.precision="float64"', "solver.cg_tol=1e-10"])),
             (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
@@ -107,7 +110,15 @@ def main():
         cfgs = [(f"l0 = {l0}", base.at_resolution(l0)) for l0 in l0s[:2]] if args.quick else variants(base, l0s,
                                                                                                       base_l0)
         for label, case in cfgs:
-            scene, r, ms, total, errors = fn(case)
+            try:
+                scene, r, ms, total, errors = fn(case)
+            except RunFailed as e:  # a variant that cannot run is a result too (float32 at cg_tol 1e-7)
+                rows.append({"scene": name, "variant": label, "metric": "-", "reference": reference,
+                             "error": float("nan"), "ms": float("nan"), "steps": int(e.result.state.step),
+                             "total": float("nan"), "particles": case.build_scene().n_particles, "l0": case.scene.l0,
+                             "status": "failed in settling: " + e.result.message.split(";")[0]})
+                print(name, label, "failed:", e.result.message, flush=True)
+                continue
             for metric, err in errors.items():
                 rows.append({"scene": name, "variant": label, "metric": metric, "reference": reference,
                              "error": float(err), "ms": ms, "steps": int(r.state.step), "total": total,
@@ -120,7 +131,7 @@ def main():
           "| scene | variant | metric | reference | error | ms per step | steps | total s | particles | run |",
           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        ok = "completed" if r["status"].startswith("completed") else r["status"].split(":")[0]
+        ok = "completed" if r["status"].startswith("completed") else r["status"]
         md.append(f"| {r['scene']} | {r['variant']} | {r['metric']} | {r['reference']} | {r['error']:+.4f} | "
                   f"{r['ms']:.2f} | {r['steps']} | {r['total']:.0f} | {r['particles']} | {ok} |")
     md += ["", "## Observed order of convergence in l0", "",
@@ -141,11 +152,11 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    metrics = sorted({(r["scene"], r["metric"]) for r in rows})
+    metrics = sorted({(r["scene"], r["metric"]) for r in rows if r["metric"] != "-"})
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
     for ax, (scene, metric) in zip(axes[0], metrics):
         for r in rows:
-            if r["scene"] == scene and r["metric"] == metric:
+            if r["scene"] == scene and r["metric"] == metric and np.isfinite(r["error"]):
                 marker = "o" if "," not in r["variant"] else "s"
                 ax.loglog(r["total"], max(abs(r["error"]), 1e-6), marker, label=r["variant"])
         ax.set_xlabel("total seconds (2-core CPU)")

@@ -1,0 +1,84 @@
+"""Write the README's speed-accuracy section from the benchmark results, so that nothing in it is
+typed in by hand.
+
+    .venv/bin/python benchmarks/readme_tables.py
+
+Reads benchmarks/results/accuracy.md (benchmarks/accuracy.py) and term_cost.md
+(benchmarks/term_cost.py) and replaces what stands between the markers
+`<!-- speed-accuracy:start -->` and `<!-- speed-accuracy:end -->` in README.md: a compact table
+(one row per scene, metric and resolution: error, ms per step, total seconds), the chart
+benchmarks/results/accuracy.png, the cost of each optional term, and a recommendation computed
+from the table (the cheapest run within a stated error, per metric).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+START, END = "<!-- speed-accuracy:start -->", "<!-- speed-accuracy:end -->"
+
+
+def table(path: Path):
+    lines = path.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    head = [c.strip() for c in lines[start].strip("|").split("|")]
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append(dict(zip(head, [c.strip() for c in line.strip("|").split("|")])))
+    return rows
+
+
+def section() -> str:
+    acc = table(RESULTS / "accuracy.md")
+    out = [START, "", "Measured by `benchmarks/accuracy.py` on a 2-core CPU (2D, float32; written into this README by "
+           "`benchmarks/readme_tables.py`). Error against the reference named; cost per step without compile "
+           "and the run's total seconds with compile and settling.", "",
+           "| scene | metric | variant | error | ms per step | total s |", "|---|---|---|---|---|---|"]
+    for r in acc:
+        out.append(f"| {r['scene']} | {r['metric']} | {r['variant']} | {r['error']} | {r['ms per step']} | "
+                   f"{r['total s']} |")
+    out += ["", "![error against cost](benchmarks/results/accuracy.png)", ""]
+    # the recommendation: per metric, the cheapest completed run with an error under 1%
+    out.append("For an error under 1%, per metric (the cheapest completed run that reached it):")
+    out.append("")
+    for key in sorted({(r["scene"], r["metric"]) for r in acc if r["metric"] != "-"}):
+        runs = [r for r in acc if (r["scene"], r["metric"]) == key and r["run"] == "completed"]
+        if not runs:
+            continue
+        good = [r for r in runs if abs(float(r["error"])) < 0.01]
+        if good:
+            pick = min(good, key=lambda r: float(r["total s"]))
+            out.append(f"- {key[0]}, {key[1]}: {pick['variant']} (error {pick['error']}, {pick['ms per step']} ms per "
+                       f"step, {pick['total s']} s in all)")
+        else:
+            best = min(runs, key=lambda r: abs(float(r["error"])))
+            out.append(f"- {key[0]}, {key[1]}: no run reached 1%; the best was {best['variant']} (error "
+                       f"{best['error']}, {best['total s']} s)")
+    out += ["", "The errors are not monotone in l0: the still-water figures are 1 s time averages of a field "
+            "that jitters at the particle scale, and the wave period carries the free-surface wave defect "
+            "(Status above), so a pick says what this table measured, not a converged trend.", ""]
+    if (RESULTS / "term_cost.md").is_file():
+        out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
+                "| variant | ms per step | / bare tank |", "|---|---|---|"]
+        for r in table(RESULTS / "term_cost.md"):
+            out.append(f"| {r['variant']} | {r['ms per step']} | {r['/ bare tank']} |")
+    out += ["", END]
+    return "\n".join(out)
+
+
+def main():
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    if START not in text or END not in text:
+        raise SystemExit(f"README.md has no {START} ... {END} markers")
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    readme.write_text(head + section() + tail)
+    print("README.md: speed-accuracy section rewritten")
+
+
+if __name__ == "__main__":
+    main()
