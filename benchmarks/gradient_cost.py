@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import platform
-import statistics
 import time
 from pathlib import Path
 
@@ -33,21 +32,9 @@ import numpy as np
 from jaxmps import calibrate, casefile, cases
 from jaxmps.cases import ProbeSpec
 from jaxmps.simulate import Simulation, rollout
+from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 RESULTS = Path(__file__).parent / "results"
-
-
-def timed(fn, repeats):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t0)
-    med = statistics.median(runs)
-    return med, max(first - med, 0.0)
 
 
 def tank_case(*sets):

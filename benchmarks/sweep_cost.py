@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -23,19 +21,7 @@ import numpy as np
 
 from jaxmps import cases, sweep
 from jaxmps.simulate import Simulation
-
-
-def timed(fn, repeats):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t0)
-    med = statistics.median(runs)
-    return med, max(first - med, 0.0)
+from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 
 def main():

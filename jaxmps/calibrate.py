@@ -150,6 +150,20 @@ def check_parameters(case: Case, parameters: dict):
                              f"give the case a {kind} before fitting its parameters")
 
 
+def check_data(case: Case, data: ProbeData):
+    """Every probe of the data is a smooth probe of the case (no jax: the CLI calls it first)."""
+    kinds = {p.name: p.kind for p in case.probes}
+    for name in data.values:
+        if name not in kinds:
+            raise ValueError(f"fit: the data's probe {name!r} is not a probe of case {case.name!r} "
+                             f"(its probes: {', '.join(kinds) or 'none'}); name the column after one, or pick "
+                             "one with probe=/--probe")
+        if kinds[name] not in SMOOTH_PROBE_KINDS:
+            raise ValueError(f"fit: probe {name!r} is a {kinds[name]!r} probe, piecewise constant in the particle "
+                             f"positions (zero gradient almost everywhere); fit a smooth probe: "
+                             f"{', '.join(SMOOTH_PROBE_KINDS)}")
+
+
 def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, segment_steps=None,
               checkpoint_every=None) -> Objective:
     """The loss as a pure function of theta = log(parameter values), ready for jax.grad."""
@@ -158,16 +172,8 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
     from .simulate import Simulation, rollout
     from .sweep import traced
     check_parameters(case, parameters)
+    check_data(case, data)
     case = case.override(dict(parameters))  # compiles what the start values need (surface tension on)
-    kinds = {p.name: p.kind for p in case.probes}
-    for name in data.values:
-        if name not in kinds:
-            raise ValueError(f"fit: the data's probe {name!r} is not a probe of case {case.name!r} "
-                             f"(its probes: {', '.join(kinds) or 'none'})")
-        if kinds[name] not in SMOOTH_PROBE_KINDS:
-            raise ValueError(f"fit: probe {name!r} is a {kinds[name]!r} probe, piecewise constant in the particle "
-                             f"positions (zero gradient almost everywhere); fit a smooth probe: "
-                             f"{', '.join(SMOOTH_PROBE_KINDS)}")
     t = data.time
     lo, hi = (t[0], t[-1]) if window is None else (float(window[0]), float(window[1]))
     keep = (t >= lo) & (t <= hi)

@@ -452,11 +452,7 @@ def cmd_fit(args) -> int:
     try:
         data = calibrate.load_data(args.data, args.probe)
         calibrate.check_parameters(case, parameters)  # before jax loads: bad input answers at once
-        kinds = {p.name: p.kind for p in case.probes}
-        missing = [n for n in data.values if n not in kinds]
-        if missing:
-            raise ValueError(f"the data's probe {missing[0]!r} is not a probe of case {case.name!r} "
-                             f"(its probes: {', '.join(kinds) or 'none'}); use --probe or rename the column")
+        calibrate.check_data(case, data)
     except ValueError as e:
         return _fail(str(e))
     out = Path(args.output or f"results/{case.name}-fit")

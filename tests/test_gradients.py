@@ -34,13 +34,17 @@ def tank_with_surface_tension():
     return tank("fluid.surface_tension=0.0728")
 
 
-def loss_of(build, parameter):
+def prepared(build):
+    """(simulation, start state, neighbour list with head-room, physics, excitation, probe name)."""
     c, scene, model, probes, excitation = build()
     sim = Simulation(model, STEPS, probes)
     state = c.initial_state(sim, scene)
     nbrs = sim.builder.allocate(state.position, extra_capacity=32)
-    physics = model.physics()
-    name = probes[0].name
+    return sim, state, nbrs, model.physics(), excitation, probes[0].name
+
+
+def loss_of(build, parameter):
+    sim, state, nbrs, physics, excitation, name = prepared(build)
 
     def loss(value):
         ph, ex = physics, excitation
@@ -77,12 +81,7 @@ def test_rematerialisation_and_segments_keep_values():
     round-off). segment_steps cuts the derivative's path through the state: same readings,
     a segment as long as the run changes nothing, shorter ones give another (truncated)
     gradient."""
-    c, scene, model, probes, excitation = tank()
-    sim = Simulation(model, STEPS, probes)
-    state = c.initial_state(sim, scene)
-    nbrs = sim.builder.allocate(state.position, extra_capacity=32)
-    physics = model.physics()
-    name = probes[0].name
+    sim, state, nbrs, physics, excitation, name = prepared(tank)
 
     def readings(a, **kw):
         return rollout(sim, state, nbrs, physics, excitation._replace(heave_amplitude=a), STEPS, **kw)[1][name]
