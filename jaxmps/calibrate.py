@@ -218,12 +218,13 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
 
 def default_optimizer(learning_rate: float = 0.1, decay: float = 0.97, clip: float = 10.0):
     """Adam on theta = log(value), learning rate `learning_rate` decaying by `decay` per
-    iteration, after clipping the gradient's norm to `clip`. The clip is there for the rare
-    parameter value where the particle dynamics' tangent explodes (measured on a coarse drop:
-    one gradient of -2.6e21 among neighbours of order 1, the others matching finite
-    differences): unclipped, it fills Adam's second moment and drives the next 40 steps away
-    from the minimum. The loss is normalised by the data's variance, so gradients of order
-    1-10 are the normal range."""
+    iteration, after clipping the gradient's norm to `clip`. The clip bounds what one
+    outsized gradient can do: over windows longer than the tangent growth allows, exact
+    gradients reach 1e4-1e13 where the loss's slope is of order 1 (docs/calibration.md), and
+    unclipped such a value fills Adam's second moment and stalls the next steps (seen with a
+    -2.6e21 gradient, which then turned out to be the adjoint-solve bug fixed in
+    pressure.solve). The loss is normalised by the data's variance, so gradients of order 1-10
+    are the normal range."""
     import optax
     return optax.chain(optax.clip_by_global_norm(clip),
                        optax.adam(optax.exponential_decay(learning_rate, transition_steps=1, decay_rate=decay)))
