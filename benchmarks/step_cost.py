@@ -1,54 +1,51 @@
 """Cost of one MPS step, split into neighbour update, operators and pressure solve.
 
-    .venv/bin/python benchmarks/step_cost.py [--quick]
+    .venv/bin/python benchmarks/step_cost.py [--quick] [--large] [--set 'solver.preconditioner="jacobi"']
 
-Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at l0 = 0.02, 0.01, 0.005 m and a
-3D tank (0.2 m x 0.2 m base, 0.1 m deep) at l0 = 0.02 and 0.0125 m, each advanced 40 steps from
-the lattice first (so the pressure solve sees a settling state, not the trivial first step).
-Every figure is a median over repeats after warm-up, with block_until_ready; compile time is
-the first call minus one run. Writes benchmarks/results/step_cost.md.
+Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at l0 = 0.02, 0.01, 0.005, 0.0025 m
+(and 0.00125 m, 130,000 particles, with --large) and a 3D tank (0.2 m x 0.2 m base, 0.1 m deep)
+at l0 = 0.02, 0.0125, 0.01 m (and 1/120 m with --large), each advanced 40 steps from the lattice
+first (so the pressure solve sees a settling state, not the trivial first step). Every figure is
+a median over repeats after warm-up, with block_until_ready; compile time is the first call minus
+one run; memory is XLA's analysis of the compiled step (arguments, outputs and temporaries),
+which says how far N can grow on this machine. Writes benchmarks/results/step_cost.md (or --out).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-from jaxmps import operators as ops
-from jaxmps import pressure as ppe
-from jaxmps import scene as sc
-from jaxmps.config import Fluid, Solver
-from jaxmps.simulate import Simulation
-from jaxmps.step import make_model
-from jaxmps.surface import free_surface
+sys.path.insert(0, str(Path(__file__).parent))
+import timing  # noqa: E402
+
+from jaxmps import casefile, cases  # noqa: E402
+from jaxmps import operators as ops  # noqa: E402
+from jaxmps import pressure as ppe  # noqa: E402
+from jaxmps import scene as sc  # noqa: E402
+from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.step import make_model  # noqa: E402
+from jaxmps.surface import free_surface  # noqa: E402
 
 
 def timed(fn, *args, repeats=10):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        runs.append(time.perf_counter() - t0)
-    med = statistics.median(runs)
-    return med * 1e3, max(first - med, 0.0)
+    seconds, compile_s = timing.timed(lambda: fn(*args), repeats)
+    return seconds * 1e3, compile_s
 
 
-def measure(label, scene, dt, repeats):
-    solver = Solver()
+def measure(label, scene, dt, repeats, solver=Solver()):
     model = make_model(scene, Fluid(), solver, dt)
     sim = Simulation(model, 40)
     r = sim.run(n_steps=40)
-    assert r.ok, r.message
+    # a settling run that stops (float32 cannot reach the tolerance on the largest systems) is
+    # timed from its last good state and says so
+    settle_note = "" if r.ok else r.message.split(";")[0]
     state, nbrs = r.state, r.neighbors
     b = sim.builder
     phys = model.physics()
@@ -59,6 +56,9 @@ def measure(label, scene, dt, repeats):
 
     step = jax.jit(lambda st, nb: sim.step_fn(st, nb, phys)[0].position)
     step_ms, step_compile = timed(step, state, nbrs, repeats=repeats)
+    mem = step.lower(state, nbrs).compile().memory_analysis()
+    mem_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes +
+                                                mem.temp_size_in_bytes) / 2**20
 
     update = jax.jit(lambda r, nb: b.update(r, nb).idx)
     update_ms, _ = timed(update, state.position, nbrs, repeats=repeats)
@@ -85,49 +85,79 @@ def measure(label, scene, dt, repeats):
     p_ref = rho * l0**2 / dt**2
     src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
     rhs = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref  # as in step.py
-    solve = jax.jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter))
+    coarse = ppe.coarse_grid_for(scene, solver)  # as step.py chooses it
+    if coarse is not None:
+        system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
+    n_agg = 0 if coarse is None else coarse.size
+    solve = jax.jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg))
     x0 = state.pressure[:m] / p_ref
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
     _, info = solve(rhs, x0)
     return dict(label=label, N=scene.n_particles, fluid=nf, rows=m, K=int(nbrs.idx.shape[1]),
                 step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
-                solve=solve_ms, iters=int(info.iterations), residual=float(info.residual))
+                solve=solve_ms, iters=int(info.iterations), residual=float(info.residual), memory=mem_mb,
+                coarse=n_agg, note=settle_note)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="only the two smallest scenes")
+    ap.add_argument("--large", action="store_true", help="add 2D l0 = 0.00125 m and 3D l0 = 1/120 m")
+    ap.add_argument("--set", action="append", default=[], metavar="solver.FIELD=VALUE",
+                    help="a solver field, as in case files (for example solver.preconditioner=\"jacobi\")")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "step_cost.md"))
     args = ap.parse_args()
+    solver = Solver()
+    for item in args.set:
+        key, _, value = item.partition("=")
+        if not key.startswith("solver."):
+            raise SystemExit(f"--set {item!r}: only solver.* fields")
+        solver = casefile.apply_sets(cases.Case("bench", solver=solver), [item]).solver
     scenes = [("2D l0=0.02", sc.tank((1.0, 0.4), 0.2, 0.02), 2e-3),
               ("2D l0=0.01", sc.tank((1.0, 0.4), 0.2, 0.01), 1e-3),
               ("2D l0=0.005", sc.tank((1.0, 0.4), 0.2, 0.005), 5e-4),
+              ("2D l0=0.0025", sc.tank((1.0, 0.4), 0.2, 0.0025), 2.5e-4),
               ("3D l0=0.02", sc.tank((0.2, 0.2, 0.2), 0.1, 0.02), 2e-3),
-              ("3D l0=0.0125", sc.tank((0.2, 0.2, 0.2), 0.1, 0.0125), 1.25e-3)]
+              ("3D l0=0.0125", sc.tank((0.2, 0.2, 0.2), 0.1, 0.0125), 1.25e-3),
+              ("3D l0=0.01", sc.tank((0.2, 0.2, 0.2), 0.1, 0.01), 1e-3)]
+    if args.large:
+        scenes.insert(4, ("2D l0=0.00125", sc.tank((1.0, 0.4), 0.2, 0.00125), 1.25e-4))
+        scenes.append(("3D l0=1/120", sc.tank((0.2, 0.2, 0.2), 0.1, 1 / 120), 1 / 1200))
     if args.quick:
-        scenes = [scenes[0], scenes[3]]
+        scenes = [scenes[0], next(s for s in scenes if s[0].startswith("3D"))]
     rows = []
     for label, scene, dt in scenes:
-        res = measure(label, scene, dt, repeats=10)
+        res = measure(label, scene, dt, repeats=10 if scene.n_particles < 50_000 else 3, solver=solver)
         rows.append(res)
         print(res, flush=True)
+    changed = ", ".join(args.set) or "defaults"
     lines = [
-        "# Step cost (still-water tank, float32, CPU)",
+        f"# Step cost (still-water tank, float32, CPU; solver: {changed})",
         "",
-        f"Made by `.venv/bin/python benchmarks/step_cost.py` on {platform.processor() or platform.machine()}, "
+        f"Made by `.venv/bin/python benchmarks/step_cost.py{' --large' if args.large else ''}"
+        f"{''.join(f' --set {x}' for x in args.set)}` on {platform.processor() or platform.machine()}, "
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
-        "Medians of 10 runs after warm-up (block_until_ready); compile time is the first call minus one run.",
-        "`update` is the jax-md neighbour update without a rebuild, `rebuild` with one; `operators` is the",
-        "pair geometry at both radii, number density, surface detection, divergence, gradient and the viscous",
-        "Laplacian; `solve` is the Jacobi-PCG pressure solve from the previous pressure (tol 1e-5).",
+        "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
+        "call minus one run. `update` is the jax-md neighbour update without a rebuild, `rebuild` with one;",
+        "`operators` is the pair geometry at both radii, number density, surface detection, divergence, gradient",
+        "and the viscous Laplacian; `solve` is the pressure solve from the previous pressure (tol "
+        f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
+        "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
+        "analysis of the compiled step (arguments + outputs + temporaries).",
         "",
-        "| scene | particles (fluid / rows) | K | step ms | compile s | update ms | rebuild ms | operators ms | solve ms | CG iters | residual |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scene | particles (fluid / rows) | K | step ms | us/particle-step | compile s | update ms | rebuild ms | "
+        "operators ms | solve ms | CG iters | residual | coarse | memory MB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(f"| {r['label']} | {r['N']} ({r['fluid']} / {r['rows']}) | {r['K']} | {r['step']:.1f} | "
-                     f"{r['compile']:.1f} | {r['update']:.2f} | {r['rebuild']:.1f} | {r['ops']:.1f} | "
-                     f"{r['solve']:.1f} | {r['iters']} | {r['residual']:.1e} |")
+                     f"{1e3 * r['step'] / r['N']:.2f} | {r['compile']:.1f} | {r['update']:.2f} | {r['rebuild']:.1f} | "
+                     f"{r['ops']:.1f} | {r['solve']:.1f} | {r['iters']} | {r['residual']:.1e} | {r['coarse']} | "
+                     f"{r['memory']:.0f} |")
+    notes = [f"- {r['label']}: the 40 settling steps stopped early ({r['note']}); timed from the last good state."
+             for r in rows if r["note"]]
+    if notes:
+        lines += [""] + notes
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

@@ -10,6 +10,7 @@ from .kernels import KERNELS
 GRADIENTS = ("symmetric", "classic")
 PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
+PRECONDITIONERS = ("auto", "two-level", "jacobi")
 
 
 def _positive(name, value):
@@ -28,6 +29,14 @@ class Solver:
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
+    # "two-level": Jacobi plus a coarse-grid correction on aggregates (cells of about
+    # `coarse_unknowns` unknowns, at most `coarse_max_cells`); "jacobi" alone; "auto": two-level
+    # when the domain is at least `coarse_from` spacings wide (where Jacobi's iteration count,
+    # which grows with that width, makes it pay), else Jacobi [choice: benchmarks/solver_speed.py]
+    preconditioner: str = "auto"
+    coarse_from: float = 80.0
+    coarse_unknowns: float = 32.0
+    coarse_max_cells: int = 256
     re_density: float = 2.1  # number density, gradient, surface detection
     re_laplacian: float = 4.01  # Laplacian (pressure equation, viscosity)
     kernel: str = "improved"  # eq. 3, or "classic" re/r - 1
@@ -44,7 +53,7 @@ class Solver:
     precision: str = "float32"
 
     def __post_init__(self):
-        for f in ("cg_tol", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
+        for f in ("cg_tol", "coarse_from", "coarse_unknowns", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
             _positive(f"solver.{f}", getattr(self, f))
         if not (isinstance(self.max_escaped, (int, float)) and 0.0 <= self.max_escaped <= 1.0):
             raise ValueError(f"solver.max_escaped: {self.max_escaped!r} must be a fraction in [0, 1]")
@@ -52,7 +61,11 @@ class Solver:
             raise ValueError(f"solver.gamma: {self.gamma!r} must lie in [0, 1]")
         if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):
             raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
+        if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 4096):
+            raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 4096] "
+                             "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
+                           ("preconditioner", PRECONDITIONERS),
                            ("ghost_pressure", GHOST_PRESSURES)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
@@ -60,6 +73,13 @@ class Solver:
             raise ValueError("solver.re_density / re_laplacian: radii below 1 l0 have no neighbours")
         if not (0 < self.surface_low <= self.surface_high <= 1.0):
             raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
+
+    def two_level(self, width_in_spacings: float) -> bool:
+        """Whether a domain this many spacings wide (its largest extent / l0) gets the two-level
+        preconditioner."""
+        if self.preconditioner == "auto":
+            return width_in_spacings >= self.coarse_from
+        return self.preconditioner == "two-level"
 
     @property
     def dtype(self):

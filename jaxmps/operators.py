@@ -26,6 +26,13 @@ class Pairs(NamedTuple):
     w_laplacian: jnp.ndarray  # (N, K) W(r_ij) at re_laplacian, 0 for padding
 
 
+def gather(values, index):
+    """values[index] for neighbour indices, which are always in bounds (padding points at the row
+    itself): promising that skips the negative-index wrap and bounds handling of plain indexing
+    [choice: measured in benchmarks/results/solver_speed.md]."""
+    return values.at[index].get(mode="promise_in_bounds")
+
+
 def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active=None) -> Pairs:
     """Pair geometry from positions and a Dense jax-md index (padded with N). `active` (N,)
     bool, when given, drops every pair with an inactive end (escaped particles)."""
@@ -36,7 +43,7 @@ def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active
     if active is not None:
         valid = valid & active[jnp.minimum(neighbor_index, n - 1)] & active[:rows, None]
     j = jnp.where(valid, neighbor_index, row)
-    offset = position[j] - position[:rows, None, :]
+    offset = gather(position, j) - position[:rows, None, :]
     # clamp before the root: sqrt(0) has an infinite derivative (PITFALLS).
     d2 = jnp.maximum(jnp.sum(offset**2, axis=-1), (1e-6 * l0) ** 2)
     r = jnp.sqrt(d2)
@@ -61,14 +68,14 @@ def number_density(w):
 
 def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     """eq. 5, the paper's symmetric form: D/n0 sum (phi_j + phi_i) r_ij / |r_ij|^2 W."""
-    s = (phi[p.index] + _rows(phi, p)[:, None]) * p.w_density / p.distance2
+    s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * p.w_density / p.distance2
     return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
 
 
 def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     """Classic MPS form: D/n0 sum (phi_j - phi_min,i) r_ij / |r_ij|^2 W, phi_min over the
     neighbours within re (and i itself)."""
-    pj = phi[p.index]
+    pj = gather(phi, p.index)
     inside = p.w_density > 0
     phi_min = jnp.minimum(_rows(phi, p), jnp.min(jnp.where(inside, pj, jnp.inf), axis=1))
     s = (pj - phi_min[:, None]) * p.w_density / p.distance2
@@ -77,14 +84,14 @@ def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
 
 def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int):
     """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W."""
-    du = u[p.index] - _rows(u, p)[:, None, :]
+    du = gather(u, p.index) - _rows(u, p)[:, None, :]
     s = jnp.sum(du * p.offset, axis=-1) * p.w_density / p.distance2
     return dimension / ref.n0 * jnp.sum(s, axis=1)
 
 
 def laplacian(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     """eq. 7: 2D/(n0 lambda) sum (phi_j - phi_i) W, for scalar (N,) or vector (N, D) phi."""
-    d = phi[p.index] - _rows(phi, p)[:, None]
+    d = gather(phi, p.index) - _rows(phi, p)[:, None]
     w = p.w_laplacian if phi.ndim == 1 else p.w_laplacian[..., None]
     return 2.0 * dimension / (ref.n0 * ref.lam) * jnp.sum(d * w, axis=1)
 

@@ -1,5 +1,12 @@
 """The pressure Poisson equation (eq. 8) with the improved Dirichlet condition (eqs. 12-14),
-solved matrix-free by Jacobi-preconditioned conjugate gradient.
+solved matrix-free by preconditioned conjugate gradient.
+
+Two preconditioners: Jacobi, and a two-level one (Jacobi plus a coarse-grid correction on
+aggregates: the unknowns inside one cell of a regular grid over the domain). Jacobi's CG needs
+iterations in proportion to the system's width in particles (33 / 70 / 123 at 2D l0 = 0.02 /
+0.01 / 0.005 m), which makes a step's cost per particle grow with N; the coarse correction removes
+the smooth error CG is slow on, at the price of one small dense Cholesky per solve
+[choice: measured in benchmarks/results/solver_speed.md].
 
 With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
 surface row add to its diagonal only, which makes every connected cluster holding a surface
@@ -9,10 +16,17 @@ differentiation of `lax.custom_linear_solve` needs (PITFALLS).
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
+from jax.scipy.linalg import cho_solve
+
+from .operators import gather
 
 
 class PressureSystem(NamedTuple):
@@ -21,6 +35,8 @@ class PressureSystem(NamedTuple):
     index: jnp.ndarray  # (M, K)
     weight: jnp.ndarray  # (M, K) off-diagonal couplings (positive), zero where not coupled
     virtual: jnp.ndarray  # (M,) the virtual-particle term of surface rows (eq. 13), else 0
+    # (M,) int32 coarse cell of each unknown for the two-level preconditioner; None: Jacobi only
+    aggregate: jnp.ndarray | None = None
 
     @property
     def diagonal(self):
@@ -32,7 +48,51 @@ class SolveInfo(NamedTuple):
     residual: jnp.ndarray  # true relative residual ||b - A x|| / ||b|| of the returned x
 
 
-def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian) -> PressureSystem:
+@dataclasses.dataclass(frozen=True)
+class CoarseGrid:
+    """The aggregates of the two-level preconditioner: a regular grid of `shape` cells of side
+    `cell` from `origin`; the unknowns inside one cell are one coarse unknown (static)."""
+
+    origin: tuple
+    cell: float
+    shape: tuple
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    def aggregate(self, position):
+        """(M,) int32 cell of each position (clipped into the grid)."""
+        c = jnp.floor((position - jnp.asarray(self.origin, position.dtype)) / self.cell).astype(jnp.int32)
+        c = jnp.clip(c, 0, jnp.asarray(self.shape, jnp.int32) - 1)
+        strides = np.array([math.prod(self.shape[d + 1:]) for d in range(len(self.shape))], np.int32)
+        return jnp.sum(c * strides, axis=-1).astype(jnp.int32)
+
+
+def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int) -> CoarseGrid:
+    """Cells of about `unknowns_per_cell` unknowns (averaged over the whole domain, head-room
+    included), at most `max_cells` of them: the coarse Cholesky costs max_cells^3 / 3 per solve."""
+    lo, hi = np.asarray(domain_lo, float), np.asarray(domain_hi, float)
+    extent = hi - lo
+    cell = float((np.prod(extent) * unknowns_per_cell / max(n_unknowns, 1)) ** (1.0 / len(extent)))
+
+    def shape(h):
+        return tuple(int(max(1, math.ceil(e / h))) for e in extent)
+
+    while math.prod(shape(cell)) > max_cells:
+        cell *= 1.05
+    return CoarseGrid(tuple(float(v) for v in lo), cell, shape(cell))
+
+
+def coarse_grid_for(scene, solver) -> CoarseGrid | None:
+    """The scene's coarse grid when `solver` asks for the two-level preconditioner, else None."""
+    width = float(np.max(np.asarray(scene.domain_hi) - np.asarray(scene.domain_lo))) / scene.l0
+    if not solver.two_level(width):
+        return None
+    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells)
+
+
+def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None) -> PressureSystem:
     """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
 
     `index` (M, K) holds neighbour ids of the full particle set; the unknowns are particles
@@ -46,24 +106,57 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian) -> Pressure
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
     virtual = jnp.where(surface, jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
-    return PressureSystem(local, weight, virtual)
+    return PressureSystem(local, weight, virtual, aggregate)
 
 
 def matvec(system: PressureSystem, x):
     # the difference form keeps float32 round-off small for smooth x: diagonal * x minus the
     # neighbour sum cancels to a few digits, (x_i - x_j) does not (this lowers the attainable
     # residual by about an order of magnitude on 10^4 unknowns)
-    return jnp.sum(system.weight * (x[:, None] - x[system.index]), axis=1) + system.virtual * x
+    return jnp.sum(system.weight * (x[:, None] - gather(x, system.index)), axis=1) + system.virtual * x
 
 
-def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
-    """Jacobi PCG from x0 with residual replacement.
+def galerkin(system: PressureSystem, n_aggregates: int):
+    """The coarse matrix P^T A P (n_aggregates^2, dense), P the 0/1 aggregation; an empty cell
+    gets a unit diagonal (it decouples)."""
+    agg = system.aggregate
+    nc = n_aggregates
+    rows = jnp.broadcast_to(agg[:, None], system.index.shape)
+    flat = (rows * nc + agg[system.index]).ravel()
+    a = jnp.zeros(nc * nc, system.weight.dtype).at[flat].add(-system.weight.ravel()).reshape(nc, nc)
+    diagonal = jax.ops.segment_sum(system.diagonal, agg, nc)
+    empty = jax.ops.segment_sum(jnp.ones_like(system.virtual), agg, nc) == 0
+    return a + jnp.diag(diagonal + jnp.where(empty, 1.0, 0.0))
+
+
+def preconditioner(system: PressureSystem, n_aggregates: int = 0):
+    """z = M^-1 r: Jacobi, plus the coarse correction P (P^T A P)^-1 P^T r when the system
+    carries aggregates (additive two-level; SPD as a sum of an SPD and a PSD term). A coarse
+    matrix whose Cholesky fails in the working precision leaves Jacobi alone."""
+    inv_diag = 1.0 / system.diagonal
+    if system.aggregate is None or n_aggregates == 0:
+        return lambda r: inv_diag * r
+    agg = system.aggregate
+    chol = jnp.linalg.cholesky(galerkin(system, n_aggregates))
+    usable = jnp.all(jnp.isfinite(chol))
+    chol = jnp.where(usable, chol, jnp.eye(n_aggregates, dtype=chol.dtype))
+    scale = jnp.where(usable, 1.0, 0.0).astype(chol.dtype)
+
+    def apply(r):
+        coarse = cho_solve((chol, True), jax.ops.segment_sum(r, agg, n_aggregates))
+        return inv_diag * r + scale * coarse[agg]
+
+    return apply
+
+
+def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggregates: int = 0):
+    """PCG from x0 with residual replacement.
 
     Each pass iterates on the recursive residual down to half the tolerance; the true residual
     ||b - A x|| is then recomputed, and a pass that left it above `tol` (float32 round-off makes
     the recursive residual drift from the true one) restarts CG from the current x. Iterations
     of all passes count against `maxiter`."""
-    inv_diag = 1.0 / system.diagonal
+    precondition = preconditioner(system, n_aggregates)
     b_norm2 = jnp.sum(b * b)
     tiny = jnp.finfo(b.dtype).tiny
     goal2 = (0.25 * tol**2) * b_norm2
@@ -71,7 +164,7 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
 
     def inner(x, k):
         r = b - matvec(system, x)
-        z = inv_diag * r
+        z = precondition(r)
         rz = jnp.sum(r * z)
 
         def cond(c):
@@ -84,7 +177,7 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
             alpha = rz / jnp.maximum(jnp.sum(d * q), tiny)
             x = x + alpha * d
             r = r - alpha * q
-            z = inv_diag * r
+            z = precondition(r)
             rz_new = jnp.sum(r * z)
             d = z + (rz_new / jnp.maximum(rz, tiny)) * d
             return x, r, d, rz_new, k + 1
@@ -108,8 +201,10 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3):
     return x, SolveInfo(k, residual)
 
 
-def solve(system: PressureSystem, b, x0, tol: float, maxiter: int):
+def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates: int = 0):
     """x with A x = b, differentiable by an adjoint solve (not by unrolling CG).
+
+    `n_aggregates` (static) is the coarse grid's size when the system carries aggregates.
 
     The warm start x0 only changes where CG starts; it carries no derivative. The same solve
     serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other
@@ -124,7 +219,7 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int):
     def _solve(mv, rhs):
         a_x0 = matvec(frozen, x0)
         alpha = jnp.sum(x0 * rhs) / jnp.maximum(jnp.sum(x0 * a_x0), jnp.finfo(rhs.dtype).tiny)
-        return _pcg(frozen, rhs, alpha * x0, tol, maxiter)
+        return _pcg(frozen, rhs, alpha * x0, tol, maxiter, n_aggregates=n_aggregates)
 
     return lax.custom_linear_solve(lambda v: matvec(system, v), b, _solve, symmetric=True, has_aux=True)
 

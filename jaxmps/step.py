@@ -84,7 +84,8 @@ class Model:
                 "wall_particles": self.scene.n_rows > self.scene.n_fluid,
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
-                "precision": self.solver.precision}
+                "precision": self.solver.precision,
+                "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     def physics(self) -> Physics:
         """Default traced parameters of this model (gravity along -e_last)."""
@@ -130,6 +131,7 @@ def stepper(model: Model, builder):
     gradient = ops.gradient if solver.gradient == "symmetric" else ops.gradient_classic
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
+    coarse = ppe.coarse_grid_for(scene, solver)
 
     def init_fn(position=None, velocity=None) -> State:
         r = jnp.asarray(scene.position if position is None else position, dtype)
@@ -172,9 +174,11 @@ def stepper(model: Model, builder):
         div = ops.divergence(u_star, pr, dref, D)
         deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
-        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0)
+        aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
+        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate)
         b = -source / coefficient / p_ref
-        p_hat, info = ppe.solve(system, b, state.pressure[:n_rows] / p_ref, solver.cg_tol, solver.cg_maxiter)
+        p_hat, info = ppe.solve(system, b, state.pressure[:n_rows] / p_ref, solver.cg_tol, solver.cg_maxiter,
+                                0 if coarse is None else coarse.size)
         p = p_hat * p_ref
 
         # ghosts take the pressure of their wall particle (section 1.6)

@@ -15,7 +15,9 @@ from jaxmps.step import make_model
 from jaxmps.surface import free_surface
 
 
-def system_of(case_name, precision="float32"):
+def system_of(case_name, precision="float32", preconditioner="jacobi"):
+    """(scene, system, surface flags); with preconditioner="two-level" the system carries the
+    aggregates of the solver's default coarse grid, and `coarse_size(system)` says its size."""
     c = cases.get(case_name)
     s = c.build_scene()
     m = make_model(s, c.fluid, Solver(precision=precision), c.time.dt)
@@ -28,8 +30,20 @@ def system_of(case_name, precision="float32"):
     n = ops.number_density(pr.w_density)
     surface = free_surface(n / m.density_ref.n0, ops.surface_asymmetry(pr, m.density_ref, s.dimension), True,
                            m.solver, m.density_ref.surface_asymmetry)
+    aggregate = None
+    if preconditioner == "two-level":
+        grid = ppe.coarse_grid(s.domain_lo, s.domain_hi, s.n_rows, m.solver.coarse_unknowns, m.solver.coarse_max_cells)
+        aggregate = grid.aggregate(R[: s.n_rows])
+        _SIZES[id(aggregate)] = grid.size
     return s, ppe.assemble(pr.index, pr.w_laplacian, surface, ops.number_density(pr.w_laplacian),
-                           m.laplacian_ref.n0), surface
+                           m.laplacian_ref.n0, aggregate), surface
+
+
+_SIZES = {}
+
+
+def coarse_size(system):
+    return 0 if system.aggregate is None else _SIZES[id(system.aggregate)]
 
 
 def test_system_is_symmetric_positive_definite():
@@ -43,12 +57,13 @@ def test_system_is_symmetric_positive_definite():
     assert np.linalg.eigvalsh(A).min() > 0
 
 
+@pytest.mark.parametrize("preconditioner", ["jacobi", "two-level"])
 @pytest.mark.parametrize("precision,tol", [("float32", 1e-5), ("float64", 1e-10)])
-def test_cg_matches_dense_solve(precision, tol, rng):
-    s, sys_, _ = system_of("still-water-2d", precision)
+def test_cg_matches_dense_solve(precision, tol, preconditioner, rng):
+    s, sys_, _ = system_of("still-water-2d", precision, preconditioner)
     dtype = sys_.weight.dtype
     b = jnp.asarray(rng.standard_normal(s.n_rows), dtype)
-    x, info = jax.jit(lambda b: ppe.solve(sys_, b, jnp.zeros_like(b), tol, 2000))(b)
+    x, info = jax.jit(lambda b: ppe.solve(sys_, b, jnp.zeros_like(b), tol, 2000, coarse_size(sys_)))(b)
     A = np.asarray(ppe.dense_matrix(sys_), float)
     x_dense = np.linalg.solve(A, np.asarray(b, float))
     assert float(info.residual) <= tol
@@ -56,6 +71,49 @@ def test_cg_matches_dense_solve(precision, tol, rng):
     err = np.linalg.norm(np.asarray(x, float) - x_dense) / np.linalg.norm(x_dense)
     assert err < 2e3 * tol, err
     assert 0 < int(info.iterations) < 2000
+
+
+def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
+    """P^T A P assembled from pairs equals the dense product with the 0/1 aggregation P, and the
+    two-level preconditioner reaches the same residual in fewer iterations than Jacobi (this
+    small tank, 20 cells: measured 27 against 39 iterations at tol 1e-6; 25 against 120 at 8,362
+    unknowns, benchmarks/results/solver_speed.md)."""
+    s, two, _ = system_of("still-water-2d", "float64", "two-level")
+    nc = coarse_size(two)
+    A = np.asarray(ppe.dense_matrix(two), float)
+    P = np.zeros((s.n_rows, nc))
+    P[np.arange(s.n_rows), np.asarray(two.aggregate)] = 1.0
+    expect = P.T @ A @ P
+    expect[np.diag_indices(nc)] += P.sum(axis=0) == 0  # empty cells: unit diagonal
+    np.testing.assert_allclose(np.asarray(ppe.galerkin(two, nc)), expect, rtol=0, atol=1e-10 * np.abs(A).max())
+    jac = two._replace(aggregate=None)
+    b = jnp.asarray(A @ rng.standard_normal(s.n_rows) + rng.standard_normal(s.n_rows))
+    _, info_j = ppe.solve(jac, b, jnp.zeros_like(b), 1e-6, 2000)
+    x, info_t = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, nc)
+    assert float(info_t.residual) <= 1e-6 and float(info_j.residual) <= 1e-6
+    assert int(info_t.iterations) < 0.8 * int(info_j.iterations), (int(info_t.iterations), int(info_j.iterations))
+
+
+def test_a_run_is_the_same_with_either_preconditioner():
+    """The preconditioner changes where CG goes, not where it stops: 50 steps of the still-water
+    tank with the two-level and with the Jacobi preconditioner agree to the spread that cg_tol
+    1e-5 itself allows (two solutions within tolerance differ by up to cond x tol, cond ~ 1e3:
+    measured pressures within 0.42% of the largest, positions within 7.6e-4 l0, median
+    1.3e-4 l0), and "auto" picks Jacobi for this 50-spacing-wide tank (two-level from 80 on)."""
+    c = cases.get("still-water-2d")
+    s = c.build_scene()
+    runs = {}
+    for name in ("two-level", "jacobi", "auto"):
+        m = make_model(s, c.fluid, Solver(preconditioner=name), c.time.dt)
+        r = Simulation(m, 50).run(n_steps=50)
+        assert r.ok, r.message
+        runs[name] = (np.asarray(r.state.position), np.asarray(r.state.pressure), m.terms["preconditioner"])
+    assert runs["two-level"][2] == "two-level" and runs["auto"][2] == runs["jacobi"][2] == "jacobi"
+    np.testing.assert_array_equal(runs["auto"][0], runs["jacobi"][0])
+    moved = np.linalg.norm(runs["two-level"][0] - runs["jacobi"][0], axis=1) / s.l0
+    assert moved.max() < 2e-3 and np.median(moved) < 5e-4, (moved.max(), np.median(moved))
+    p_scale = np.abs(runs["jacobi"][1]).max()
+    assert np.abs(runs["two-level"][1] - runs["jacobi"][1]).max() < 1e-2 * p_scale
 
 
 def test_too_few_iterations_are_reported(rng):
@@ -77,18 +135,19 @@ def test_run_stops_when_cg_does_not_converge():
     np.testing.assert_array_equal(np.asarray(r.state.position), s.position.astype(np.float32))
 
 
+@pytest.mark.parametrize("preconditioner", ["jacobi", "two-level"])
 @pytest.mark.parametrize("scale", [1.0, 1e-12])
-def test_adjoint_solve_is_right_whatever_the_warm_start(scale, rng):
+def test_adjoint_solve_is_right_whatever_the_warm_start(scale, preconditioner, rng):
     """The derivative of x(b) = A^-1 b, warm-started from a large x0, is A^-1 (cotangent) by
     reverse mode and by forward mode, also when the cotangent is tiny against x0: the adjoint
     solve used to start from x0 itself and returned the rest of x0 (a gradient of -2.6e21
     where forward mode gave 0.38, seen while fitting sigma to a drop)."""
-    s, sys_, _ = system_of("still-water-2d", "float64")
+    s, sys_, _ = system_of("still-water-2d", "float64", preconditioner)
     A = np.asarray(ppe.dense_matrix(sys_), float)
     b = jnp.asarray(rng.standard_normal(s.n_rows))
     x0 = jnp.asarray(np.linalg.solve(A, np.asarray(b)) * 1.01)  # the warm start of a real run
     c = jnp.asarray(rng.standard_normal(s.n_rows)) * scale
-    f = lambda b: jnp.sum(c * ppe.solve(sys_, b, x0, 1e-12, 4000)[0])
+    f = lambda b: jnp.sum(c * ppe.solve(sys_, b, x0, 1e-12, 4000, coarse_size(sys_))[0])
     reverse = np.asarray(jax.grad(f)(b))
     expect = np.linalg.solve(A.T, np.asarray(c))
     np.testing.assert_allclose(reverse, expect, rtol=0, atol=1e-8 * np.abs(expect).max())
