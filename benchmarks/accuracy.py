@@ -13,9 +13,23 @@ Scenes and references (2D, float32 unless the variant says otherwise):
   omega_1^2 = g k tanh(k h), k = pi / B.
 - drop (drop-square-2d: a square of half-width 1 cm relaxing to a circle, 1.5 s): the centre
   pressure averaged over t > 0.9 s against Laplace, sigma / R with R from the fluid area.
+- drop oscillation (drop-2d: R = 1 cm, 5% mode-2 deformation, 0.7 s, about 2.3 periods): the
+  zero-crossing period of the aspect moment <x^2> - <z^2> against the inviscid 2D mode-2
+  frequency omega^2 = (n^3 - n) sigma / (rho R^3), n = 2 (Rayleigh / Lamb).
+- parametric resonance (parametric-2d: a 3 mm mode-1 surface, heave at 2 omega_1, kappa_v = 0.4,
+  10 s): the envelope growth rate of the side column probe against the first Mathieu tongue,
+  kappa_v omega_1 / 4 minus the damping that free-decay-2d shows at the same l0 over 6 s.
+- dam break (dam-break-2d: a = 0.25 m wide, 2a high, to T = t sqrt(2g/a) = 3.2): the surge front
+  Z = x / a against the experiment of Martin & Moyce (1952), Fig. 3, n^2 = 2, a = 2.25 in
+  (benchmarks/data/martin_moyce_1952.csv, with its provenance): the rms of Z_model / Z_exp - 1
+  over the experimental points with Z_exp < 3.8 (the box is 4a wide). The same measure between
+  the experiment's two column sizes (a = 1.125 in against 2.25 in) is printed beside it: no
+  model can be judged closer than that.
 Variants: l0 at three values (dt scaled with l0, the same Courant number), and at the base l0:
 dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, and says so),
-float64 (cg_tol 1e-10), the classic gradient, the classic kernel.
+float64 (cg_tol 1e-10), the classic gradient, the classic kernel, and the preconditioner that
+"auto" did not choose (the same answer to the solver tolerance, at another cost). The
+long scenes (parametric, dam break) run the l0 values, the classic gradient and Jacobi only.
 Per run: error, ms per step (median chunk after the first, so without compile), steps, total
 seconds (with compile and settling), particles. Writes benchmarks/results/accuracy.md (the table and
 the observed order of convergence in l0) and accuracy.png (error against total seconds).
@@ -33,15 +47,18 @@ import jax
 import numpy as np
 
 from jaxmps import analysis, casefile, cases, theory
+from jaxmps import pressure as ppe
+from jaxmps import probes as pb
 from jaxmps.simulate import RunFailed, Simulation
 
 RESULTS = Path(__file__).parent / "results"
+DATA = Path(__file__).parent / "data"
 G = 9.81
 
 
-def timed_run(case, t_end):
+def timed_run(case, t_end, extra_probes=()):
     scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
+    sim = Simulation(model, case.time.chunk_steps, [*probes, *(p(scene) for p in extra_probes)])
     t0 = time.perf_counter()
     state = case.initial_state(sim, scene)
     marks = []
@@ -79,18 +96,93 @@ def drop(case):
     return scene, r, ms, total, {"Laplace pressure error": p / (case.fluid.surface_tension / radius) - 1}
 
 
-def variants(base, l0s, base_l0):
+def drop_oscillation(case):
+    nf = case.build_scene().n_fluid
+
+    def moment(scene):
+        def reading(st):
+            x = st.position[:nf] - st.position[:nf].mean(axis=0)
+            return (x[:, 0] ** 2).mean() - (x[:, -1] ** 2).mean()
+        return pb.Probe("moment", reading, "m^2")
+
+    scene, r, ms, total = timed_run(case, 0.7, [moment])
+    radius = math.sqrt(scene.n_fluid * scene.l0**2 / math.pi)
+    omega = math.sqrt(6 * case.fluid.surface_tension / (case.fluid.density * radius**3))
+    period = analysis.zero_crossing_period(r.time, r.probes["moment"])
+    return scene, r, ms, total, {"mode-2 period error": period / (2 * math.pi / omega) - 1}
+
+
+def parametric(case):
+    l0 = case.scene.l0
+    w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
+    decay = casefile.apply_sets(cases.get("free-decay-2d").at_resolution(l0),
+                                [f'solver.{k}={v!r}'.replace("'", '"') for k, v in _solver_changes(case).items()])
+    _, rd, _, total_d = timed_run(decay, 6.0)
+    damping = -analysis.envelope_growth_rate(rd.time, rd.probes["side-column"], (0.0, 6.0))
+    scene, r, ms, total = timed_run(case, 10.0)
+    growth = analysis.envelope_growth_rate(r.time, r.probes["side-column"], (0.0, 10.0))
+    kappa = case.motion.heave_amplitude * case.motion.heave_omega**2 / G
+    expect = theory.growth_rate(case.motion.heave_omega, w1, kappa, damping)
+    print(f"  parametric l0={l0}: growth {growth:+.3f} 1/s, damping {damping:.3f} 1/s, theory {expect:+.3f} 1/s")
+    return scene, r, ms, total + total_d, {"growth rate error": growth / expect - 1}
+
+
+def _solver_changes(case):
+    """The solver fields a variant changed from the defaults (to run its companion the same way)."""
+    from jaxmps.config import Solver
+    default = Solver()
+    return {f: getattr(case.solver, f) for f in ("gradient", "kernel", "preconditioner", "precision", "cg_tol")
+            if getattr(case.solver, f) != getattr(default, f)}
+
+
+def _martin_moyce():
+    lines = [ln for ln in (DATA / "martin_moyce_1952.csv").read_text().splitlines() if not ln.startswith("#")]
+    assert lines[0] == "a_inch,T,Z", lines[0]
+    d = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    return {a: (d[d[:, 0] == a, 1], d[d[:, 0] == a, 2]) for a in (1.125, 2.25)}
+
+
+def front_error(T, Z, T_exp, Z_exp, z_max=3.8):
+    """rms of Z(T_exp) / Z_exp - 1 over the experimental points with Z_exp < z_max inside T's span."""
+    keep = (Z_exp < z_max) & (T_exp <= T[-1]) & (T_exp >= T[0])
+    return float(np.sqrt(np.mean((np.interp(T_exp[keep], T, Z) / Z_exp[keep] - 1) ** 2)))
+
+
+def dam_break(case):
+    a = case.scene.blocks[0][1][0]
+    nf = case.build_scene().n_fluid
+    front = lambda scene: pb.Probe("front", lambda st: st.position[:nf, 0].max() + 0.5 * scene.l0, "m")
+    t_end = 3.2 / math.sqrt(2 * G / a)
+    scene, r, ms, total = timed_run(case, t_end, [front])
+    exp = _martin_moyce()
+    T, Z = r.time * math.sqrt(2 * G / a), r.probes["front"] / a
+    spread = front_error(*exp[1.125], *exp[2.25])
+    err = front_error(T, Z, *exp[2.25])
+    print(f"  dam break l0={case.scene.l0}: rms front error {err:.3f} (the experiment's two sizes differ by {spread:.3f})")
+    return scene, r, ms, total, {"surge front rms error": err}
+
+
+def _other_preconditioner(case, l0):
+    """The case with the preconditioner "auto" did not pick for it (same answer to the tolerance)."""
+    other = "jacobi" if ppe.coarse_grid_for(case.build_scene(), case.solver) else "two-level"
+    return f"l0 = {l0}, {other} preconditioner", casefile.apply_sets(case, [f'solver.preconditioner="{other}"'])
+
+
+def variants(base, l0s, base_l0, full=True):
     out = []
     for l0 in l0s:
         out.append((f"l0 = {l0}", base.at_resolution(l0)))
     b = base.at_resolution(base_l0)
+    tail = [(f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
+            _other_preconditioner(b, base_l0)]
+    if not full:
+        return out + tail
     out += [(f"l0 = {base_l0}, dt / 2", b.override({"time.dt": b.time.dt / 2})),
             (f"l0 = {base_l0}, cg_tol 1e-6", b.override({"solver.cg_tol": 1e-6})),
             (f"l0 = {base_l0}, cg_tol 1e-7", b.override({"solver.cg_tol": 1e-7})),
             (f"l0 = {base_l0}, float64", casefile.apply_sets(b, ['solver.precision="float64"', "solver.cg_tol=1e-10"])),
-            (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
             (f"l0 = {base_l0}, classic kernel", casefile.apply_sets(b, ['solver.kernel="classic"']))]
-    return out
+    return out + tail
 
 
 def main():
@@ -103,12 +195,19 @@ def main():
               ("free decay", free_decay, cases.get("free-decay-2d"), (0.04, 0.02, 0.01), 0.02,
                "linear theory 2 pi / omega_1, omega_1^2 = g k tanh(k h)"),
               ("drop", drop, cases.get("drop-square-2d"), (0.002, 0.0014, 0.001), 0.001,
-               "Laplace sigma / R (R from the fluid area)")]
+               "Laplace sigma / R (R from the fluid area)"),
+              ("drop oscillation", drop_oscillation, cases.get("drop-2d"), (0.002, 0.001, 0.0005), 0.001,
+               "inviscid mode 2, omega^2 = 6 sigma / (rho R^3)"),
+              ("parametric resonance", parametric, cases.get("parametric-2d"), (0.04, 0.02, 0.01), 0.02,
+               "Mathieu tongue kappa_v omega_1 / 4 minus the free-decay damping at that l0"),
+              ("dam break", dam_break, cases.get("dam-break-2d"), (0.02, 0.01, 0.005), 0.01,
+               "Martin & Moyce (1952) Fig. 3, n^2 = 2, a = 2.25 in (benchmarks/data)")]
+    long_scenes = {"drop oscillation", "parametric resonance", "dam break"}
     rows = []
     t_start = time.perf_counter()
     for name, fn, base, l0s, base_l0, reference in scenes:
-        cfgs = [(f"l0 = {l0}", base.at_resolution(l0)) for l0 in l0s[:2]] if args.quick else variants(base, l0s,
-                                                                                                      base_l0)
+        cfgs = ([(f"l0 = {l0}", base.at_resolution(l0)) for l0 in l0s[:2]] if args.quick
+                else variants(base, l0s, base_l0, full=name not in long_scenes))
         for label, case in cfgs:
             try:
                 scene, r, ms, total, errors = fn(case)
@@ -134,7 +233,10 @@ def main():
         ok = "completed" if r["status"].startswith("completed") else r["status"]
         md.append(f"| {r['scene']} | {r['variant']} | {r['metric']} | {r['reference']} | {r['error']:+.4f} | "
                   f"{r['ms']:.2f} | {r['steps']} | {r['total']:.0f} | {r['particles']} | {ok} |")
-    md += ["", "## Observed order of convergence in l0", "",
+    exp = _martin_moyce()
+    md += ["", f"Dam-break reference floor: the experiment's two column sizes (a = 1.125 in against 2.25 in) differ "
+           f"by an rms {front_error(*exp[1.125], *exp[2.25]):.3f} in Z over the same points.", ""]
+    md += ["## Observed order of convergence in l0", "",
            "Slope of log |error| against log l0 over the resolution variants (positive: the error falls as l0 "
            "falls); a scene whose error does not fall has no order, and says so.", "",
            "| scene | metric | errors at the l0 values | order |", "|---|---|---|---|"]
@@ -153,8 +255,12 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     metrics = sorted({(r["scene"], r["metric"]) for r in rows if r["metric"] != "-"})
-    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
-    for ax, (scene, metric) in zip(axes[0], metrics):
+    ncol = min(4, len(metrics))
+    nrow = -(-len(metrics) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.6 * nrow), squeeze=False)
+    for ax in axes.flat[len(metrics):]:
+        ax.set_visible(False)
+    for ax, (scene, metric) in zip(axes.flat, metrics):
         for r in rows:
             if r["scene"] == scene and r["metric"] == metric and np.isfinite(r["error"]):
                 marker = "o" if "," not in r["variant"] else "s"

@@ -3,12 +3,13 @@ typed in by hand.
 
     .venv/bin/python benchmarks/readme_tables.py
 
-Reads benchmarks/results/accuracy.md (benchmarks/accuracy.py) and term_cost.md
-(benchmarks/term_cost.py) and replaces what stands between the markers
+Reads benchmarks/results/accuracy.md (benchmarks/accuracy.py), term_cost.md
+(benchmarks/term_cost.py) and step_cost.md (benchmarks/step_cost.py) and replaces what stands between the markers
 `<!-- speed-accuracy:start -->` and `<!-- speed-accuracy:end -->` in README.md: a compact table
 (one row per scene, metric and resolution: error, ms per step, total seconds), the chart
-benchmarks/results/accuracy.png, the cost of each optional term, and a recommendation computed
-from the table (the cheapest run within a stated error, per metric).
+benchmarks/results/accuracy.png, the cost of each optional term, the cost per step against the
+number of particles, and a recommendation computed from the table (the cheapest run within a
+stated error, per metric).
 """
 from __future__ import annotations
 
@@ -65,6 +66,14 @@ def section() -> str:
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]
         for r in table(RESULTS / "term_cost.md"):
             out.append(f"| {r['variant']} | {r['ms per step']} | {r['/ bare tank']} |")
+    if (RESULTS / "step_cost.md").is_file():
+        out += ["", "Cost per step against size (`benchmarks/step_cost.py`, still-water tank, float32, the default "
+                "solver: `auto` picks the two-level preconditioner from 80 spacings of domain width on):", "",
+                "| scene | particles (fluid / rows) | ms per step | us per particle-step | CG iterations | coarse cells |",
+                "|---|---|---|---|---|---|"]
+        for r in table(RESULTS / "step_cost.md"):
+            out.append(f"| {r['scene']} | {r['particles (fluid / rows)']} | {r['step ms']} | {r['us/particle-step']} | "
+                       f"{r['CG iters']} | {r['coarse']} |")
     out += ["", END]
     return "\n".join(out)
 
