@@ -37,6 +37,7 @@ the observed order of convergence in l0) and accuracy.png (error against total s
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import platform
 import statistics
@@ -188,6 +189,9 @@ def variants(base, l0s, base_l0, full=True):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="two coarse resolutions, no variants (a smoke run)")
+    ap.add_argument("--scenes", nargs="*", default=None, metavar="SCENE",
+                    help="run only these scenes (names as in the table, e.g. 'dam break'); the others keep their "
+                         "stored rows in results/accuracy/ and the table is assembled from all of them")
     args = ap.parse_args()
     still = casefile.apply_sets(cases.get("still-water-2d"), ["time.settle=1.0"])
     scenes = [("still water", still_water, still, (0.04, 0.02, 0.01), 0.02,
@@ -203,9 +207,20 @@ def main():
               ("dam break", dam_break, cases.get("dam-break-2d"), (0.02, 0.01, 0.005), 0.01,
                "Martin & Moyce (1952) Fig. 3, n^2 = 2, a = 2.25 in (benchmarks/data)")]
     long_scenes = {"drop oscillation", "parametric resonance", "dam break"}
-    rows = []
-    t_start = time.perf_counter()
+    known = [sc[0] for sc in scenes]
+    for name in args.scenes or ():
+        if name not in known:
+            raise SystemExit(f"--scenes: {name!r} is not one of {known}")
+    # each scene's rows are kept in results/accuracy/<scene>.json as soon as it is done, so a crash
+    # or an interrupt loses at most the scene that was running, and one scene can be rerun alone
+    fragments = RESULTS / "accuracy"
+    fragments.mkdir(exist_ok=True)
+    device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     for name, fn, base, l0s, base_l0, reference in scenes:
+        if args.scenes is not None and name not in args.scenes:
+            continue
+        rows = []
+        t_scene = time.perf_counter()
         cfgs = ([(f"l0 = {l0}", base.at_resolution(l0)) for l0 in l0s[:2]] if args.quick
                 else variants(base, l0s, base_l0, full=name not in long_scenes))
         for label, case in cfgs:
@@ -223,10 +238,20 @@ def main():
                              "error": float(err), "ms": ms, "steps": int(r.state.step), "total": total,
                              "particles": scene.n_particles, "l0": case.scene.l0, "status": r.message})
             print(name, label, errors, f"{ms:.2f} ms/step, {total:.0f} s", flush=True)
-    device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
+        made = {"command": f"benchmarks/accuracy.py{' --quick' if args.quick else ''}", "device": device,
+                "date": time.strftime("%Y-%m-%d"), "seconds": time.perf_counter() - t_scene}
+        (fragments / f"{name.replace(' ', '_')}.json").write_text(json.dumps({"made": made, "rows": rows}, indent=1))
+    rows, provenance = [], []
+    for name in known:
+        path = fragments / f"{name.replace(' ', '_')}.json"
+        if path.is_file():
+            stored = json.loads(path.read_text())
+            rows += stored["rows"]
+            m = stored["made"]
+            provenance.append(f"{name}: `{m['command']}` on {m['device']}, {m['date']}, {m['seconds']:.0f} s")
     md = ["# Accuracy against cost", "",
-          f"Made by `benchmarks/accuracy.py{' --quick' if args.quick else ''}` on {device} in "
-          f"{time.perf_counter() - t_start:.0f} s (2D, float32 unless stated; dt scaled with l0).", "",
+          "Made by `.venv/bin/python benchmarks/accuracy.py` (2D, float32 unless stated; dt scaled with l0); each "
+          "scene's rows come from results/accuracy/<scene>.json:", "", *[f"- {p}" for p in provenance], "",
           "| scene | variant | metric | reference | error | ms per step | steps | total s | particles | run |",
           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

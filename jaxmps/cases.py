@@ -360,7 +360,9 @@ def _dam_break_2d():
                 "(Martin & Moyce / Koshizuka & Oka geometry)",
                 SceneSpec("box", 2, (1.0, 0.6), l0=0.01, blocks=(((0.0, 0.0), (0.25, 0.5)),)),
                 time=TimeSpec(2.5e-4, 1.0, 200),
-                probes=(ProbeSpec("right-wall-pressure", "pressure", (1.01, 0.05)),))
+                # on the wall surface x = 1.0 (not the l0 = 0.01 m wall layer at 1.005 m), so the probe
+                # finds its wall particles at every resolution (it lost them at l0 = 0.005 m)
+                probes=(ProbeSpec("right-wall-pressure", "pressure", (1.0, 0.05)),))
 
 
 # The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (CASES.md). 2D cases are its x-z slice.
