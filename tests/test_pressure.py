@@ -17,7 +17,7 @@ from jaxmps.surface import free_surface
 
 def system_of(case_name, precision="float32", preconditioner="jacobi"):
     """(scene, system, surface flags); with preconditioner="two-level" the system carries the
-    aggregates of the solver's default coarse grid, and `coarse_size(system)` says its size."""
+    aggregates of the solver's default coarse grid, and `coarse_size(scene, system)` says its size."""
     c = cases.get(case_name)
     s = c.build_scene()
     m = make_model(s, c.fluid, Solver(precision=precision), c.time.dt)
@@ -30,20 +30,19 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
     n = ops.number_density(pr.w_density)
     surface = free_surface(n / m.density_ref.n0, ops.surface_asymmetry(pr, m.density_ref, s.dimension), True,
                            m.solver, m.density_ref.surface_asymmetry)
-    aggregate = None
-    if preconditioner == "two-level":
-        grid = ppe.coarse_grid(s.domain_lo, s.domain_hi, s.n_rows, m.solver.coarse_unknowns, m.solver.coarse_max_cells)
-        aggregate = grid.aggregate(R[: s.n_rows])
-        _SIZES[id(aggregate)] = grid.size
+    aggregate = _grid(s).aggregate(R[: s.n_rows]) if preconditioner == "two-level" else None
     return s, ppe.assemble(pr.index, pr.w_laplacian, surface, ops.number_density(pr.w_laplacian),
                            m.laplacian_ref.n0, aggregate), surface
 
 
-_SIZES = {}
+def _grid(scene):
+    solver = Solver()
+    return ppe.coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns,
+                           solver.coarse_max_cells)
 
 
-def coarse_size(system):
-    return 0 if system.aggregate is None else _SIZES[id(system.aggregate)]
+def coarse_size(scene, system):
+    return 0 if system.aggregate is None else _grid(scene).size
 
 
 def test_system_is_symmetric_positive_definite():
@@ -63,7 +62,7 @@ def test_cg_matches_dense_solve(precision, tol, preconditioner, rng):
     s, sys_, _ = system_of("still-water-2d", precision, preconditioner)
     dtype = sys_.weight.dtype
     b = jnp.asarray(rng.standard_normal(s.n_rows), dtype)
-    x, info = jax.jit(lambda b: ppe.solve(sys_, b, jnp.zeros_like(b), tol, 2000, coarse_size(sys_)))(b)
+    x, info = jax.jit(lambda b: ppe.solve(sys_, b, jnp.zeros_like(b), tol, 2000, coarse_size(s, sys_)))(b)
     A = np.asarray(ppe.dense_matrix(sys_), float)
     x_dense = np.linalg.solve(A, np.asarray(b, float))
     assert float(info.residual) <= tol
@@ -79,7 +78,7 @@ def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
     small tank, 20 cells: measured 27 against 39 iterations at tol 1e-6; 25 against 120 at 8,362
     unknowns, benchmarks/results/solver_speed.md)."""
     s, two, _ = system_of("still-water-2d", "float64", "two-level")
-    nc = coarse_size(two)
+    nc = coarse_size(s, two)
     A = np.asarray(ppe.dense_matrix(two), float)
     P = np.zeros((s.n_rows, nc))
     P[np.arange(s.n_rows), np.asarray(two.aggregate)] = 1.0
@@ -147,7 +146,7 @@ def test_adjoint_solve_is_right_whatever_the_warm_start(scale, preconditioner, r
     b = jnp.asarray(rng.standard_normal(s.n_rows))
     x0 = jnp.asarray(np.linalg.solve(A, np.asarray(b)) * 1.01)  # the warm start of a real run
     c = jnp.asarray(rng.standard_normal(s.n_rows)) * scale
-    f = lambda b: jnp.sum(c * ppe.solve(sys_, b, x0, 1e-12, 4000, coarse_size(sys_))[0])
+    f = lambda b: jnp.sum(c * ppe.solve(sys_, b, x0, 1e-12, 4000, coarse_size(s, sys_))[0])
     reverse = np.asarray(jax.grad(f)(b))
     expect = np.linalg.solve(A.T, np.asarray(c))
     np.testing.assert_allclose(reverse, expect, rtol=0, atol=1e-8 * np.abs(expect).max())
