@@ -37,6 +37,7 @@ the observed order of convergence in l0) and accuracy.png (error against total s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import platform
@@ -116,8 +117,8 @@ def drop_oscillation(case):
 def parametric(case):
     l0 = case.scene.l0
     w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
-    decay = casefile.apply_sets(cases.get("free-decay-2d").at_resolution(l0),
-                                [f'solver.{k}={v!r}'.replace("'", '"') for k, v in _solver_changes(case).items()])
+    # the companion free decay runs with the variant's solver, so the damping is its own
+    decay = dataclasses.replace(cases.get("free-decay-2d").at_resolution(l0), solver=case.solver)
     _, rd, _, total_d = timed_run(decay, 6.0)
     damping = -analysis.envelope_growth_rate(rd.time, rd.probes["side-column"], (0.0, 6.0))
     scene, r, ms, total = timed_run(case, 10.0)
@@ -126,14 +127,6 @@ def parametric(case):
     expect = theory.growth_rate(case.motion.heave_omega, w1, kappa, damping)
     print(f"  parametric l0={l0}: growth {growth:+.3f} 1/s, damping {damping:.3f} 1/s, theory {expect:+.3f} 1/s")
     return scene, r, ms, total + total_d, {"growth rate error": growth / expect - 1}
-
-
-def _solver_changes(case):
-    """The solver fields a variant changed from the defaults (to run its companion the same way)."""
-    from jaxmps.config import Solver
-    default = Solver()
-    return {f: getattr(case.solver, f) for f in ("gradient", "kernel", "preconditioner", "precision", "cg_tol")
-            if getattr(case.solver, f) != getattr(default, f)}
 
 
 def _martin_moyce():

@@ -29,7 +29,7 @@ class Pairs(NamedTuple):
 def gather(values, index):
     """values[index] for neighbour indices, which are always in bounds (padding points at the row
     itself): promising that skips the negative-index wrap and bounds handling of plain indexing
-    [choice: measured in benchmarks/results/solver_speed.md]."""
+    [choice: a step at 5,328 particles 70.0 -> 63.3 ms, docs/method-choices.md]."""
     return values.at[index].get(mode="promise_in_bounds")
 
 

@@ -36,9 +36,7 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
 
 
 def _grid(scene):
-    solver = Solver()
-    return ppe.coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns,
-                           solver.coarse_max_cells)
+    return ppe.coarse_grid_for(scene, Solver(preconditioner="two-level"))
 
 
 def coarse_size(scene, system):
