@@ -62,7 +62,11 @@ FIELDS = {
     "solver.re_density": ("l0", "radius of number density, gradient and surface detection"),
     "solver.re_laplacian": ("l0", "radius of the Laplacian (pressure equation, viscosity)"),
     "solver.kernel": ("", "improved (eq. 3) | classic (re/r - 1)"),
-    "solver.gradient": ("", "symmetric (the paper's p_j + p_i) | classic (p_j - p_min)"),
+    "solver.gradient": ("", "corrected (eq. 5 and eq. 6 with the corrective matrix M^-1) | symmetric (the paper's "
+                        "p_j + p_i, uncorrected) | classic (p_j - p_min)"),
+    "solver.correction_det_low": ("", "corrected: no correction where det M is at or below this"),
+    "solver.correction_det_high": ("", "corrected: full correction where det M is at or above this (a full "
+                                   "neighbourhood has det M = 1, a flat free surface about 0.5)"),
     "solver.clamp_negative_pressure": ("", "negative pressure enters the gradient as 0"),
     "solver.ghost_pressure": ("", "hydrostatic (from the nearest wall particle) | copy (its value)"),
     "solver.surface_low": ("", "eq. 10: n/n0 below this is free surface"),

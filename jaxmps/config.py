@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 from .kernels import KERNELS
 
-GRADIENTS = ("symmetric", "classic")
+GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
@@ -40,7 +40,14 @@ class Solver:
     re_density: float = 2.1  # number density, gradient, surface detection
     re_laplacian: float = 4.01  # Laplacian (pressure equation, viscosity)
     kernel: str = "improved"  # eq. 3, or "classic" re/r - 1
-    gradient: str = "symmetric"  # the paper's (p_j + p_i) form, or "classic" (p_j - p_min)
+    # "corrected": the paper's symmetric form with the corrective matrix M^-1 in the divergence
+    # and in the gradient (its adjoint), or the uncorrected "symmetric" (p_j + p_i) of eq. 5, or
+    # "classic" (p_j - p_min) [choice: docs/method-choices.md, "The corrective matrix"]
+    gradient: str = "corrected"
+    # the correction applies in full where det M >= correction_det_high and fades out linearly
+    # to none at correction_det_low (a full neighbourhood has det M = 1, a flat free surface 0.5)
+    correction_det_low: float = 0.7
+    correction_det_high: float = 0.9
     clamp_negative_pressure: bool = True  # [choice] negative pressure enters the gradient as 0
     ghost_pressure: str = "hydrostatic"  # [choice] p_ghost = p_wall + rho g_eff . (r_ghost - r_wall)
     surface_low: float = 0.8  # eq. 10: n/n0 below this is surface
@@ -71,6 +78,9 @@ class Solver:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
         if self.re_density < 1.0 or self.re_laplacian < 1.0:
             raise ValueError("solver.re_density / re_laplacian: radii below 1 l0 have no neighbours")
+        if not (0.0 < self.correction_det_low < self.correction_det_high):
+            raise ValueError(f"solver.correction_det_low/high: need 0 < {self.correction_det_low} < "
+                             f"{self.correction_det_high}")
         if not (0 < self.surface_low <= self.surface_high <= 1.0):
             raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
 

@@ -66,10 +66,44 @@ def number_density(w):
     return jnp.sum(w, axis=1)
 
 
-def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int):
-    """eq. 5, the paper's symmetric form: D/n0 sum (phi_j + phi_i) r_ij / |r_ij|^2 W."""
-    s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * p.w_density / p.distance2
-    return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
+def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int, correction=None):
+    """eq. 5, the paper's symmetric form: D/n0 sum (phi_j + phi_i) r_ij / |r_ij|^2 W.
+
+    With `correction` (A, (N, D, D) over all particles, `corrective_inverse`): the gradient
+    adjoint to the corrected divergence, D/n0 sum (phi_i A_i + phi_j A_j) r_ij / |r_ij|^2 W,
+    which is eq. 5 where A = I. Exact for a linear field wherever A = M^-1, apart from the
+    repulsion 2 phi_i A_i sum r_ij W / r^2 that keeps eq. 5 stable (zero on a regular lattice)."""
+    f = p.w_density / p.distance2
+    if correction is None:
+        s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * f
+        return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
+    rows = p.index.shape[0]
+    mapped = jnp.einsum("nkab,nkb->nka", gather(correction, p.index), p.offset)  # A_j r_ij
+    neighbours = jnp.sum((gather(phi, p.index) * f)[..., None] * mapped, axis=1)
+    own = jnp.einsum("nab,nb->na", correction[:rows], jnp.sum(f[..., None] * p.offset, axis=1))
+    return dimension / ref.n0 * (neighbours + _rows(phi, p)[:, None] * own)
+
+
+def correction_matrix(p: Pairs, ref: ReferenceValues, dimension: int):
+    """M_i = D/n0 sum r_ij r_ij^T / |r_ij|^2 W (the gradient radius): the identity on a regular
+    lattice with a full neighbourhood, off it by O(strain) wherever the particles are deformed,
+    which eqs. 5-6 turn into an O(1) error in a wave's restoring force [choice:
+    docs/method-choices.md, "The corrective matrix"]."""
+    f = p.w_density / p.distance2
+    return dimension / ref.n0 * jnp.einsum("nk,nka,nkb->nab", f, p.offset, p.offset)
+
+
+def corrective_inverse(m, det_low: float, det_high: float):
+    """A_i = M_i^-1 where det M_i >= det_high, blended into the identity at det_low and below: a
+    free-surface or splash neighbourhood, where M_i is near singular and its inverse would
+    amplify noise, keeps the plain operators (Khayyer & Gotoh 2011 correct everywhere). The blend
+    is a smoothstep, so a run stays differentiable as a particle's det M crosses the band."""
+    eye = jnp.eye(m.shape[-1], dtype=m.dtype)
+    det = jnp.linalg.det(m)
+    safe = jnp.where((det > det_low)[:, None, None], m, eye)
+    x = jnp.clip((det - det_low) / (det_high - det_low), 0.0, 1.0)
+    s = (x * x * (3.0 - 2.0 * x))[:, None, None]
+    return s * jnp.linalg.inv(safe) + (1.0 - s) * eye
 
 
 def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
@@ -82,10 +116,12 @@ def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
 
 
-def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int):
-    """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W."""
+def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int, correction=None):
+    """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W; with `correction` (A, see `gradient`)
+    each row's pair vectors are mapped by A_i, exact for a linear field wherever A_i = M_i^-1."""
     du = gather(u, p.index) - _rows(u, p)[:, None, :]
-    s = jnp.sum(du * p.offset, axis=-1) * p.w_density / p.distance2
+    e = p.offset if correction is None else jnp.einsum("nab,nkb->nka", correction[: p.index.shape[0]], p.offset)
+    s = jnp.sum(du * e, axis=-1) * p.w_density / p.distance2
     return dimension / ref.n0 * jnp.sum(s, axis=1)
 
 

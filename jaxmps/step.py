@@ -128,7 +128,8 @@ def stepper(model: Model, builder):
     has_ghosts = n > n_rows
     ghost_source = jnp.asarray(scene.ghost_source[n_rows:])
     dref, lref = model.density_ref, model.laplacian_ref
-    gradient = ops.gradient if solver.gradient == "symmetric" else ops.gradient_classic
+    gradient = ops.gradient_classic if solver.gradient == "classic" else ops.gradient
+    corrected = solver.gradient == "corrected"
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
     coarse = ppe.coarse_grid_for(scene, solver)
@@ -171,7 +172,16 @@ def stepper(model: Model, builder):
                                dref.surface_asymmetry)
 
         # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero
-        div = ops.divergence(u_star, pr, dref, D)
+        # the corrective matrix of every row (ghosts, which have no rows, take the identity); the
+        # divergence and the gradient use the same one, so the gradient stays the divergence's
+        # adjoint, as eq. 5 is eq. 6's
+        correction = None
+        if corrected:
+            correction = ops.corrective_inverse(ops.correction_matrix(pr, dref, D), solver.correction_det_low,
+                                                solver.correction_det_high)
+            if has_ghosts:
+                correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
+        div = ops.divergence(u_star, pr, dref, D, correction)
         deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
@@ -190,7 +200,8 @@ def stepper(model: Model, builder):
 
         # 4. correction of the fluid rows
         p_force = jnp.maximum(p, 0.0) if solver.clamp_negative_pressure else p
-        grad_p = gradient(p_force, ops.rows(pr, n_fluid), dref, D)
+        grad_p = (ops.gradient(p_force, ops.rows(pr, n_fluid), dref, D, correction) if corrected
+                  else gradient(p_force, ops.rows(pr, n_fluid), dref, D))
         u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
         if model.relaxation:
             u_new = u_new * (1.0 - model.relaxation)

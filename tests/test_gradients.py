@@ -59,7 +59,11 @@ def loss_of(build, parameter):
     return loss, x0
 
 
-@pytest.mark.parametrize("build, parameter, step", [(tank, "heave_amplitude", 1e-5), (tank, "heave_omega", 1e-5),
+# heave: a relative step of 1e-7, because with the corrected operators the loss has a kink (a
+# negative-pressure clamp or surface flag switching) between 1e-6 and 1e-5 of the default values:
+# one-sided differences at 1e-5 read -0.68 and +0.21 around a derivative of -0.401, at 1e-7
+# -0.40120 and -0.40112 (central: -0.4011575, equal to reverse mode to 1e-7); noise 1e-13 / h
+@pytest.mark.parametrize("build, parameter, step", [(tank, "heave_amplitude", 1e-7), (tank, "heave_omega", 1e-7),
                                                     (tank, "viscosity", 1e-3),
                                                     (tank_with_surface_tension, "surface_tension", 1e-5)])
 def test_gradient_equals_jvp_and_finite_differences(build, parameter, step):

@@ -89,3 +89,62 @@ def test_operators_are_jittable_and_differentiable():
     f = jax.jit(lambda x: jnp.sum(ops.laplacian(x**2, p, lref, 2)))
     gr = jax.grad(f)(R[:, 0])
     assert np.isfinite(np.asarray(gr)).all()
+
+
+def _strained(dimension, l0, strain):
+    """A block of lattice particles under the homogeneous deformation x -> (I + E) x."""
+    s = sc.free_body(lambda x: np.all(np.abs(x) < 0.1, axis=1), ((-0.1,) * dimension, (0.1,) * dimension), l0)
+    e = np.zeros((dimension, dimension))
+    e[0, -1] = e[-1, 0] = strain  # a shear, as a standing wave's potential flow makes
+    e[0, 0], e[-1, -1] = strain / 2, -strain / 2
+    r = s.position @ (np.eye(dimension) + e).T
+    solver = Solver()
+    R = jnp.asarray(r, jnp.float32)
+    nb = NeighborBuilder.for_scene(s, solver).allocate(R)
+    p = ops.pairs(R, nb.idx, l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
+    dref = reference_values(dimension, l0, solver.re_density * l0)
+    a = ops.corrective_inverse(ops.correction_matrix(p, dref, dimension), solver.correction_det_low,
+                               solver.correction_det_high)
+    # rows whose neighbours' neighbourhoods are complete too (2 x 2.1 l0 from the block's edge)
+    inner = np.all(np.abs(s.position) < 0.1 - 4.5 * l0, axis=1)
+    return R, p, dref, a, inner
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_corrective_matrix_makes_operators_exact_on_a_strained_lattice(dimension):
+    # eqs. 5-6 are exact on the regular lattice only: under a 5% shear the plain gradient of a
+    # linear field is off by about 0.4 x the strain (measured 2-3%), the error that made waves
+    # too fast (docs/method-choices.md). With the corrective matrix both are exact to float32
+    # round-off at interior particles (1e-3 of |grad phi|: the field's offset 3 against
+    # differences of 0.03 a spacing costs two digits; measured 2e-4), where the repulsion sum r_ij W / r^2 vanishes and
+    # the neighbours' matrices A_j equal the row's own.
+    R, p, dref, a, inner = _strained(dimension, 0.01 if dimension == 2 else 0.0125, 0.05)
+    grad = np.array([1.5, -2.0, 0.7][:dimension])
+    phi = R @ jnp.asarray(grad, jnp.float32) + 3.0
+    plain = np.asarray(ops.gradient(phi, p, dref, dimension))[inner]
+    corrected = np.asarray(ops.gradient(phi, p, dref, dimension, a))[inner]
+    scale = np.linalg.norm(grad)
+    assert np.linalg.norm(plain - grad, axis=1).max() / scale > 1e-2
+    np.testing.assert_allclose(corrected, np.broadcast_to(grad, corrected.shape), atol=1e-3 * scale)
+    B = np.arange(dimension * dimension, dtype=float).reshape(dimension, dimension) / 3.0 - 1.0
+    u = R @ jnp.asarray(B.T, jnp.float32)
+    plain = np.asarray(ops.divergence(u, p, dref, dimension))[inner]
+    corrected = np.asarray(ops.divergence(u, p, dref, dimension, a))[inner]
+    # plain: 0.4% (2D) of |B| for this B; corrected: round-off
+    assert np.abs(plain - np.trace(B)).max() > 2e-3 * np.abs(B).max()
+    np.testing.assert_allclose(corrected, np.trace(B), atol=2e-4 * np.abs(B).max())
+
+
+def test_corrected_gradient_is_the_divergence_adjoint(rng):
+    # sum_i p_i div_i(u) = -sum_i u_i . grad_i(p) for any fields: the pair eq. 5 / eq. 6 has
+    # this, and the corrected pair keeps it (the projection's energy balance rests on it). The
+    # block's boundary rows (det M < 0.7) mix corrected and plain rows, so it is checked there too.
+    R, p, dref, a, inner = _strained(2, 0.01, 0.03)
+    phi = jnp.asarray(rng.standard_normal(R.shape[0]), jnp.float32)
+    u = jnp.asarray(rng.standard_normal(R.shape), jnp.float32)
+    terms = phi * ops.divergence(u, p, dref, 2, a)
+    lhs = float(jnp.sum(terms))
+    rhs = -float(jnp.sum(u * ops.gradient(phi, p, dref, 2, a)))
+    scale = float(jnp.sum(jnp.abs(terms)))  # float32 sums of about 1,600 terms of either sign
+    assert abs(lhs - rhs) < 1e-5 * scale, (lhs, rhs, scale)
+    assert abs(lhs) > 1e-3 * scale, (lhs, scale)  # not trivially zero (random fields: about N^-1/2)

@@ -7,9 +7,11 @@ Tolerances (float32, dt = 2e-3 s, l0 = 0.02 m) and what was measured:
   spacing below the wall surface; measured +1.8 to +2.4% in 2D, which is +6.8 to +7.5% against
   rho g h);
 - particle velocities averaged over the last second below 1% of sqrt(g h) (spurious flow;
-  measured 0.33-0.95%); the instantaneous maximum below 4% (measured 1.9-2.5%: particle-scale
-  jitter of the surface layer, which a square lattice start never fully loses; the runs are
-  chaotic at that scale, so a change of summation order moves these figures);
+  measured 0.33-0.95%); the instantaneous maximum below 6% (measured 3.2-4.8% with the
+  corrected operators, 1.9-2.5% with the uncorrected ones, whose lattice stiffness also held
+  particle-scale disorder down: docs/method-choices.md, "The corrective matrix"; the jitter of
+  a square-lattice start that rearranges; the runs are chaotic at that scale, so a change of
+  summation order moves these figures);
 - the surface (highest particle in each 2 l0 wide column) within 0.5 l0 of its median
   (measured 0.33-0.42 l0);
 - no fluid particle leaves the tank.
@@ -62,7 +64,7 @@ def check(c, s, r, velocities, t_avg, p_tol, mean_speed_tol, max_speed_tol):
 
 def test_still_water_2d(still_2d):
     c, s, r, vel = still_2d
-    pos = check(c, s, r, vel, 2.0, 0.05, 0.01, 0.04)
+    pos = check(c, s, r, vel, 2.0, 0.05, 0.01, 0.06)
     l0 = s.l0
     edges = np.arange(0.0, c.scene.tank[0] + 1e-9, 2 * l0)
     tops = np.array([pos[(pos[:, 0] >= a) & (pos[:, 0] < b), 1].max() for a, b in zip(edges[:-1], edges[1:])])

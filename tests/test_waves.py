@@ -1,7 +1,7 @@
-"""Free-surface waves against linear theory (issue 3's acceptance). Both fail today: the wave
-defect in docs/method-choices.md (waves about 25% too fast and strongly damped). They are
-marked xfail(strict=True) behind `slow`, so `make test-slow` shows them, and the day the
-defect is fixed they pass, turn into errors (XPASS strict) and the marker must go."""
+"""Free-surface waves against linear theory (issue 3's acceptance), behind `slow`
+(`make test-slow`). With the uncorrected operators (eqs. 5-6) both failed: waves 20-25% too fast
+and damped, the parametric mode decaying; the corrective matrix fixed it (docs/method-choices.md,
+"The corrective matrix"), and the uncorrected form is kept here as the regression it was."""
 import numpy as np
 import pytest
 
@@ -12,26 +12,32 @@ from jaxmps import theory as th
 W1 = th.omega_n(1, 1.0, 0.2)
 
 
-def run_case(name, t_end):
-    r = cases.get(name).run(t_end)
-    assert r.ok, r.message
-    return r
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="free-surface wave defect: period 0.77-0.85 of linear theory (measured)")
 def test_free_decay_period_within_3_percent():
-    r = run_case("free-decay-2d", 6.0)
+    # l0 = 0.01 m (dt 1e-3 s), 6 s: the side probe's zero-crossing period, measured +1.6-2.9%
+    # (+5.2% at l0 = 0.02 m: the error halves with l0, docs/method-choices.md)
+    r = cases.get("free-decay-2d").at_resolution(0.01).run(6.0)
+    assert r.ok, r.message
     period = an.zero_crossing_period(r.time, r.probes["side-column"])
     assert period == pytest.approx(2 * np.pi / W1, rel=0.03)
 
 
+def heave_at(omega_v, kappa=0.4):
+    return cases.get("parametric-2d").override({"motion.heave_omega": omega_v,
+                                                 "motion.heave_amplitude": kappa * th.G / omega_v**2})
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="free-surface wave defect: parametric mode decays (measured -0.15 1/s)")
-def test_parametric_resonance_grows_inside_the_tongue():
+def test_parametric_resonance_grows_inside_the_tongue_and_not_outside():
+    # kappa_v = 0.4 at l0 = 0.02 m for 10 s, the 3 mm mode-1 start: at omega_v = 2 omega_1 linear
+    # theory grows at kappa omega_1 / 4 = 0.41 1/s less the damping (measured +0.22-0.28 1/s, at
+    # omega_1); at 1.25 x 2 omega_1, beyond the tongue's upper edge (1.10 x), nothing grows
     lo, hi = th.first_tongue(W1, 0.4)
-    assert lo < 2 * W1 < hi  # the case's forcing is inside the first tongue
-    r = run_case("parametric-2d", 10.0)
-    x = r.probes["side-column"]
-    assert an.envelope_growth_rate(r.time, x, (2.0, 10.0)) > 0.05
-    assert an.dominant_frequency(r.time, x, unit=W1, min_omega=0.5) == pytest.approx(1.0, abs=0.1)
+    assert lo < 2 * W1 < hi < 2.5 * W1
+    inside = heave_at(2 * W1).run(10.0)
+    outside = heave_at(2.5 * W1).run(10.0)
+    assert inside.ok and outside.ok, (inside.message, outside.message)
+    x = inside.probes["side-column"]
+    assert an.envelope_growth_rate(inside.time, x, (2.0, 10.0)) > 0.1
+    assert an.dominant_frequency(inside.time, x, unit=W1, min_omega=0.5) == pytest.approx(1.0, abs=0.1)
+    assert abs(an.envelope_growth_rate(outside.time, outside.probes["side-column"], (2.0, 10.0))) < 0.05
