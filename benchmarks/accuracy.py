@@ -9,7 +9,7 @@ Scenes and references (2D, float32 unless the variant says otherwise):
   spurious flow: the largest particle speed of each step, averaged over the last second, over
   sqrt(g h).
 - free decay (free-decay-2d: a 5 mm mode-1 wave, settled as the case says): the zero-crossing
-  period of the side column probe over 2 linear periods against linear theory 2 pi / omega_1,
+  period of the side column probe over 3 linear periods against linear theory 2 pi / omega_1,
   omega_1^2 = g k tanh(k h), k = pi / B.
 - drop (drop-square-2d: a square of half-width 1 cm relaxing to a circle, 1.5 s): the centre
   pressure averaged over t > 0.9 s against Laplace, sigma / R with R from the fluid area.
@@ -87,7 +87,9 @@ def still_water(case):
 def free_decay(case):
     B, h = case.scene.tank[0], case.scene.depth
     w1 = theory.omega_n(1, B, h)
-    scene, r, ms, total = timed_run(case, 2 * 2 * math.pi / w1)
+    # three periods: the wave starts at an upward zero crossing, so two periods can hold only one
+    # more (it did at l0 = 0.01 m, whose wave runs 2% slow)
+    scene, r, ms, total = timed_run(case, 3 * 2 * math.pi / w1)
     period = analysis.zero_crossing_period(r.time, r.probes["side-column"])
     return scene, r, ms, total, {"period error": period / (2 * math.pi / w1) - 1}
 
@@ -228,6 +230,13 @@ def main():
                              "total": float("nan"), "particles": case.build_scene().n_particles, "l0": case.scene.l0,
                              "status": "failed in settling: " + e.result.message.split(";")[0]})
                 print(name, label, "failed:", e.result.message, flush=True)
+                continue
+            except ValueError as e:  # the run completed but its reading has no answer (no zero crossings)
+                rows.append({"scene": name, "variant": label, "metric": "-", "reference": reference,
+                             "error": float("nan"), "ms": float("nan"), "steps": 0, "total": float("nan"),
+                             "particles": case.build_scene().n_particles, "l0": case.scene.l0,
+                             "status": f"no reading: {e}"})
+                print(name, label, "no reading:", e, flush=True)
                 continue
             for metric, err in errors.items():
                 rows.append({"scene": name, "variant": label, "metric": metric, "reference": reference,

@@ -1,11 +1,12 @@
 """The paper's validation-probe case in 2D and parametric resonance at two resolutions.
 
-    .venv/bin/python benchmarks/faraday_2d.py [--t-end 30]
+    .venv/bin/python benchmarks/faraday_2d.py [--t-end 30] [--probe-l0 0.02 0.01] [--parametric-l0 0.02 0.01]
 
-1. faraday-validation-probe-2d (omega_v = 2 omega_1, a_v = 0.02 m, sway 0.0002 m for 2 s):
-   probe-1 (tank centre) and the side probe over --t-end seconds, history and spectrum (peaks in
-   units of omega_1) -> results/faraday_validation_probe_2d.png and a summary in
-   results/faraday_2d.md.
+1. faraday-validation-probe-2d (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, sway 0.0002 m
+   for 2 s) at each --probe-l0: probe-1 (tank centre) and the side probe over --t-end seconds,
+   history and spectrum (peaks in units of omega_1), and the envelope growth rate from 5 s on
+   against linear theory kappa_v omega_1 / 4 less the free-decay damping at that l0 ->
+   results/faraday_validation_probe_2d.png (the finest l0) and a summary in results/faraday_2d.md.
 2. parametric-2d (mode-1 start of 3 mm, omega_v = 2 omega_1, kappa_v = 0.4) at l0 = 0.02 and
    0.01 m: envelope growth rate of the side probe against linear theory kappa_v omega_1 / 4
    minus the damping measured in free decay at the same resolution.
@@ -32,38 +33,60 @@ def run(case, t_end, l0=None):
     return r
 
 
+def damping(l0):
+    decay = run(cases.get("free-decay-2d"), 6.0, l0)
+    return -an.envelope_growth_rate(decay.time, decay.probes["side-column"], (0.0, 6.0))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--t-end", type=float, default=30.0)
+    ap.add_argument("--probe-l0", type=float, nargs="+", default=[0.02])
+    ap.add_argument("--parametric-l0", type=float, nargs="*", default=[0.02, 0.01])
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
-    lines = ["# Faraday waves in 2D", "", "Made by `.venv/bin/python benchmarks/faraday_2d.py`.", ""]
-
-    r = run(cases.get("faraday-validation-probe-2d"), args.t_end)
+    cmd = " ".join(["benchmarks/faraday_2d.py", "--t-end", str(args.t_end), "--probe-l0", *map(str, args.probe_l0),
+                    "--parametric-l0", *map(str, args.parametric_l0)])
+    lines = ["# Faraday waves in 2D", "", f"Made by `.venv/bin/python {cmd}`.", ""]
+    decays = {}
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(12, 6))
-    lines += ["## faraday-validation-probe-2d", "", f"{r.message}.", "",
-              "| probe | rms first 5 s [mm] | rms last 5 s [mm] | spectral peak / omega_1 |", "|---|---|---|---|"]
-    for k, name in enumerate(("probe-1", "side-column")):
-        x = r.probes[name]
-        ax[0, k].plot(r.time * W1, x * 1e3)
-        ax[0, k].set_xlabel("t omega_1"); ax[0, k].set_ylabel(f"{name} eta [mm]")
-        om, amp = an.spectrum(r.time, x, unit=W1)
-        ax[1, k].plot(om, amp * 1e3); ax[1, k].set_xlim(0, 5); ax[1, k].set_xlabel("omega / omega_1")
-        peak = an.dominant_frequency(r.time, x, unit=W1, min_omega=0.5)
-        early, late = x[r.time < 5], x[r.time > r.time[-1] - 5]
-        lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {peak:.3f} |")
-    fig.tight_layout()
-    fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
 
-    lines += ["", "## parametric-2d: growth against linear theory", "",
-              "| l0 [m] | free-decay rate [1/s] | measured growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
-              "|---|---|---|---|---|"]
-    for l0 in (0.02, 0.01):
-        decay = run(cases.get("free-decay-2d"), 6.0, l0)
-        d = -an.envelope_growth_rate(decay.time, decay.probes["side-column"], (0.0, 6.0))
+    case = cases.get("faraday-validation-probe-2d")
+    kappa = case.motion.heave_amplitude * case.motion.heave_omega**2 / th.G
+    for l0 in args.probe_l0:
+        r = run(case, args.t_end, l0)
+        decays.setdefault(l0, damping(l0))
+        fig, ax = plt.subplots(2, 2, figsize=(12, 6))
+        expect = th.growth_rate(case.motion.heave_omega, W1, kappa, decays[l0])
+        lines += [f"## faraday-validation-probe-2d, l0 = {l0} m", "",
+                  f"{r.message}. Linear theory: growth kappa_v omega_1 / 4 less the damping {decays[l0]:.3f} 1/s "
+                  f"(free decay at this l0) = {expect:+.3f} 1/s (kappa_v = {kappa:.3f}).", "",
+                  "| probe | rms first 5 s [mm] | rms last 5 s [mm] | envelope growth from 5 s [1/s] | spectral peak / omega_1 |",
+                  "|---|---|---|---|---|"]
+        for k, name in enumerate(("probe-1", "side-column")):
+            x = r.probes[name]
+            ax[0, k].plot(r.time * W1, x * 1e3)
+            ax[0, k].set_xlabel("t omega_1"); ax[0, k].set_ylabel(f"{name} eta [mm]")
+            om, amp = an.spectrum(r.time, x, unit=W1)
+            ax[1, k].plot(om, amp * 1e3); ax[1, k].set_xlim(0, 5); ax[1, k].set_xlabel("omega / omega_1")
+            peak = an.dominant_frequency(r.time, x, unit=W1, min_omega=0.5)
+            growth = an.envelope_growth_rate(r.time, x, (5.0, r.time[-1]))
+            early, late = x[r.time < 5], x[r.time > r.time[-1] - 5]
+            lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {growth:+.3f} | {peak:.3f} |")
+        lines.append("")
+        fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
+        fig.tight_layout()
+        fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
+        plt.close(fig)
+
+    if args.parametric_l0:
+        lines += ["## parametric-2d: growth against linear theory", "",
+                  "| l0 [m] | free-decay rate [1/s] | measured growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
+                  "|---|---|---|---|---|"]
+    for l0 in args.parametric_l0:
+        d = decays.setdefault(l0, damping(l0))
         par = run(cases.get("parametric-2d"), 10.0, l0)
         g = an.envelope_growth_rate(par.time, par.probes["side-column"], (0.0, 10.0))
         peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)

@@ -58,9 +58,10 @@ def section() -> str:
             best = min(runs, key=lambda r: abs(float(r["error"])))
             out.append(f"- {key[0]}, {key[1]}: no run reached 1%; the best was {best['variant']} (error "
                        f"{best['error']}, {best['total s']} s)")
-    out += ["", "The errors are not monotone in l0: the still-water figures are 1 s time averages of a field "
-            "that jitters at the particle scale, and the wave period carries the free-surface wave defect "
-            "(Status above), so a pick says what this table measured, not a converged trend.", ""]
+    out += ["", "The errors are not always monotone in l0: the still-water figures are 1 s time averages of a "
+            "field that jitters at the particle scale, and single runs of the drop and the parametric scene "
+            "amplify tolerance-level differences, so a pick says what this table measured, not a converged "
+            "trend.", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]

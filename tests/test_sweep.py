@@ -20,8 +20,10 @@ T_END = 1.0
 # Tolerances (float32). vmap evaluates the same arithmetic in a different order (batched
 # reductions), and the pressure solve stops at a relative residual of 1e-5, so members agree
 # with separate runs to round-off amplified through 200 steps: measured 6e-7 m on the wave
-# probes and 0.06 Pa on a ~1 kPa wall pressure. Bounds: 1e-5 m (2e-4 l0) and 1 Pa.
-ATOL_M, ATOL_PA = 1e-5, 1.0
+# probes and 0.06 Pa on a ~1 kPa wall pressure with the uncorrected operators, up to 2.2 Pa on
+# 2.6 kPa with the corrected ones (the step-to-step pressure oscillation of gamma = 0.01
+# amplifies more). Bounds: 1e-5 m (2e-4 l0) and 5 Pa.
+ATOL_M, ATOL_PA = 1e-5, 5.0
 
 
 def tiny_case():

@@ -12,6 +12,15 @@ from jaxmps import theory as th
 W1 = th.omega_n(1, 1.0, 0.2)
 
 
+def test_free_decay_period_at_coarse_resolution():
+    # the default suite's guard against the wave defect: l0 = 0.02 m, 3.5 s (two periods) after the
+    # case's 2 s settling, within 8% (measured +5.2% over 6 s; the uncorrected operators: -22%)
+    r = cases.get("free-decay-2d").run(3.5)
+    assert r.ok, r.message
+    period = an.zero_crossing_period(r.time, r.probes["side-column"])
+    assert period == pytest.approx(2 * np.pi / W1, rel=0.08)
+
+
 @pytest.mark.slow
 def test_free_decay_period_within_3_percent():
     # l0 = 0.01 m (dt 1e-3 s), 6 s: the side probe's zero-crossing period, measured +1.6-2.9%
@@ -32,6 +41,7 @@ def test_parametric_resonance_grows_inside_the_tongue_and_not_outside():
     # kappa_v = 0.4 at l0 = 0.02 m for 10 s, the 3 mm mode-1 start: at omega_v = 2 omega_1 linear
     # theory grows at kappa omega_1 / 4 = 0.41 1/s less the damping (measured +0.22-0.28 1/s, at
     # omega_1); at 1.25 x 2 omega_1, beyond the tongue's upper edge (1.10 x), nothing grows
+    # (measured -0.14 1/s)
     lo, hi = th.first_tongue(W1, 0.4)
     assert lo < 2 * W1 < hi < 2.5 * W1
     inside = heave_at(2 * W1).run(10.0)
@@ -40,4 +50,4 @@ def test_parametric_resonance_grows_inside_the_tongue_and_not_outside():
     x = inside.probes["side-column"]
     assert an.envelope_growth_rate(inside.time, x, (2.0, 10.0)) > 0.1
     assert an.dominant_frequency(inside.time, x, unit=W1, min_omega=0.5) == pytest.approx(1.0, abs=0.1)
-    assert abs(an.envelope_growth_rate(outside.time, outside.probes["side-column"], (2.0, 10.0))) < 0.05
+    assert an.envelope_growth_rate(outside.time, outside.probes["side-column"], (2.0, 10.0)) < 0.05
