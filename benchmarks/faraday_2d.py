@@ -57,7 +57,7 @@ def main():
     kappa = case.motion.heave_amplitude * case.motion.heave_omega**2 / th.G
     for l0 in args.probe_l0:
         r = run(case, args.t_end, l0)
-        decays.setdefault(l0, damping(l0))
+        decays[l0] = damping(l0)
         fig, ax = plt.subplots(2, 2, figsize=(12, 6))
         expect = th.growth_rate(case.motion.heave_omega, W1, kappa, decays[l0])
         lines += [f"## faraday-validation-probe-2d, l0 = {l0} m", "",
@@ -86,7 +86,9 @@ def main():
                   "| l0 [m] | free-decay rate [1/s] | measured growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
                   "|---|---|---|---|---|"]
     for l0 in args.parametric_l0:
-        d = decays.setdefault(l0, damping(l0))
+        if l0 not in decays:
+            decays[l0] = damping(l0)
+        d = decays[l0]
         par = run(cases.get("parametric-2d"), 10.0, l0)
         g = an.envelope_growth_rate(par.time, par.probes["side-column"], (0.0, 10.0))
         peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)

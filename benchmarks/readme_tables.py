@@ -59,9 +59,12 @@ def section() -> str:
             out.append(f"- {key[0]}, {key[1]}: no run reached 1%; the best was {best['variant']} (error "
                        f"{best['error']}, {best['total s']} s)")
     out += ["", "The errors are not always monotone in l0: the still-water figures are 1 s time averages of a "
-            "field that jitters at the particle scale, and single runs of the drop and the parametric scene "
-            "amplify tolerance-level differences, so a pick says what this table measured, not a converged "
-            "trend.", ""]
+            "field that jitters at the particle scale, single runs of the drop and the parametric scene "
+            "amplify tolerance-level differences, and the free-decay period (side-probe zero crossings over "
+            "three periods) scatters by several per cent between variants that should agree (dt / 2, cg_tol, "
+            "float64 at l0 = 0.02 m), so a pick says what this table measured, not a converged trend. The "
+            "term-cost and size tables below were measured with the uncorrected operators (before "
+            "2026-12-15); the corrective matrix adds about 8% to a step (the still-water rows above).", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]
