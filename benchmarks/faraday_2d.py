@@ -33,6 +33,13 @@ def run(case, t_end, l0=None):
     return r
 
 
+def verdict(name, growth, peak):
+    """What the probe's envelope did from 5 s on, in words (growth above 0.05 1/s counts)."""
+    if growth > 0.05:
+        return f"{name}: grew at {growth:+.3f} 1/s, spectral peak at {peak:.3f} omega_1"
+    return f"{name}: did not grow ({growth:+.3f} 1/s), spectral peak at {peak:.3f} omega_1"
+
+
 def damping(l0):
     decay = run(cases.get("free-decay-2d"), 6.0, l0)
     return -an.envelope_growth_rate(decay.time, decay.probes["side-column"], (0.0, 6.0))
@@ -65,6 +72,7 @@ def main():
                   f"(free decay at this l0) = {expect:+.3f} 1/s (kappa_v = {kappa:.3f}).", "",
                   "| probe | rms first 5 s [mm] | rms last 5 s [mm] | envelope growth from 5 s [1/s] | spectral peak / omega_1 |",
                   "|---|---|---|---|---|"]
+        said = []
         for k, name in enumerate(("probe-1", "side-column")):
             x = r.probes[name]
             ax[0, k].plot(r.time * W1, x * 1e3)
@@ -75,7 +83,8 @@ def main():
             growth = an.envelope_growth_rate(r.time, x, (5.0, r.time[-1]))
             early, late = x[r.time < 5], x[r.time > r.time[-1] - 5]
             lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {growth:+.3f} | {peak:.3f} |")
-        lines.append("")
+            said.append(verdict(name, growth, peak))
+        lines += ["", "What grew: " + "; ".join(said) + ". (probe-1 is at the tank centre, a node of mode 1.)", ""]
         fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
         fig.tight_layout()
         fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)

@@ -44,7 +44,7 @@ class Solver:
     # and in the gradient (its adjoint), or the uncorrected "symmetric" (p_j + p_i) of eq. 5, or
     # "classic" (p_j - p_min) [choice: docs/method-choices.md, "The corrective matrix"]
     gradient: str = "corrected"
-    # the correction applies in full where det M >= correction_det_high and fades out linearly
+    # the correction applies in full where det M >= correction_det_high and fades out (smoothstep)
     # to none at correction_det_low (a full neighbourhood has det M = 1, a flat free surface 0.5)
     correction_det_low: float = 0.7
     correction_det_high: float = 0.9
