@@ -1,7 +1,7 @@
-"""Free-surface waves against linear theory (issue 3's acceptance), behind `slow`
-(`make test-slow`). With the uncorrected operators (eqs. 5-6) both failed: waves 20-25% too fast
-and damped, the parametric mode decaying; the corrective matrix fixed it (docs/method-choices.md,
-"The corrective matrix"), and the uncorrected form is kept here as the regression it was."""
+"""Free-surface waves against linear theory (issue 3's acceptance; the full checks behind `slow`,
+`make test-slow`, a coarse guard in the default suite). With the uncorrected operators (eqs. 5-6)
+they failed: waves 20-25% too fast and damped, the parametric mode decaying; the corrective
+matrix fixed it (docs/method-choices.md, "The corrective matrix")."""
 import numpy as np
 import pytest
 
@@ -14,7 +14,7 @@ W1 = th.omega_n(1, 1.0, 0.2)
 
 def test_free_decay_period_at_coarse_resolution():
     # the default suite's guard against the wave defect: l0 = 0.02 m, 3.5 s (two periods) after the
-    # case's 2 s settling, within 8% (measured +5.2% over 6 s; the uncorrected operators: -22%)
+    # case's 2 s settling, within 8% (measured +4.0%, +5.2% over 6 s; the uncorrected operators: -22%)
     r = cases.get("free-decay-2d").run(3.5)
     assert r.ok, r.message
     period = an.zero_crossing_period(r.time, r.probes["side-column"])
@@ -23,8 +23,8 @@ def test_free_decay_period_at_coarse_resolution():
 
 @pytest.mark.slow
 def test_free_decay_period_within_3_percent():
-    # l0 = 0.01 m (dt 1e-3 s), 6 s: the side probe's zero-crossing period, measured +1.6-2.9%
-    # (+5.2% at l0 = 0.02 m: the error halves with l0, docs/method-choices.md)
+    # l0 = 0.01 m (dt 1e-3 s), 6 s: the side probe's zero-crossing period (measured +2.5% over
+    # three periods in benchmarks/results/accuracy.md; +4-5% at l0 = 0.02 m)
     r = cases.get("free-decay-2d").at_resolution(0.01).run(6.0)
     assert r.ok, r.message
     period = an.zero_crossing_period(r.time, r.probes["side-column"])
