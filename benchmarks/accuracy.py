@@ -222,20 +222,18 @@ def main():
         cfgs = ([(f"l0 = {l0}", base.at_resolution(l0)) for l0 in l0s[:2]] if args.quick
                 else variants(base, l0s, base_l0, full=name not in long_scenes))
         for label, case in cfgs:
+            def no_result(steps, status):
+                return {"scene": name, "variant": label, "metric": "-", "reference": reference,
+                        "error": float("nan"), "ms": float("nan"), "steps": steps, "total": float("nan"),
+                        "particles": case.build_scene().n_particles, "l0": case.scene.l0, "status": status}
             try:
                 scene, r, ms, total, errors = fn(case)
             except RunFailed as e:  # a variant that cannot run is a result too (float32 at cg_tol 1e-7)
-                rows.append({"scene": name, "variant": label, "metric": "-", "reference": reference,
-                             "error": float("nan"), "ms": float("nan"), "steps": int(e.result.state.step),
-                             "total": float("nan"), "particles": case.build_scene().n_particles, "l0": case.scene.l0,
-                             "status": "failed in settling: " + e.result.message.split(";")[0]})
+                rows.append(no_result(int(e.result.state.step), "failed in settling: " + e.result.message.split(";")[0]))
                 print(name, label, "failed:", e.result.message, flush=True)
                 continue
             except ValueError as e:  # the run completed but its reading has no answer (no zero crossings)
-                rows.append({"scene": name, "variant": label, "metric": "-", "reference": reference,
-                             "error": float("nan"), "ms": float("nan"), "steps": 0, "total": float("nan"),
-                             "particles": case.build_scene().n_particles, "l0": case.scene.l0,
-                             "status": f"no reading: {e}"})
+                rows.append(no_result(0, f"no reading: {e}"))
                 print(name, label, "no reading:", e, flush=True)
                 continue
             for metric, err in errors.items():

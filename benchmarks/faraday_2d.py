@@ -85,9 +85,10 @@ def main():
             lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {growth:+.3f} | {peak:.3f} |")
             said.append(verdict(name, growth, peak))
         lines += ["", "What grew: " + "; ".join(said) + ". (probe-1 is at the tank centre, a node of mode 1.)", ""]
-        fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
-        fig.tight_layout()
-        fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
+        if l0 == min(args.probe_l0):  # the figure shows the finest resolution run
+            fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
+            fig.tight_layout()
+            fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
         plt.close(fig)
 
     if args.parametric_l0:
