@@ -5,6 +5,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 CASE ?= faraday-validation-probe-2d
 OUT ?= results/$(CASE)
+# test workers (pytest-xdist): one per core, at most 4 (each holds its own JAX); JOBS=0 runs serially
+JOBS ?= auto
+XDIST = -n $(JOBS) --maxprocesses=4 --dist worksteal
 
 .PHONY: run test test-slow bench venv clean
 
@@ -21,10 +24,10 @@ run: venv
 	$(VENV)/bin/jaxmps run $(CASE) -o $(OUT)
 
 test: venv
-	$(PY) -m pytest -q tests notebooks --nbmake
+	$(PY) -m pytest -q $(XDIST) tests notebooks --nbmake
 
 test-slow: venv
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q $(XDIST) -m slow
 
 bench: venv
 	$(PY) benchmarks/step_cost.py

@@ -68,8 +68,9 @@ def loss_of(build, parameter):
                                                     (tank_with_surface_tension, "surface_tension", 1e-5)])
 def test_gradient_equals_jvp_and_finite_differences(build, parameter, step):
     loss, x0 = loss_of(build, parameter)
-    value = jax.jit(lambda x: loss(x)[0])
-    _, overflow, diags = jax.jit(loss)(x0)
+    compiled = jax.jit(loss)  # one compiled forward program for the check and both differences
+    value = lambda x: compiled(x)[0]
+    _, overflow, diags = compiled(x0)
     assert not bool(overflow) and bool(jnp.all(diags.cg_residual <= 1e-13))
     reverse = float(jax.jit(jax.grad(lambda x: loss(x)[0]))(x0))
     forward = float(jax.jvp(lambda x: loss(x)[0], (x0,), (jnp.ones_like(x0),))[1])
@@ -78,6 +79,12 @@ def test_gradient_equals_jvp_and_finite_differences(build, parameter, step):
     assert reverse != 0.0 and np.isfinite(reverse)
     assert forward == pytest.approx(reverse, rel=1e-6)
     assert central == pytest.approx(reverse, rel=1e-4)
+
+
+def readings_and_gradient(f, a):
+    """f(a) and the gradient of sum(f(a)^2), J^T 2 f, from one pass (jax.vjp)."""
+    out, pullback = jax.vjp(f, a)
+    return out, pullback(2.0 * out)[0]
 
 
 def test_rematerialisation_and_segments_keep_values():
@@ -95,8 +102,10 @@ def test_rematerialisation_and_segments_keep_values():
     grads = {}
     for label, kw in {"plain": {}, "remat": {"checkpoint_every": 7}, "long segment": {"segment_steps": STEPS},
                       "segments": {"segment_steps": 10}}.items():
-        np.testing.assert_allclose(np.asarray(jax.jit(lambda a: readings(a, **kw))(a0)), base, rtol=0, atol=1e-12)
-        grads[label] = float(jax.jit(jax.grad(lambda a: jnp.sum(readings(a, **kw) ** 2)))(a0))
+        # one compiled program gives the readings and the gradient of their sum of squares
+        values, grad = jax.jit(lambda a: readings_and_gradient(lambda b: readings(b, **kw), a))(a0)
+        np.testing.assert_allclose(np.asarray(values), base, rtol=0, atol=1e-12)
+        grads[label] = float(grad)
     assert grads["remat"] == pytest.approx(grads["plain"], rel=1e-9)
     assert grads["long segment"] == pytest.approx(grads["plain"], rel=1e-9)
     assert abs(grads["segments"] - grads["plain"]) > 1e-3 * abs(grads["plain"])
