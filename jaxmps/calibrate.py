@@ -238,9 +238,12 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     optimizer: an optax GradientTransformation on theta = log(value); default
       `default_optimizer()` (clipped Adam, 10% relative steps decaying by 3% per iteration).
     Stops after `iterations`, or once every theta moved less than `xtol` (relative change of
-    the value) in `patience` consecutive iterations, or with a message when a forward run fails
-    (the parameters then are the last good ones). on_iteration(k, values, loss) is called each
-    iteration (a progress bar, a log)."""
+    the value) in `patience` consecutive iterations, or with a message when a forward run fails.
+    Returns the parameters (and model) of the lowest loss seen, not the last iterate: a loss of
+    a particle run is piecewise smooth (surface flags switch as a parameter moves), so near the
+    minimum its pathwise gradient can point the optimiser uphill for a while (measured in the
+    twin experiment: from 5.5e-4 at sigma 0.0714 to 4.9e-2 at 0.088). on_iteration(k, values,
+    loss) is called each iteration (a progress bar, a log)."""
     import jax
     import jax.numpy as jnp
     import optax
@@ -259,7 +262,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     jax.block_until_ready(grad)
     compile_seconds = _time.perf_counter() - t0
     converged, message, quiet = False, f"stopped after {iterations} iterations (not converged)", 0
-    best = (theta, model)
+    best = (theta, model, np.inf, -1)  # the lowest loss seen: theta, model, loss, iteration
     for k in range(iterations):
         if k:
             (loss, (model, bad)), grad = value_and_grad(theta)
@@ -268,7 +271,8 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
             message = (f"iteration {k}: the forward run at {values} failed (non-finite state or loss, neighbour "
                        "overflow or pressure solve not converged); kept the last good parameters")
             break
-        best = (theta, model)
+        if float(loss) < best[2]:
+            best = (theta, model, float(loss), k)
         history["loss"].append(float(loss))
         for i, n in enumerate(obj.names):
             history[n].append(float(jnp.exp(theta[i])))
@@ -287,7 +291,9 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
                            f"fall ({history['loss'][0]:.4g} -> {history['loss'][-1]:.4g}); the gradient is not "
                            "informative over this window (shorten it, or use segment_steps: docs/calibration.md)")
             break
-    theta, model = best
+    theta, model, best_loss, best_k = best
+    if 0 <= best_k < len(history["loss"]) - 1:
+        message += f"; the result is the lowest loss seen, {best_loss:.4g} at iteration {best_k}"
     return FitResult({n: float(jnp.exp(theta[i])) for i, n in enumerate(obj.names)}, dict(parameters),
                      {k: np.asarray(v) for k, v in history.items()}, converged, message, compile_seconds,
                      _time.perf_counter() - t0, {k: np.asarray(v) for k, v in model.items()})
