@@ -63,8 +63,10 @@ def section() -> str:
             "amplify tolerance-level differences, and the free-decay period (side-probe zero crossings over "
             "three periods) scatters by several per cent between variants that should agree (dt / 2, cg_tol, "
             "float64 at l0 = 0.02 m), so a pick says what this table measured, not a converged trend. The "
-            "term-cost and size tables below were measured with the uncorrected operators (before "
-            "2026-12-15); the corrective matrix adds about 8% to a step (the still-water rows above).", ""]
+            "term-cost table below was measured with the uncorrected operators (before 2026-12-15); the "
+            "corrective matrix adds about 8% to a step (the still-water rows above). The size table is "
+            "the current step: corrected operators, the density-radius operators on the leading `slots` "
+            "of each ordered neighbour row (`all slots`: the same step reading all K, in the same run).", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]
@@ -73,11 +75,12 @@ def section() -> str:
     if (RESULTS / "step_cost.md").is_file():
         out += ["", "Cost per step against size (`benchmarks/step_cost.py`, still-water tank, float32, the default "
                 "solver: `auto` picks the two-level preconditioner from 80 spacings of domain width on):", "",
-                "| scene | particles (fluid / rows) | ms per step | us per particle-step | CG iterations | coarse cells |",
-                "|---|---|---|---|---|---|"]
+                "| scene | particles (fluid / rows) | K / slots | ms per step | all slots ms | us per particle-step | "
+                "CG iterations | coarse cells |",
+                "|---|---|---|---|---|---|---|---|"]
         for r in table(RESULTS / "step_cost.md"):
-            out.append(f"| {r['scene']} | {r['particles (fluid / rows)']} | {r['step ms']} | {r['us/particle-step']} | "
-                       f"{r['CG iters']} | {r['coarse']} |")
+            out.append(f"| {r['scene']} | {r['particles (fluid / rows)']} | {r['K']} / {r['slots']} | {r['step ms']} | "
+                       f"{r['all slots ms']} | {r['us/particle-step']} | {r['CG iters']} | {r['coarse']} |")
     out += ["", END]
     return "\n".join(out)
 

@@ -13,7 +13,6 @@ which says how far N can grow on this machine. Writes benchmarks/results/step_co
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import platform
 import sys
 from pathlib import Path
@@ -60,26 +59,38 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     mem_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes +
                                                 mem.temp_size_in_bytes) / 2**20
 
+    # the same step reading every slot at the density radius too (the layout before the ordered
+    # rows of neighbors.py): the A/B of that change, in the same process
+    every = nbrs.set(density_slots=int(nbrs.idx.shape[1]))
+    every_ms, _ = timed(step, state, every, repeats=repeats)
+
     update = jax.jit(lambda r, nb: b.update(r, nb).idx)
     update_ms, _ = timed(update, state.position, nbrs, repeats=repeats)
-    # a reference far from every particle makes the update rebuild
-    shifted = dataclasses.replace(nbrs, reference_position=nbrs.reference_position + 1e3)
+    # a reference far from every particle makes the update rebuild (and order the new rows)
+    shifted = nbrs.set(reference_position=nbrs.reference_position + 1e3)
     rebuild_ms, _ = timed(update, state.position, shifted, repeats=max(3, repeats // 3))
 
-    def operators(r, u, idx):
-        pr = ops.pairs(r, idx[:m], l0, re_d, re_l, solver.kernel)
-        n = ops.number_density(pr.w_density)
-        surf = free_surface(n / dref.n0, ops.surface_asymmetry(pr, dref, D), True, solver, dref.surface_asymmetry)
-        div = ops.divergence(u, pr, dref, D)
-        g = ops.gradient(jnp.ones(r.shape[0], r.dtype), ops.rows(pr, nf), dref, D)
-        pn = ops.pairs(r, idx[:nf], l0, re_d, re_l, solver.kernel)
+    def operators(r, u, nb):
+        # as step.py: the density-radius operators on the density slots, corrected as configured
+        pr = ops.pairs(r, nb.idx[:m], l0, re_d, re_l, solver.kernel)
+        pd = ops.columns(pr, nb.density_slots)
+        n = ops.number_density(pd.w_density)
+        surf = free_surface(n / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver, dref.surface_asymmetry)
+        corr = None
+        if solver.gradient == "corrected":
+            corr = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
+                                          solver.correction_det_high)
+            corr = jnp.concatenate([corr, jnp.broadcast_to(jnp.eye(D, dtype=r.dtype), (r.shape[0] - m, D, D))])
+        div = ops.divergence(u, pd, dref, D, corr)
+        g = ops.gradient(jnp.ones(r.shape[0], r.dtype), ops.rows(pd, nf), dref, D, corr)
+        pn = ops.pairs(r, nb.idx[:nf], l0, re_d, re_l, solver.kernel)
         lap = ops.laplacian(u, pn, lref, D)
         return n, surf, div, g, lap, pr, ops.number_density(pr.w_laplacian)
 
-    op_fn = jax.jit(lambda r, u, idx: operators(r, u, idx)[:5])
-    ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs.idx, repeats=repeats)
+    op_fn = jax.jit(lambda r, u, nb: operators(r, u, nb)[:5])
+    ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs, repeats=repeats)
 
-    n, surf, div, _, _, pr, n_lap = jax.jit(operators)(state.position, state.velocity, nbrs.idx)
+    n, surf, div, _, _, pr, n_lap = jax.jit(operators)(state.position, state.velocity, nbrs)
     system = ppe.assemble(pr.index, pr.w_laplacian, surf, n_lap, lref.n0)
     rho, gamma = model.fluid.density, solver.gamma
     p_ref = rho * l0**2 / dt**2
@@ -94,7 +105,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
     _, info = solve(rhs, x0)
     return dict(label=label, N=scene.n_particles, fluid=nf, rows=m, K=int(nbrs.idx.shape[1]),
-                step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
+                slots=int(nbrs.density_slots), every=every_ms, step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
                 solve=solve_ms, iters=int(info.iterations), residual=float(info.residual), memory=mem_mb,
                 coarse=n_agg, note=settle_note)
 
@@ -115,7 +126,9 @@ def main():
         solver = casefile.apply_sets(cases.Case("bench", solver=solver), [item]).solver
     scenes = [("2D l0=0.02", sc.tank((1.0, 0.4), 0.2, 0.02), 2e-3),
               ("2D l0=0.01", sc.tank((1.0, 0.4), 0.2, 0.01), 1e-3),
+              ("2D l0=0.00625", sc.tank((1.0, 0.4), 0.2, 0.00625), 6.25e-4),
               ("2D l0=0.005", sc.tank((1.0, 0.4), 0.2, 0.005), 5e-4),
+              ("2D l0=1/275", sc.tank((1.0, 0.4), 0.2, 1 / 275), 1 / 2750),
               ("2D l0=0.0025", sc.tank((1.0, 0.4), 0.2, 0.0025), 2.5e-4),
               ("3D l0=0.02", sc.tank((0.2, 0.2, 0.2), 0.1, 0.02), 2e-3),
               ("3D l0=0.0125", sc.tank((0.2, 0.2, 0.2), 0.1, 0.0125), 1.25e-3),
@@ -139,18 +152,22 @@ def main():
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
         "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
         "call minus one run. `update` is the jax-md neighbour update without a rebuild, `rebuild` with one;",
-        "`operators` is the pair geometry at both radii, number density, surface detection, divergence, gradient",
-        "and the viscous Laplacian; `solve` is the pressure solve from the previous pressure (tol "
+        "`operators` is the pair geometry at both radii, number density, surface detection, the corrective",
+        "matrix, divergence, gradient and the viscous Laplacian; `K` is the neighbour capacity (pair slots per row)",
+        "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
+        "rebuild); `all slots ms` is the same step reading all K slots at the density radius too (the layout",
+        "before that change), timed in the same run; `solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",
         "",
-        "| scene | particles (fluid / rows) | K | step ms | us/particle-step | compile s | update ms | rebuild ms | "
-        "operators ms | solve ms | CG iters | residual | coarse | memory MB |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scene | particles (fluid / rows) | K | slots | step ms | all slots ms | us/particle-step | compile s | "
+        "update ms | rebuild ms | operators ms | solve ms | CG iters | residual | coarse | memory MB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['label']} | {r['N']} ({r['fluid']} / {r['rows']}) | {r['K']} | {r['step']:.1f} | "
+        lines.append(f"| {r['label']} | {r['N']} ({r['fluid']} / {r['rows']}) | {r['K']} | {r['slots']} | "
+                     f"{r['step']:.1f} | {r['every']:.1f} | "
                      f"{1e3 * r['step'] / r['N']:.2f} | {r['compile']:.1f} | {r['update']:.2f} | {r['rebuild']:.1f} | "
                      f"{r['ops']:.1f} | {r['solve']:.1f} | {r['iters']} | {r['residual']:.1e} | {r['coarse']} | "
                      f"{r['memory']:.0f} |")

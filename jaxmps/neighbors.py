@@ -1,7 +1,13 @@
 """Neighbour lists from jax-md: allocated on the host, updated inside jit.
 
-One Dense (N x K) list at the larger (Laplacian) radius serves both radii; the number
-density and gradient radius is a distance mask on it [choice: measured in benchmarks].
+One Dense (N x K) list at the larger (Laplacian) radius serves both radii. Each row is ordered
+at every rebuild so that the pairs within the density radius plus the skin come first: until
+the next rebuild no pair moves by more than the skin, so the first `density_slots` columns hold
+every pair within the density radius, and the operators at that radius (number density,
+surface detection, corrective matrix, divergence, gradient) read those columns only (about 25
+of 85 in 2D) [choice: benchmarks/results/step_cost.md]. A row with more such pairs than
+`density_slots` at a rebuild sets the overflow flag, and the host reallocates as for any
+overflow.
 jax-md's cell list needs positions inside [0, box), so positions are shifted by the scene's
 lower domain corner; free space means displacements need no wrapping.
 """
@@ -9,8 +15,46 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class Neighbors:
+    """A jax-md Dense list whose rows put the density-radius pairs first (see the module text).
+
+    `density_slots` is static (it sets array shapes); `density_overflow` is a sticky flag."""
+
+    wide: partition.NeighborList
+    density_overflow: jnp.ndarray
+    density_slots: int
+
+    def tree_flatten(self):
+        return (self.wide, self.density_overflow), self.density_slots
+
+    @classmethod
+    def tree_unflatten(cls, density_slots, children):
+        return cls(*children, density_slots)
+
+    @property
+    def idx(self):
+        return self.wide.idx
+
+    @property
+    def reference_position(self):
+        return self.wide.reference_position
+
+    @property
+    def did_buffer_overflow(self):
+        return self.wide.did_buffer_overflow | self.density_overflow
+
+    def set(self, **kw):
+        """As jax-md's `NeighborList.set`, plus `density_slots`."""
+        slots = kw.pop("density_slots", self.density_slots)
+        return Neighbors(self.wide.set(**kw) if kw else self.wide, self.density_overflow, slots)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -18,6 +62,7 @@ class NeighborBuilder:
     """Allocation (host) and update (jit) of the neighbour list of one scene."""
 
     cutoff: float
+    density_cutoff: float
     skin: float
     origin: np.ndarray
     box: np.ndarray
@@ -31,7 +76,7 @@ class NeighborBuilder:
         margin = cutoff + skin
         origin = np.asarray(scene.domain_lo, float) - margin
         box = np.asarray(scene.domain_hi, float) + margin - origin
-        return cls(cutoff, skin, origin, box, solver.capacity_multiplier)
+        return cls(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):
         # one set of functions per builder and dtype: they are static metadata of the list, so
@@ -49,23 +94,54 @@ class NeighborBuilder:
             capacity_multiplier=self.capacity_multiplier, format=partition.NeighborListFormat.Dense)
 
     def allocate(self, position, extra_capacity: int = 0):
-        """Allocate on the host (not jittable); capacity = count * multiplier + extra."""
+        """Allocate on the host (not jittable); capacity = count * multiplier + extra, at each
+        radius."""
         fns = self._fns(position.dtype)
-        return fns.allocate(position - self.origin.astype(position.dtype), extra_capacity=int(extra_capacity))
+        wide = fns.allocate(position - self.origin.astype(position.dtype), extra_capacity=int(extra_capacity))
+        near = int(np.max(np.asarray(self._near(wide)[1]), initial=0))
+        slots = min(int(np.ceil(near * self.capacity_multiplier)) + int(extra_capacity), int(wide.idx.shape[1]))
+        return self._ordered(Neighbors(wide, jnp.asarray(False), max(slots, 1)))
 
     def update(self, position, neighbors):
-        """Update inside jit; shapes are kept, an overflow sets a sticky flag."""
-        return neighbors.update(position - self.origin.astype(position.dtype))
+        """Update inside jit; shapes are kept, an overflow sets a sticky flag. A rebuild (jax-md
+        rebuilds when a particle moved half the skin) orders the new rows."""
+        wide = neighbors.wide.update(position - self.origin.astype(position.dtype))
+        new = Neighbors(wide, neighbors.density_overflow, neighbors.density_slots)
+        rebuilt = jnp.any(wide.reference_position != neighbors.wide.reference_position)
+        return jax.lax.cond(rebuilt, self._ordered, lambda n: n, new)
+
+    def _near(self, wide):
+        """Per pair slot: whether it lies within the density radius plus the skin at the list's
+        reference positions; per row: how many do."""
+        ref = wide.reference_position
+        n = ref.shape[0]
+        valid = wide.idx < n
+        j = jnp.where(valid, wide.idx, jnp.arange(wide.idx.shape[0])[:, None])
+        d2 = jnp.sum((ref[j] - ref[: wide.idx.shape[0], None, :]) ** 2, axis=-1)
+        near = valid & (d2 < (self.density_cutoff + self.skin) ** 2)
+        return near, jnp.sum(near, axis=1)
+
+    def _ordered(self, neighbors: Neighbors) -> Neighbors:
+        """Rows reordered so that their near pairs (`_near`) come first, order otherwise kept."""
+        wide = neighbors.wide
+        near, count = self._near(wide)
+        order = jnp.argsort(~near, axis=1, stable=True)
+        idx = jnp.take_along_axis(wide.idx, order, axis=1)
+        overflow = neighbors.density_overflow | jnp.any(count > neighbors.density_slots)
+        return Neighbors(wide.set(idx=idx), overflow, neighbors.density_slots)
 
     def restore(self, position, saved: dict):
         """The list `snapshot` saved, rebuilt exactly: its pairs, its reference positions and
         the cell-list and row capacities (a list allocated afresh would differ in capacity and
         so in the order of the pairs in a row, and a run continued with it would differ from
         the uninterrupted one in the last float32 digits)."""
-        import jax.numpy as jnp
         nbrs = self.allocate(position)
-        return nbrs.set(idx=jnp.asarray(saved["idx"]), reference_position=jnp.asarray(saved["reference_position"]),
-                        cell_list_capacity=int(saved["cell_list_capacity"]), max_occupancy=int(saved["max_occupancy"]))
+        wide = nbrs.wide.set(idx=jnp.asarray(saved["idx"]), reference_position=jnp.asarray(saved["reference_position"]),
+                             cell_list_capacity=int(saved["cell_list_capacity"]),
+                             max_occupancy=int(saved["max_occupancy"]))
+        if "density_slots" not in saved:  # a file from before the ordered rows: order them now
+            return self._ordered(Neighbors(wide, jnp.asarray(False), nbrs.density_slots))
+        return Neighbors(wide, jnp.asarray(False), int(saved["density_slots"]))
 
     def inside_domain(self, position, xp=np):
         """Whether each position is inside the box the cell list covers."""
@@ -75,8 +151,10 @@ class NeighborBuilder:
 
 def snapshot(neighbors) -> dict:
     """What `NeighborBuilder.restore` needs to rebuild this list exactly (host arrays and ints)."""
-    return {"idx": np.asarray(neighbors.idx), "reference_position": np.asarray(neighbors.reference_position),
-            "cell_list_capacity": int(neighbors.cell_list_capacity or 0), "max_occupancy": int(neighbors.max_occupancy)}
+    wide = neighbors.wide
+    return {"idx": np.asarray(wide.idx), "reference_position": np.asarray(wide.reference_position),
+            "cell_list_capacity": int(wide.cell_list_capacity or 0), "max_occupancy": int(wide.max_occupancy),
+            "density_slots": int(neighbors.density_slots)}
 
 
 def capacity(neighbors) -> int:

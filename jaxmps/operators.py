@@ -61,6 +61,13 @@ def rows(p: Pairs, m: int) -> Pairs:
     return Pairs(*(a[:m] for a in p))
 
 
+def columns(p: Pairs, k: int) -> Pairs:
+    """The first k pair slots of every row: with the ordered rows of `neighbors.Neighbors`
+    (k = its `density_slots`), every pair within the density radius, so the operators at that
+    radius need not read the rest."""
+    return Pairs(*(a[:, :k] for a in p))
+
+
 def number_density(w):
     """eq. 4: n_i = sum_j W(r_ij)."""
     return jnp.sum(w, axis=1)

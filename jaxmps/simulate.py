@@ -173,13 +173,14 @@ class Simulation:
         stacked along the batch axis."""
         lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra) for p in positions]
         k = max(capacity(n) for n in lists)
-        cells = max(int(n.cell_list_capacity or 0) for n in lists)
+        cells = max(int(n.wide.cell_list_capacity or 0) for n in lists)
         lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra + k - capacity(n))
                  for p, n in zip(positions, lists)]
         # jax-md builds new cell-list functions per allocation; equal parameters make them
         # interchangeable, and one shared set is what lets the lists stack as a pytree
-        lists = [n.set(cell_list_capacity=cells or None, max_occupancy=k, cell_list_fn=lists[0].cell_list_fn)
-                 for n in lists]
+        slots = max(n.density_slots for n in lists)
+        lists = [n.set(cell_list_capacity=cells or None, max_occupancy=k, cell_list_fn=lists[0].wide.cell_list_fn,
+                       density_slots=slots) for n in lists]
         return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
 
     def _total(self, t_end, n_steps, start):

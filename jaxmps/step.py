@@ -166,9 +166,11 @@ def stepper(model: Model, builder):
         neighbors = builder.update(r_star, neighbors)
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
         pr = ops.pairs(r_star, neighbors.idx[:n_rows], l0, re_d, re_l, solver.kernel, active)
-        n_star = ops.number_density(pr.w_density)
+        # the operators at the density radius read only the slots that can hold its pairs
+        pd = ops.columns(pr, neighbors.density_slots)
+        n_star = ops.number_density(pd.w_density)
         n_lap = ops.number_density(pr.w_laplacian)
-        surface = free_surface(n_star / dref.n0, ops.surface_asymmetry(pr, dref, D), True, solver,
+        surface = free_surface(n_star / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver,
                                dref.surface_asymmetry)
 
         # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero
@@ -177,11 +179,11 @@ def stepper(model: Model, builder):
         # adjoint, as eq. 5 is eq. 6's
         correction = None
         if corrected:
-            correction = ops.corrective_inverse(ops.correction_matrix(pr, dref, D), solver.correction_det_low,
+            correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
                                                 solver.correction_det_high)
             if has_ghosts:
                 correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
-        div = ops.divergence(u_star, pr, dref, D, correction)
+        div = ops.divergence(u_star, pd, dref, D, correction)
         deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
@@ -200,8 +202,8 @@ def stepper(model: Model, builder):
 
         # 4. correction of the fluid rows
         p_force = jnp.maximum(p, 0.0) if solver.clamp_negative_pressure else p
-        grad_p = (ops.gradient(p_force, ops.rows(pr, n_fluid), dref, D, correction) if corrected
-                  else gradient(p_force, ops.rows(pr, n_fluid), dref, D))
+        grad_p = (ops.gradient(p_force, ops.rows(pd, n_fluid), dref, D, correction) if corrected
+                  else gradient(p_force, ops.rows(pd, n_fluid), dref, D))
         u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
         if model.relaxation:
             u_new = u_new * (1.0 - model.relaxation)

@@ -91,3 +91,41 @@ def test_capacity_exhausted_mid_run_is_repaired_and_equals_ample_capacity():
     assert a.ok and b.ok and int(a.state.step) == int(b.state.step) == 140
     assert a.neighbor_reallocations >= 1 and b.neighbor_reallocations == 0
     np.testing.assert_allclose(np.asarray(a.state.position), np.asarray(b.state.position), atol=1e-6 * s.l0)
+
+
+def test_density_slots_hold_every_density_radius_pair():
+    """The density-radius operators read only the first `density_slots` slots of each row
+    (neighbors.py orders the rows at every rebuild): after a dam break's first 150 steps, with
+    rebuilds on the way, every pair within the density radius is in those slots, and the slots
+    are far fewer than the row's capacity."""
+    s, m = dam_break()
+    r = Simulation(m, 50).run(n_steps=150)
+    assert r.ok
+    nb = r.neighbors
+    assert not np.array_equal(np.asarray(nb.reference_position), s.position)  # it rebuilt
+    idx = np.asarray(nb.idx)
+    pos = np.asarray(r.state.position)
+    n = len(pos)
+    valid = idx < n
+    d = np.linalg.norm(pos[np.where(valid, idx, 0)] - pos[:, None, :], axis=-1)
+    inside = valid & (d < m.solver.re_density * s.l0)
+    assert inside.any(axis=1).all()
+    assert not inside[:, nb.density_slots:].any()
+    assert nb.density_slots < 0.5 * idx.shape[1]  # 2D: about 25 of 85 measured
+
+
+def test_too_few_density_slots_are_repaired_and_equal_ample_ones():
+    # a list whose density slots are too few is detected at its next rebuild (forced here by a
+    # far reference position) and reallocated; the run equals one that never lacked slots
+    # to round-off (float64, tight solve; the reallocated list pads its rows differently, and
+    # round-off grows through the surface switches as in the capacity test above: 1e-3 l0)
+    s, m = dam_break(precision="float64", cg_tol=1e-11)
+    sim = Simulation(m, 50)
+    ample = sim.run(n_steps=100)
+    state = sim.init_fn()
+    nb = sim.builder.allocate(state.position)
+    starved = nb.set(density_slots=4, reference_position=nb.reference_position + 10 * s.l0)
+    r = sim.run(n_steps=100, neighbors=starved)
+    assert r.ok and r.neighbor_reallocations >= 1 and r.neighbors.density_slots > 4
+    np.testing.assert_allclose(np.asarray(r.state.position), np.asarray(ample.state.position),
+                               atol=1e-3 * s.l0)

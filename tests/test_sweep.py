@@ -13,17 +13,20 @@ import pytest
 from jaxmps import casefile, cases, sweep
 from jaxmps.simulate import COURANT, ESCAPED, NONFINITE, OK
 
-# 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test
-TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0"]
+# 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test; float64
+# with the pressure solved to 1e-12, so that "equal" can be checked tightly
+TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0", 'solver.precision="float64"',
+        "solver.cg_tol=1e-12"]
 OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
 T_END = 1.0
-# Tolerances (float32). vmap evaluates the same arithmetic in a different order (batched
-# reductions), and the pressure solve stops at a relative residual of 1e-5, so members agree
-# with separate runs to round-off amplified through 200 steps: measured 6e-7 m on the wave
-# probes and 0.06 Pa on a ~1 kPa wall pressure with the uncorrected operators, up to 2.2 Pa on
-# 2.6 kPa with the corrected ones (the step-to-step pressure oscillation of gamma = 0.01
-# amplifies more). Bounds: 1e-5 m (2e-4 l0) and 5 Pa.
-ATOL_M, ATOL_PA = 1e-5, 5.0
+# Tolerances (float64, cg_tol 1e-12). vmap evaluates the same arithmetic in another order
+# (batched reductions), so members agree with separate runs to round-off amplified through 200
+# steps: measured 4e-14 m on the wave probes and 3e-8 Pa on a ~2.6 kPa wall pressure. Bounds:
+# 1e-10 m and 1e-5 Pa. In float32 (cg_tol 1e-5) the same comparison reads about 1e-6 m for most
+# members, but 7e-5 m and 68 Pa for one (9 rad/s) whose run crosses a threshold (a surface flag,
+# the negative-pressure clamp) a step earlier or later: round-off amplified by a switch, not a
+# different program, which is why the check runs in float64.
+ATOL_M, ATOL_PA = 1e-10, 1e-5
 
 
 def tiny_case():
