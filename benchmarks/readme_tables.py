@@ -63,10 +63,12 @@ def section() -> str:
             "amplify tolerance-level differences, and the free-decay period (side-probe zero crossings over "
             "three periods) scatters by several per cent between variants that should agree (dt / 2, cg_tol, "
             "float64 at l0 = 0.02 m), so a pick says what this table measured, not a converged trend. The "
-            "term-cost table below was measured with the uncorrected operators (before 2026-12-15); the "
-            "corrective matrix adds about 8% to a step (the still-water rows above). The size table is "
-            "the current step: corrected operators, the density-radius operators on the leading `slots` "
-            "of each ordered neighbour row (`all slots`: the same step reading all K, in the same run).", ""]
+            "rows above were timed before the ordered neighbour rows (2026-12-15), which took 15-25% off a "
+            "2D step. The two cost tables below are the current step: corrected operators, the "
+            "density-radius operators on the leading `slots` of each ordered neighbour row (`all slots`: "
+            "the same step reading all K, in the same run). Two runs of term_cost.py differed by up to "
+            "10% in the ratios of terms that add no work (heave, sway: 0.94 against 1.14), so read a "
+            "ratio within 1.1 as free.", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]
