@@ -1,4 +1,4 @@
-"""Analysis of probe signals: spectrum, dominant frequency, period, envelope growth rate."""
+"""Analysis of probe signals: spectrum, dominant frequency, fitted frequency, period, envelope growth rate."""
 from __future__ import annotations
 
 import numpy as np
@@ -39,6 +39,34 @@ def zero_crossing_period(t, signal) -> float:
         raise ValueError("zero_crossing_period: fewer than two upward zero crossings")
     tc = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
     return float(np.mean(np.diff(tc)))
+
+
+def fitted_frequency(t, signal, omega_guess: float, *, span: float = 0.3, unit: float = 1.0) -> float:
+    """The angular frequency (omega / unit) of the sinusoid that best fits the signal in least
+    squares, x ~ c0 + c1 t + a cos(omega t) + b sin(omega t), searched within omega_guess
+    (1 +- span). It reads every sample, so on a short record of a noisy probe (two periods of a
+    wave over a jittering surface) it scatters less than zero crossings, which read a few
+    samples near each crossing. Slow damping biases it little (it is not fitted)."""
+    t = np.asarray(t, float)
+    x = np.asarray(signal, float)
+    t = t - t[0]
+
+    def residual(omega):
+        basis = np.stack([np.ones_like(t), t, np.cos(omega * t), np.sin(omega * t)], axis=1)
+        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+        return float(np.sum((x - basis @ coef) ** 2))
+
+    grid = omega_guess * np.linspace(1 - span, 1 + span, 601)
+    r = np.array([residual(w) for w in grid])
+    k = int(np.argmin(r))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    for _ in range(60):  # golden-section refinement around the best grid point
+        a, b = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
+        if residual(a) < residual(b):
+            hi = b
+        else:
+            lo = a
+    return 0.5 * (lo + hi) / unit
 
 
 def envelope_growth_rate(t, signal, window=None) -> float:

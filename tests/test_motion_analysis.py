@@ -71,3 +71,15 @@ def test_named_cases_exist_and_build():
     assert model.tank_acceleration is not None and float(e.heave_amplitude) == pytest.approx(0.025)
     with pytest.raises(KeyError, match="did you mean 'dam-break-2d'"):
         cases.get("dam-brake-2d")
+
+
+def test_fitted_frequency_reads_two_noisy_periods():
+    # two periods of a slowly decaying wave with an offset, a drift and particle-scale noise (10% of
+    # the amplitude, white): the fit reads omega within 1% where zero crossings can be off by
+    # several per cent; a guess 20% off still finds it
+    rng = np.random.default_rng(3)
+    w1 = 4.143
+    t = np.arange(0.0, 2 * 2 * np.pi / w1, 2e-3)
+    x = 0.005 * np.exp(-0.1 * t) * np.cos(w1 * t + 0.7) + 1e-4 + 2e-4 * t + 5e-4 * rng.standard_normal(t.size)
+    assert an.fitted_frequency(t, x, 1.2 * w1, unit=w1) == pytest.approx(1.0, abs=0.01)
+    assert an.fitted_frequency(t, np.cos(w1 * t), w1) == pytest.approx(w1, rel=1e-6)

@@ -14,14 +14,15 @@ W1 = th.omega_n(1, 1.0, 0.2)
 
 def test_free_decay_period_at_coarse_resolution():
     # the default suite's guard against the wave defect: l0 = 0.02 m, 3.5 s (two periods) after the
-    # case's 2 s settling. Two zero-crossing periods of a probe on a jittering surface scatter
-    # with round-off: measured +4.0% (rows in jax-md order), +8.7% (rows ordered for the density
-    # slots), +11.7% (float64), +6.9% (cg_tol 1e-6), +1.7% (dt 1.9 ms); the defect made waves
-    # fast (uncorrected operators: -22%). Bounds: -8% to +15%. The 3% check is the slow test below.
+    # case's 2 s settling, the period of the least-squares sinusoid through the side probe within
+    # 8%. Measured over round-off-level variants (default, float64, cg_tol 1e-6, dt 1.9 / 2.1 ms):
+    # +4.4 / +5.4 / +3.9 / +3.5 / +3.8%; the uncorrected operators: -23%. (Two zero-crossing
+    # periods of the same records scatter from +1.7% to +11.7%: they read a jittering surface at a
+    # few samples.) The 3% check is the slow test below.
     r = cases.get("free-decay-2d").run(3.5)
     assert r.ok, r.message
-    error = an.zero_crossing_period(r.time, r.probes["side-column"]) / (2 * np.pi / W1) - 1
-    assert -0.08 < error < 0.15, error
+    period = 2 * np.pi / an.fitted_frequency(r.time, r.probes["side-column"], W1)
+    assert period == pytest.approx(2 * np.pi / W1, rel=0.08)
 
 
 @pytest.mark.slow
