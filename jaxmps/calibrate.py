@@ -269,7 +269,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         if bool(bad) or not bool(jnp.isfinite(loss)) or not bool(jnp.all(jnp.isfinite(grad))):
             values = ", ".join(f"{n} = {float(jnp.exp(theta[i])):.6g}" for i, n in enumerate(obj.names))
             message = (f"iteration {k}: the forward run at {values} failed (non-finite state or loss, neighbour "
-                       "overflow or pressure solve not converged); kept the last good parameters")
+                       "overflow or pressure solve not converged); kept the good parameters of lowest loss")
             break
         if float(loss) < best[2]:
             best = (theta, model, float(loss), k)
