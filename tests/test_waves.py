@@ -27,11 +27,12 @@ def test_free_decay_period_at_coarse_resolution():
 
 @pytest.mark.slow
 def test_free_decay_period_within_3_percent():
-    # l0 = 0.01 m (dt 1e-3 s), 6 s: the side probe's zero-crossing period (measured +2.5% over
-    # three periods in benchmarks/results/accuracy.md; +4-5% at l0 = 0.02 m)
+    # l0 = 0.01 m (dt 1e-3 s), 6 s: the period of the least-squares sinusoid through the side probe
+    # (measured +2.2%; its zero crossings read +2.8%, and +2.5% over three periods in
+    # benchmarks/results/accuracy.md; +3.5-5.4% at l0 = 0.02 m)
     r = cases.get("free-decay-2d").at_resolution(0.01).run(6.0)
     assert r.ok, r.message
-    period = an.zero_crossing_period(r.time, r.probes["side-column"])
+    period = 2 * np.pi / an.fitted_frequency(r.time, r.probes["side-column"], W1)
     assert period == pytest.approx(2 * np.pi / W1, rel=0.03)
 
 
