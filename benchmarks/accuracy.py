@@ -87,10 +87,11 @@ def still_water(case):
 def free_decay(case):
     B, h = case.scene.tank[0], case.scene.depth
     w1 = theory.omega_n(1, B, h)
-    # three periods: the wave starts at an upward zero crossing, so two periods can hold only one
-    # more (it did at l0 = 0.01 m, whose wave runs 2% slow)
+    # three periods, read by the least-squares sinusoid through the whole record: zero crossings of
+    # the side probe over a jittering surface scattered by several per cent between variants that
+    # should agree (+1.7% to +11.7% over two periods at l0 = 0.02 m, tests/test_waves.py)
     scene, r, ms, total = timed_run(case, 3 * 2 * math.pi / w1)
-    period = analysis.zero_crossing_period(r.time, r.probes["side-column"])
+    period = 2 * math.pi / analysis.fitted_frequency(r.time, r.probes["side-column"], w1)
     return scene, r, ms, total, {"period error": period / (2 * math.pi / w1) - 1}
 
 
@@ -195,7 +196,7 @@ def main():
     scenes = [("still water", still_water, still, (0.04, 0.02, 0.01), 0.02,
                "hydrostatics rho g (h - z_wall); sqrt(g h)"),
               ("free decay", free_decay, cases.get("free-decay-2d"), (0.04, 0.02, 0.01), 0.02,
-               "linear theory 2 pi / omega_1, omega_1^2 = g k tanh(k h)"),
+               "linear theory 2 pi / omega_1, omega_1^2 = g k tanh(k h); side probe, fitted sinusoid"),
               ("drop", drop, cases.get("drop-square-2d"), (0.002, 0.0014, 0.001), 0.001,
                "Laplace sigma / R (R from the fluid area)"),
               ("drop oscillation", drop_oscillation, cases.get("drop-2d"), (0.002, 0.001, 0.0005), 0.001,
