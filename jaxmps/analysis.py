@@ -24,10 +24,14 @@ def dominant_frequency(t, signal, *, unit: float = 1.0, min_omega: float = 0.0) 
     ok = om * unit > min_omega
     k = int(np.argmax(np.where(ok, amp, -1.0)))
     if 0 < k < len(amp) - 1 and amp[k] >= amp[k - 1] and amp[k] >= amp[k + 1]:
-        a, b, c = amp[k - 1], amp[k], amp[k + 1]
-        shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
-        return float(om[k] + np.clip(shift, -0.5, 0.5) * (om[1] - om[0]))
+        return float(om[k] + _parabola_shift(*amp[k - 1:k + 2]) * (om[1] - om[0]))
     return float(om[k])
+
+
+def _parabola_shift(a, b, c):
+    """Where the parabola through (-1, a), (0, b), (1, c) has its vertex, clipped to [-0.5, 0.5]."""
+    curvature = a - 2 * b + c
+    return float(np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)) if curvature != 0 else 0.0
 
 
 def zero_crossing_period(t, signal) -> float:
@@ -58,15 +62,12 @@ def fitted_frequency(t, signal, omega_guess: float, *, span: float = 0.3, unit: 
 
     grid = omega_guess * np.linspace(1 - span, 1 + span, 601)
     r = np.array([residual(w) for w in grid])
-    k = int(np.argmin(r))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    for _ in range(60):  # golden-section refinement around the best grid point
-        a, b = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
-        if residual(a) < residual(b):
-            hi = b
-        else:
-            lo = a
-    return 0.5 * (lo + hi) / unit
+    k = int(np.clip(np.argmin(r), 1, len(grid) - 2))
+    # a finer grid of 101 points around the best, then the parabola through its best three
+    fine = np.linspace(grid[k - 1], grid[k + 1], 101)
+    rf = np.array([residual(w) for w in fine])
+    j = int(np.clip(np.argmin(rf), 1, len(fine) - 2))
+    return (fine[j] + _parabola_shift(*rf[j - 1:j + 2]) * (fine[1] - fine[0])) / unit
 
 
 def envelope_growth_rate(t, signal, window=None) -> float:
