@@ -1,0 +1,165 @@
+"""Linear stability of the still-water step: the spectrum of the step's Jacobian.
+
+    .venv/bin/python benchmarks/linear_stability.py [--quick] [--out results/linear_stability.md]
+
+The 2D still-water tank (1 m wide, 0.2 m deep) is settled (2 s of damped steps) and one step
+is taken. The step map (r, u) -> (r', u') of the fluid particles, with the neighbour list and
+the surface flags held, is then differentiated in float64 (cg_tol 1e-12: forward-mode
+derivatives through the pressure solve, `jax.jvp` column by column) and its eigenvalues
+computed. An eigenvalue outside the unit circle is a perturbation the discrete dynamics
+amplify every step: a real negative one alternates sign each step (period 2), a real one just
+above 1 grows slowly. Still water at rest is then not a stable state of the scheme, whatever
+the start: the issue-2 jitter (tests/test_still_water.py) regrows after any damping.
+
+For each mode of modulus above 1 the table says where it lives: the share of its weight on
+surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to
+its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
+positions). `--quick` runs the default only at l0 = 0.04 m (about 30 s); the full table (the
+solver variants at 0.04 m and the default at 0.02 m, the test's resolution) takes about 3 min.
+dt is the case's 2 ms at both spacings.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import pathlib
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmps import casefile, cases
+from jaxmps.neighbors import NeighborBuilder
+from jaxmps.simulate import RunFailed, settle
+from jaxmps.step import stepper
+
+HERE = pathlib.Path(__file__).parent
+VARIANTS = [  # (label, --set assignments, l0)
+    ("default (corrected, gamma 0.01)", [], 0.04),
+    ("default (corrected, gamma 0.01)", [], 0.02),
+    ("uncorrected (symmetric, eqs. 5-6)", ["solver.gradient=symmetric"], 0.04),
+    ("classic gradient (p_j - p_min)", ["solver.gradient=classic"], 0.04),
+    ("gamma 0.003", ["solver.gamma=0.003"], 0.04),
+    ("gamma 0.03", ["solver.gamma=0.03"], 0.04),
+    ("no clamp of negative pressure", ["solver.clamp_negative_pressure=false"], 0.04),
+]
+
+
+def build(assignments, l0):
+    base = cases.get("still-water-2d").override({"scene.l0": l0})
+    return casefile.apply_sets(base, ["solver.precision=\"float64\"", "solver.cg_tol=1e-12", *assignments])
+
+
+def spectrum(assignments, l0, settle_s=2.0, columns=200):
+    c = build(assignments, l0)
+    scene, model, _, _ = c.build()
+    builder = NeighborBuilder.for_scene(scene, model.solver)
+    init_fn, step_fn = stepper(model, builder)
+    # linearise about the variant's own equilibrium; a variant that cannot settle (it blows up
+    # within the 2 s) is linearised about the default's, and says so
+    note = ""
+    try:
+        settled = settle(model, settle_s)
+    except RunFailed as e:
+        note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the default's settled state)"
+        settled = settle(build([], l0).build()[1], settle_s)
+    state = init_fn(settled)
+    neighbors = builder.allocate(state.position)
+    physics = model.physics()
+    state, neighbors, diag = jax.jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
+    nf, dim = scene.n_fluid, scene.dimension
+
+    def step_map(x):
+        r = state.position.at[:nf].set(x[: nf * dim].reshape(nf, dim))
+        u = state.velocity.at[:nf].set(x[nf * dim:].reshape(nf, dim))
+        new, _, _ = step_fn(state._replace(position=r, velocity=u), neighbors, physics)
+        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel()])
+
+    x0 = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel()])
+    tangent = jax.jit(jax.vmap(lambda v: jax.jvp(step_map, (x0,), (v,))[1]))
+    eye = np.eye(x0.size)
+    t0 = time.perf_counter()
+    jac = np.concatenate([np.asarray(tangent(jnp.asarray(eye[i:i + columns]))) for i in range(0, x0.size, columns)]).T
+    seconds = time.perf_counter() - t0
+    values, vectors = np.linalg.eig(jac)
+    pos = np.asarray(state.position[:nf])
+    surface = np.asarray(state.surface[:nf])
+    width = c.scene.tank[0]
+    near_wall = (pos[:, 0] < 2 * l0) | (pos[:, 0] > width - 2 * l0)
+    modes = []
+    for i in np.argsort(-np.abs(values)):
+        if abs(values[i]) <= 1 + 1e-6:
+            break
+        v = vectors[:, i]
+        dr = v[: nf * dim].reshape(nf, dim)
+        du = v[nf * dim:].reshape(nf, dim) * model.dt
+        weight = (np.abs(dr) ** 2).sum(1) + (np.abs(du) ** 2).sum(1)
+        weight /= weight.sum()
+        modes.append(dict(value=values[i], surface=weight[surface].sum(), wall=weight[near_wall].sum(),
+                          ratio=np.linalg.norm(dr) / max(np.linalg.norm(du), 1e-300)))
+    return dict(note=note, n=x0.size, fluid=nf, surface_count=int(diag.surface_count), seconds=seconds, modes=modes,
+                radius=np.abs(values).max(), dt=model.dt)
+
+
+def fmt(z):
+    return f"{z.real:+.4f}" if abs(z.imag) < 1e-9 else f"{z.real:+.4f}{z.imag:+.4f}i"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="the default at l0 = 0.04 m only")
+    ap.add_argument("--out", default=str(HERE / "results" / "linear_stability.md"))
+    args = ap.parse_args()
+    variants = VARIANTS[:1] if args.quick else VARIANTS
+    jax.config.update("jax_enable_x64", True)
+    rows, details = [], []
+    for label, sets, l0 in variants:
+        s = spectrum(sets, l0)
+        growing = s["modes"]
+        period2 = [m for m in growing if abs(m["value"].imag) < 1e-9 and m["value"].real < 0]
+        slow = [m for m in growing if m["value"].real > 0]
+        e_fold = (1.0 / np.log(max(abs(slow[0]["value"]), 1 + 1e-12)) * s["dt"]) if slow else float("inf")
+        cells = [label + s["note"], str(l0), f"{s['fluid']} ({s['surface_count']} surface)", f"{s['radius']:.4f}", str(len(period2))]
+        cells += ([fmt(period2[0]["value"]), f"{period2[0]['surface']:.2f} / {period2[0]['ratio']:.2f}"] if period2
+                  else ["-", "-"])
+        cells.append(str(len(slow)))
+        cells += ([fmt(slow[0]["value"]), f"{e_fold:.2f}",
+                   f"{slow[0]['wall']:.2f} / {slow[0]['surface']:.2f} / {slow[0]['ratio']:.0f}"] if slow
+                  else ["-", "-", "-"])
+        cells.append(f"{s['seconds']:.0f}")
+        rows.append("| " + " | ".join(cells) + " |")
+        details.append(f"- {label}, l0 = {l0} m: " + ", ".join(
+            f"{fmt(m['value'])} (surface {m['surface']:.2f}, walls {m['wall']:.2f}, |dr|/|du dt| {m['ratio']:.3g})"
+            for m in growing[:6]))
+        print(rows[-1], flush=True)
+    text = "\n".join([
+        "# Linear stability of the still-water step (2D tank, float64)",
+        "",
+        f"Made by `.venv/bin/python benchmarks/linear_stability.py{' --quick' if args.quick else ''}` on "
+        f"{datetime.date.today()}, {platform.machine()}, jax {jax.__version__}.",
+        "The settled still-water tank (1 m x 0.2 m, dt 2 ms); eigenvalues of the Jacobian of one step",
+        "(r, u) -> (r', u') of the fluid particles, neighbour list and surface flags held, pressure solved",
+        "to 1e-12. A modulus above 1 is a perturbation the scheme amplifies every step; `period-2` are",
+        "the real negative ones (the sign alternates each step), `slow` the real positive ones (e-fold",
+        "time in seconds). `where`: weight on surface-flagged particles, and position part over velocity",
+        "part times dt (near 1: a velocity-pressure loop); for slow modes also the weight within 2 l0 of",
+        "a side wall first. `s`: seconds to build the Jacobian.",
+        "",
+        "| variant | l0 m | fluid | spectral radius | period-2 modes | largest | where (surface / ratio) | "
+        "slow modes | largest | e-fold s | where (walls / surface / ratio) | s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        "Modes of modulus above 1, largest first (at most six per variant):",
+        "",
+        *details,
+        "",
+    ])
+    pathlib.Path(args.out).write_text(text)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
