@@ -8,9 +8,12 @@ Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at about 5,000 parti
 benchmarks. Each scene first settles 40 steps with the default solver; every variant then times
 one full step from that same state (its neighbour list allocated afresh), median of repeats after
 warm-up with block_until_ready, compile time apart. Variants: preconditioner (Jacobi, two-level),
-CG tolerance (1e-5, the default, and 1e-6) and precision (float32, float64). A variant whose
-solve does not reach its tolerance says so (float32 has a floor: the float32-rounded exact
-solution itself has a relative residual of about 8e-7 at 8,000 unknowns).
+CG tolerance (1e-5, the default, 1e-6, 1e-8), precision (float32, float64) and, for float32, the
+residual precision (`solver.residual_precision = "float64"`: float32 CG passes correcting a float64
+residual, mixed-precision refinement). A variant whose solve does not reach its tolerance says so
+(float32 has a floor: the float32 rounding of the exact solution itself has a relative residual of
+about 3e-6 at 5,400 unknowns). The first refined variant switches jax to 64-bit for the rest of the
+process; the plain float32 step is timed again after it, since that switch alone may cost.
 Writes benchmarks/results/solver_speed.md.
 """
 from __future__ import annotations
@@ -31,11 +34,17 @@ from jaxmps.config import Fluid, Solver  # noqa: E402
 from jaxmps.simulate import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
-VARIANTS = [  # (label, Solver fields); float64 last: it switches jax to 64-bit for the process
+VARIANTS = [  # (label, Solver fields); the float64 residual and float64 come last: they switch jax
+    # to 64-bit for the process, and the float32 step is timed again after that switch
     ("Jacobi, f32, 1e-5", dict(preconditioner="jacobi")),
     ("two-level, f32, 1e-5", dict(preconditioner="two-level")),
     ("Jacobi, f32, 1e-6", dict(preconditioner="jacobi", cg_tol=1e-6)),
     ("two-level, f32, 1e-6", dict(preconditioner="two-level", cg_tol=1e-6)),
+    ("two-level, f32 + f64 residual, 1e-6", dict(preconditioner="two-level", cg_tol=1e-6, residual_precision="float64")),
+    ("two-level, f32, 1e-5, after the switch to 64-bit", dict(preconditioner="two-level")),
+    ("Jacobi, f32 + f64 residual, 1e-6", dict(preconditioner="jacobi", cg_tol=1e-6, residual_precision="float64")),
+    ("two-level, f32 + f64 residual, 1e-5", dict(preconditioner="two-level", residual_precision="float64")),
+    ("two-level, f32 + f64 residual, 1e-8", dict(preconditioner="two-level", cg_tol=1e-8, residual_precision="float64")),
     ("Jacobi, f64, 1e-6", dict(preconditioner="jacobi", cg_tol=1e-6, precision="float64")),
     ("two-level, f64, 1e-6", dict(preconditioner="two-level", cg_tol=1e-6, precision="float64")),
 ]
@@ -92,8 +101,9 @@ def main():
         "One full step (neighbour update, operators, pressure solve, correction) from a state settled 40 steps,",
         f"median of {args.repeats} after warm-up (block_until_ready); compile time apart. Ratios are to the",
         "Jacobi, float32, 1e-5 row of the same scene, measured in the same run. `residual` is the true relative",
-        "residual ||b - A p|| / ||b|| of that step's solve; `no` means the tolerance was not reached (the run",
-        "would stop with the pressure-solve cause).",
+        "residual ||b - A p|| / ||b|| of that step's solve (with the float64 residual: of the float64 solution,",
+        "whose float32 rounding the step uses); `no` means the tolerance was not reached (the run would stop",
+        "with the pressure-solve cause).",
         "",
         "| scene | particles | variant | step ms | ratio | compile s | CG iterations | residual | reached |",
         "|---|---|---|---|---|---|---|---|---|",

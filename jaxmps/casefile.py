@@ -55,6 +55,8 @@ FIELDS = {
     "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
     "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
     "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),
+    "solver.residual_precision": ("", "working (the run's precision) | float64 (float32 CG, float64 residual and "
+                                  "solution: mixed-precision refinement, reaches cg_tol below float32's floor)"),
     "solver.preconditioner": ("", "auto | two-level (Jacobi + coarse-grid correction) | jacobi"),
     "solver.coarse_from": ("l0", "auto: two-level from this domain width on (its largest extent)"),
     "solver.coarse_unknowns": ("", "two-level: unknowns per coarse cell, averaged over the domain"),

@@ -11,6 +11,7 @@ GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
+RESIDUAL_PRECISIONS = ("working", "float64")
 
 
 def _positive(name, value):
@@ -23,12 +24,19 @@ class Solver:
     """Static solver choices; changing one recompiles.
 
     Radii are in units of l0. `cg_tol` is the relative residual ||b - A p|| / ||b|| the
-    pressure solve must reach; float32 cannot go much below 1e-6 on large systems.
+    pressure solve must reach. In float32 the solve cannot go below a floor of a few 1e-6 on
+    large systems (the float32 rounding of the exact solution sits there: 3e-6 at 5,000
+    unknowns) unless `residual_precision` is "float64".
     """
 
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
+    # "float64" in a float32 run: mixed-precision iterative refinement, the CG iterations stay
+    # float32 while the residual they correct and the accumulated pressure are float64, so any
+    # cg_tol is reachable; the pressure the step uses is that solution rounded to float32
+    # [choice: benchmarks/solver_speed.py]. "working": all in the run's precision.
+    residual_precision: str = "working"
     # "two-level": Jacobi plus a coarse-grid correction on aggregates (cells of about
     # `coarse_unknowns` unknowns, at most `coarse_max_cells`); "jacobi" alone; "auto": two-level
     # when the domain is at least `coarse_from` spacings wide (where Jacobi's iteration count,
@@ -72,7 +80,7 @@ class Solver:
             raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 4096] "
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
-                           ("preconditioner", PRECONDITIONERS),
+                           ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
                            ("ghost_pressure", GHOST_PRESSURES)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")

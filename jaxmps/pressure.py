@@ -45,7 +45,8 @@ class PressureSystem(NamedTuple):
 
 class SolveInfo(NamedTuple):
     iterations: jnp.ndarray  # int32
-    residual: jnp.ndarray  # true relative residual ||b - A x|| / ||b|| of the returned x
+    # true relative residual ||b - A x|| / ||b||, of x in the accumulation precision (`_pcg`)
+    residual: jnp.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,41 +150,64 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0):
     return apply
 
 
-def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggregates: int = 0):
-    """PCG from x0 with residual replacement.
+def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggregates: int = 0,
+         accumulate=None):
+    """PCG from x0 by iterative refinement (residual replacement).
 
-    Each pass iterates on the recursive residual down to half the tolerance; the true residual
-    ||b - A x|| is then recomputed, and a pass that left it above `tol` (float32 round-off makes
-    the recursive residual drift from the true one) restarts CG from the current x. Iterations
-    of all passes count against `maxiter`."""
+    Each pass corrects the current x by PCG on A d = r, r = b - A x the true residual, iterating
+    on its recursive residual down to half the tolerance, and then recomputes the true residual.
+    A pass that left it above `tol` (float32 round-off makes the recursive residual drift from
+    the true one) is followed by another. Iterations of all passes count against `maxiter`.
+
+    `accumulate` (None: the working precision of b) is the precision of x and of the true
+    residual. float64 for a float32 system is mixed-precision refinement: the passes still
+    iterate in float32, but the residual they correct is exact to float64, so the solve reaches
+    tolerances below float32's floor (at 5,000 unknowns the float32 rounding of the exact
+    solution already leaves a relative residual of 3e-6). The solution returned is x rounded to
+    the working precision; the residual reported is that of x."""
+    work = b.dtype
+    acc = work if accumulate is None else jnp.dtype(accumulate)
+    exact = system if acc == work else system._replace(weight=system.weight.astype(acc),
+                                                        virtual=system.virtual.astype(acc))
+    b_acc = b.astype(acc)
     precondition = preconditioner(system, n_aggregates)
-    b_norm2 = jnp.sum(b * b)
-    tiny = jnp.finfo(b.dtype).tiny
-    goal2 = (0.25 * tol**2) * b_norm2
+    b_norm2 = jnp.sum(b_acc * b_acc)
+    tiny = jnp.finfo(work).tiny
+    goal2 = ((0.25 * tol**2) * b_norm2).astype(work)
     limit2 = (tol**2) * b_norm2
 
-    def inner(x, k):
-        r = b - matvec(system, x)
+    def cg(y, r, k):
+        """PCG from y, whose residual is r: A y = b or, from zero, A d = r."""
         z = precondition(r)
         rz = jnp.sum(r * z)
 
-        def cond(c):
-            _, r, _, _, k = c
+        def cond(state):
+            _, r, _, _, k = state
             return (jnp.sum(r * r) > goal2) & (k < maxiter)
 
-        def body(c):
-            x, r, d, rz, k = c
-            q = matvec(system, d)
-            alpha = rz / jnp.maximum(jnp.sum(d * q), tiny)
-            x = x + alpha * d
+        def body(state):
+            y, r, p, rz, k = state
+            q = matvec(system, p)
+            alpha = rz / jnp.maximum(jnp.sum(p * q), tiny)
+            y = y + alpha * p
             r = r - alpha * q
             z = precondition(r)
             rz_new = jnp.sum(r * z)
-            d = z + (rz_new / jnp.maximum(rz, tiny)) * d
-            return x, r, d, rz_new, k + 1
+            p = z + (rz_new / jnp.maximum(rz, tiny)) * p
+            return y, r, p, rz_new, k + 1
 
-        x, _, _, _, k = lax.while_loop(cond, body, (x, r, z, rz, k))
-        true_r = b - matvec(system, x)
+        y, _, _, _, k = lax.while_loop(cond, body, (y, r, z, rz, k))
+        return y, k
+
+    def refine(x, k):
+        r = b_acc - matvec(exact, x)
+        if acc == work:  # the correction accumulates in x itself: CG restarted from x
+            x, k = cg(x, r, k)
+        else:  # the correction from zero in the working precision, added in float64
+            r = r.astype(work)
+            d, k = cg(jnp.zeros_like(r), r, k)
+            x = x + d.astype(acc)
+        true_r = b_acc - matvec(exact, x)
         return x, k, jnp.sum(true_r * true_r)
 
     def outer_cond(c):
@@ -192,19 +216,20 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggre
 
     def outer_body(c):
         x, k, _, passes = c
-        x, k, res2 = inner(x, k)
+        x, k, res2 = refine(x, k)
         return x, k, res2, passes + 1
 
-    x, k, res2 = inner(x0, jnp.int32(0))
+    x, k, res2 = refine(x0.astype(acc), jnp.int32(0))
     x, k, res2, _ = lax.while_loop(outer_cond, outer_body, (x, k, res2, jnp.int32(1)))
-    residual = jnp.where(b_norm2 > 0, jnp.sqrt(res2 / jnp.maximum(b_norm2, tiny)), 0.0)
-    return x, SolveInfo(k, residual)
+    residual = jnp.where(b_norm2 > 0, jnp.sqrt(res2 / jnp.maximum(b_norm2, jnp.finfo(acc).tiny)), 0.0)
+    return x.astype(work), SolveInfo(k, residual.astype(work))
 
 
-def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates: int = 0):
+def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates: int = 0, accumulate=None):
     """x with A x = b, differentiable by an adjoint solve (not by unrolling CG).
 
-    `n_aggregates` (static) is the coarse grid's size when the system carries aggregates.
+    `n_aggregates` (static) is the coarse grid's size when the system carries aggregates;
+    `accumulate` (static) the precision of the refinement's residual and solution (`_pcg`).
 
     The warm start x0 only changes where CG starts; it carries no derivative. The same solve
     serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other
@@ -219,7 +244,7 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates:
     def _solve(mv, rhs):
         a_x0 = matvec(frozen, x0)
         alpha = jnp.sum(x0 * rhs) / jnp.maximum(jnp.sum(x0 * a_x0), jnp.finfo(rhs.dtype).tiny)
-        return _pcg(frozen, rhs, alpha * x0, tol, maxiter, n_aggregates=n_aggregates)
+        return _pcg(frozen, rhs, alpha * x0, tol, maxiter, n_aggregates=n_aggregates, accumulate=accumulate)
 
     return lax.custom_linear_solve(lambda v: matvec(system, v), b, _solve, symmetric=True, has_aux=True)
 

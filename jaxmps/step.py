@@ -85,6 +85,7 @@ class Model:
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
+                "residual_precision": self.solver.residual_precision,
                 "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     def physics(self) -> Physics:
@@ -100,7 +101,7 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
                forces: Sequence = (), tank_acceleration=None, gravity: float = 9.81) -> Model:
     if not (dt > 0):
         raise ValueError(f"dt: {dt!r} must be a positive number of seconds")
-    if solver.precision == "float64":
+    if "float64" in (solver.precision, solver.residual_precision):
         jax.config.update("jax_enable_x64", True)
     l0 = scene.l0
     dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel)
@@ -133,6 +134,7 @@ def stepper(model: Model, builder):
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
     coarse = ppe.coarse_grid_for(scene, solver)
+    accumulate = jnp.float64 if solver.residual_precision == "float64" else None
 
     def init_fn(position=None, velocity=None) -> State:
         r = jnp.asarray(scene.position if position is None else position, dtype)
@@ -190,7 +192,7 @@ def stepper(model: Model, builder):
         system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate)
         b = -source / coefficient / p_ref
         p_hat, info = ppe.solve(system, b, state.pressure[:n_rows] / p_ref, solver.cg_tol, solver.cg_maxiter,
-                                0 if coarse is None else coarse.size)
+                                0 if coarse is None else coarse.size, accumulate)
         p = p_hat * p_ref
 
         # ghosts take the pressure of their wall particle (section 1.6)

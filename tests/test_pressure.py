@@ -154,3 +154,43 @@ def test_adjoint_solve_is_right_whatever_the_warm_start(scale, preconditioner, r
     np.testing.assert_allclose(reverse, expect, rtol=0, atol=1e-8 * np.abs(expect).max())
     forward = float(jax.jvp(f, (b,), (c / scale,))[1])
     assert forward == pytest.approx(float(np.dot(np.asarray(c / scale), expect)) , rel=1e-8)
+
+
+def test_float64_residual_reaches_below_the_float32_floor(rng):
+    """Mixed-precision refinement (Solver.residual_precision = "float64"): float32 CG passes
+    correcting a float64 residual reach a tolerance the float32 solve cannot, on the float32
+    system of the still-water tank with a smooth (hydrostatic-like) solution, where float32's floor
+    is highest: measured floor {floor}, refined {refined} at tol 1e-9. The solution returned is the
+    float32 rounding of the refined one: it matches the float64 dense solve of the same system
+    to the rounding (measured {err}; bound 1e-6, against {err32} for the plain float32 solve)."""
+    s, sys_, _ = system_of("still-water-2d")
+    jax.config.update("jax_enable_x64", True)  # what make_model does for residual_precision="float64"
+    z = np.asarray(s.position[: s.n_rows, 1])
+    x_true = 10.0 * (0.2 - z) + 1e-3 * rng.standard_normal(s.n_rows)
+    b = ppe.matvec(sys_, jnp.asarray(x_true, jnp.float32))
+    x32, info32 = ppe.solve(sys_, b, jnp.zeros_like(b), 1e-9, 2000)
+    x, info = ppe.solve(sys_, b, jnp.zeros_like(b), 1e-9, 2000, accumulate=jnp.float64)
+    assert x.dtype == jnp.float32 and info.residual.dtype == jnp.float32
+    A = np.asarray(ppe.dense_matrix(sys_), float)
+    x_dense = np.linalg.solve(A, np.asarray(b, float))
+    err = np.linalg.norm(np.asarray(x, float) - x_dense) / np.linalg.norm(x_dense)
+    err32 = np.linalg.norm(np.asarray(x32, float) - x_dense) / np.linalg.norm(x_dense)
+    assert float(info32.residual) > 1e-9  # float32 alone stops at its floor and says so
+    assert float(info.residual) <= 1e-9
+    assert err < 1e-6 and err32 < 1e-6, (err, err32)
+
+
+def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
+    """cg_tol 1e-7 stops a float32 still-water run at its first step (the pressure solve did not
+    converge: benchmarks/results/accuracy.md); with residual_precision = "float64" the same run
+    completes, every step's residual within 1e-7, and the state stays float32."""
+    c = cases.get("still-water-2d")
+    s = c.build_scene()
+    plain = Simulation(make_model(s, c.fluid, Solver(cg_tol=1e-7), c.time.dt), 10).run(n_steps=10)
+    assert plain.status == CG_FAILED, plain.message
+    m = make_model(s, c.fluid, Solver(cg_tol=1e-7, residual_precision="float64"), c.time.dt)
+    assert m.terms["residual_precision"] == "float64" and m.terms["precision"] == "float32"
+    r = Simulation(m, 10).run(n_steps=20)
+    assert r.ok, r.message
+    assert r.state.position.dtype == jnp.float32 and r.state.pressure.dtype == jnp.float32
+    assert np.asarray(r.diagnostics["cg_residual"]).max() <= 1e-7
