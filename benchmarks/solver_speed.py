@@ -12,7 +12,7 @@ CG tolerance (1e-5, the default, 1e-6, 1e-8), precision (float32, float64) and, 
 residual precision (`solver.residual_precision = "float64"`: float32 CG passes correcting a float64
 residual, mixed-precision refinement). A variant whose solve does not reach its tolerance says so
 (float32 has a floor: the float32 rounding of the exact solution itself has a relative residual of
-about 3e-6 at 5,400 unknowns). The first refined variant switches jax to 64-bit for the rest of the
+2.3e-6 at 4,772 unknowns, benchmarks/float32_floor.py). The first refined variant switches jax to 64-bit for the rest of the
 process; the plain float32 step is timed again after it, since that switch alone may cost.
 Writes benchmarks/results/solver_speed.md.
 """

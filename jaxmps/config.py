@@ -25,8 +25,8 @@ class Solver:
 
     Radii are in units of l0. `cg_tol` is the relative residual ||b - A p|| / ||b|| the
     pressure solve must reach. In float32 the solve cannot go below a floor of a few 1e-6 on
-    large systems (the float32 rounding of the exact solution sits there: 3e-6 at 5,000
-    unknowns) unless `residual_precision` is "float64".
+    large systems (the float32 rounding of the exact solution sits there: 2.3e-6 at 4,772
+    unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source

@@ -162,8 +162,8 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggre
     `accumulate` (None: the working precision of b) is the precision of x and of the true
     residual. float64 for a float32 system is mixed-precision refinement: the passes still
     iterate in float32, but the residual they correct is exact to float64, so the solve reaches
-    tolerances below float32's floor (at 5,000 unknowns the float32 rounding of the exact
-    solution already leaves a relative residual of 3e-6). The solution returned is x rounded to
+    tolerances below float32's floor (at 4,772 unknowns the float32 rounding of the exact
+    solution already leaves a relative residual of 2.3e-6: benchmarks/results/float32_floor.md). The solution returned is x rounded to
     the working precision; the residual reported is that of x."""
     work = b.dtype
     acc = work if accumulate is None else jnp.dtype(accumulate)

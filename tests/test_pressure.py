@@ -158,11 +158,13 @@ def test_adjoint_solve_is_right_whatever_the_warm_start(scale, preconditioner, r
 
 def test_float64_residual_reaches_below_the_float32_floor(rng):
     """Mixed-precision refinement (Solver.residual_precision = "float64"): float32 CG passes
-    correcting a float64 residual reach a tolerance the float32 solve cannot, on the float32
-    system of the still-water tank with a smooth (hydrostatic-like) solution, where float32's floor
-    is highest: measured floor {floor}, refined {refined} at tol 1e-9. The solution returned is the
-    float32 rounding of the refined one: it matches the float64 dense solve of the same system
-    to the rounding (measured {err}; bound 1e-6, against {err32} for the plain float32 solve)."""
+    correcting a float64 residual reach a tolerance the float32 solve cannot. On the float32
+    system of the still-water tank (592 unknowns) with a smooth, hydrostatic-like solution, at tol
+    1e-9: float32 alone measured 3.0e-8 (not reached), refined 3.9e-10. The floor grows with the
+    system (2.3e-6 at 4,772 unknowns, benchmarks/results/float32_floor.md). The solution returned
+    is the float32 rounding of the refined one: it matches the float64 dense solve of the same
+    system to the rounding (measured 8.7e-8, bound 1e-6; the plain float32 solve's 8.6e-8:
+    refinement certifies the residual, float32 cannot hold a better pressure)."""
     s, sys_, _ = system_of("still-water-2d")
     jax.config.update("jax_enable_x64", True)  # what make_model does for residual_precision="float64"
     z = np.asarray(s.position[: s.n_rows, 1])
