@@ -140,12 +140,18 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0):
     agg = system.aggregate
     chol = jnp.linalg.cholesky(galerkin(system, n_aggregates))
     usable = jnp.all(jnp.isfinite(chol))
-    chol = jnp.where(usable, chol, jnp.eye(n_aggregates, dtype=chol.dtype))
-    scale = jnp.where(usable, 1.0, 0.0).astype(chol.dtype)
+    eye = jnp.eye(n_aggregates, dtype=chol.dtype)
+    chol = jnp.where(usable, chol, eye)
+    # the coarse inverse, formed once per solve and symmetrised: each application is then one
+    # small dense product instead of two triangular solves, which XLA's CPU runs slowly
+    # (32 applications at 180 cells: 0.73 ms with forming it, 1.08 ms by cho_solve;
+    # benchmarks/results/step_profile.md)
+    inverse = cho_solve((chol, True), eye)
+    inverse = jnp.where(usable, 0.5 * (inverse + inverse.T), 0.0)
 
     def apply(r):
-        coarse = cho_solve((chol, True), jax.ops.segment_sum(r, agg, n_aggregates))
-        return inv_diag * r + scale * coarse[agg]
+        coarse = inverse @ jax.ops.segment_sum(r, agg, n_aggregates)
+        return inv_diag * r + coarse[agg]
 
     return apply
 
