@@ -247,13 +247,15 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     import jax
     import jax.numpy as jnp
     import optax
+
+    from .compile import jit
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"fit: iterations = {iterations!r} must be an integer >= 1")
     obj = objective(case, data, parameters, window=window, segment_steps=segment_steps,
                     checkpoint_every=checkpoint_every)
     if optimizer is None:
         optimizer = default_optimizer()
-    value_and_grad = jax.jit(jax.value_and_grad(obj.loss, has_aux=True))
+    value_and_grad = jit(jax.value_and_grad(obj.loss, has_aux=True))
     theta = obj.theta0
     opt_state = optimizer.init(theta)
     history = {"loss": [], **{n: [] for n in obj.names}, **{f"gradient:{n}": [] for n in obj.names}}
@@ -333,6 +335,7 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
     import jax
     import jax.numpy as jnp
 
+    from .compile import jit
     from .simulate import Simulation
     scene, model, _, excitation = case.build()
     sim = Simulation(model, 1, ())
@@ -350,7 +353,7 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
         norm = jnp.sqrt(jnp.sum(t[0] ** 2) / l0**2 + jnp.sum(t[1] ** 2) * (dt / l0) ** 2)
         return new, nb, (t[0] / norm, t[1] / norm), jnp.log(norm)
 
-    advance = jax.jit(advance)
+    advance = jit(advance)
     r = jax.random.normal(jax.random.PRNGKey(seed), state.position.shape, state.position.dtype)
     r = r.at[scene.n_fluid:].set(0.0)
     tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity))

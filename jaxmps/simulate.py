@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .compile import jit
 from .neighbors import NeighborBuilder, capacity
 from .step import Diagnostics, Model, State, stepper
 
@@ -84,7 +85,7 @@ class Simulation:
             raise ValueError(f"probes: names must be unique, got {names}")
         self.builder = NeighborBuilder.for_scene(model.scene, model.solver)
         self.init_fn, self.step_fn = stepper(model, self.builder)
-        self.chunk = jax.jit(self._chunk)
+        self.chunk = jit(self._chunk)
         self._batch_chunk = None
 
     def classify(self, diag: Diagnostics):
@@ -165,7 +166,7 @@ class Simulation:
     def batch_chunk(self):
         if self._batch_chunk is None:
             # stop_step per member: a failed member is held at its last good state
-            self._batch_chunk = jax.jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)))
+            self._batch_chunk = jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)))
         return self._batch_chunk
 
     def _allocate_batch(self, positions, extra):

@@ -1,0 +1,39 @@
+"""How jaxmps compiles: `jit` is `jax.jit` with the XLA options the MPS step runs faster under.
+
+On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the shapes an MPS step is made
+of, reductions over a short trailing axis (the D components of a pair vector, the slots of a
+neighbour row), that is several times slower than XLA's own loops: one step of the 2D tank at
+5,328 particles took 81.8 ms with them and 43.7 ms without, compiled from the same lowering and
+timed in turn in one process (benchmarks/results/step_profile.md). `jit` turns them off for CPU
+compiles. An XLA that no longer knows the option compiles without it (checked once).
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+
+# XLA's DebugOptions field and the value that selects no YNNPACK fusion kinds
+CPU_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+
+
+@functools.cache
+def _cpu_options_accepted() -> bool:
+    try:
+        jax.jit(lambda x: x + 1).lower(1.0).compile(compiler_options=CPU_OPTIONS)
+        return True
+    except Exception:  # an XLA without the field rejects the whole option set
+        return False
+
+
+def compiler_options() -> dict:
+    """The options `jit` passes for the default backend ({} off the CPU)."""
+    if jax.default_backend() == "cpu" and _cpu_options_accepted():
+        return dict(CPU_OPTIONS)
+    return {}
+
+
+def jit(fn, **kwargs):
+    """`jax.jit(fn, **kwargs)` with `compiler_options()` added (a caller's own win)."""
+    options = {**compiler_options(), **kwargs.pop("compiler_options", {})}
+    return jax.jit(fn, compiler_options=options or None, **kwargs)
