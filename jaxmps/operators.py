@@ -106,11 +106,28 @@ def corrective_inverse(m, det_low: float, det_high: float):
     amplify noise, keeps the plain operators (Khayyer & Gotoh 2011 correct everywhere). The blend
     is a smoothstep, so a run stays differentiable as a particle's det M crosses the band."""
     eye = jnp.eye(m.shape[-1], dtype=m.dtype)
-    det = jnp.linalg.det(m)
+    det, _ = determinant_and_adjugate(m)
     safe = jnp.where((det > det_low)[:, None, None], m, eye)
     x = jnp.clip((det - det_low) / (det_high - det_low), 0.0, 1.0)
     s = (x * x * (3.0 - 2.0 * x))[:, None, None]
-    return s * jnp.linalg.inv(safe) + (1.0 - s) * eye
+    safe_det, adjugate = determinant_and_adjugate(safe)
+    return s * adjugate / safe_det[:, None, None] + (1.0 - s) * eye
+
+
+def determinant_and_adjugate(m):
+    """det M and adj M (M^-1 = adj M / det M) of a stack of 2 x 2 or 3 x 3 matrices, in closed
+    form: elementwise arithmetic, where jnp.linalg's batched LU runs one tiny factorisation per
+    particle (several times slower on the CPU, benchmarks/results/step_profile.md)."""
+    if m.shape[-1] == 2:
+        a, b, c, d = m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]
+        adjugate = jnp.stack([jnp.stack([d, -b], axis=-1), jnp.stack([-c, a], axis=-1)], axis=-2)
+        return a * d - b * c, adjugate
+    if m.shape[-1] == 3:
+        # the rows of adj M are the cross products of M's columns, c1 x c2, c2 x c0, c0 x c1
+        c0, c1, c2 = m[..., :, 0], m[..., :, 1], m[..., :, 2]
+        rows = [jnp.cross(c1, c2), jnp.cross(c2, c0), jnp.cross(c0, c1)]
+        return jnp.sum(c0 * rows[0], axis=-1), jnp.stack(rows, axis=-2)
+    raise ValueError(f"determinant_and_adjugate: {m.shape[-1]} x {m.shape[-1]} matrices; only 2 and 3")
 
 
 def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):

@@ -111,6 +111,19 @@ def _strained(dimension, l0, strain):
 
 
 @pytest.mark.parametrize("dimension", [2, 3])
+def test_closed_form_determinant_and_inverse(dimension, rng):
+    # the corrective inverse's closed form against LAPACK (float64 on the host): near-identity
+    # matrices as M_i is, and a general one; float32 round-off, relative 1e-5
+    m = np.eye(dimension) + 0.3 * rng.standard_normal((50, dimension, dimension))
+    det, adjugate = ops.determinant_and_adjugate(jnp.asarray(m, jnp.float32))
+    np.testing.assert_allclose(det, np.linalg.det(m), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(adjugate) / np.asarray(det)[:, None, None], np.linalg.inv(m),
+                               rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="only 2 and 3"):
+        ops.determinant_and_adjugate(jnp.eye(4)[None])
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
 def test_corrective_matrix_makes_operators_exact_on_a_strained_lattice(dimension):
     # eqs. 5-6 are exact on the regular lattice only: under a 5% shear the plain gradient of a
     # linear field is off by about 0.4 x the strain (measured 2-3%), the error that made waves
