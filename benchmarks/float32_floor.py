@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from jaxmps import operators as ops
 from jaxmps import pressure as ppe
 from jaxmps import scene as sc
+from jaxmps.compile import jit
 from jaxmps.config import Fluid, Solver
 from jaxmps.simulate import Simulation
 from jaxmps.step import make_model
@@ -90,7 +91,7 @@ def main():
         floor = residual(exact.astype(jnp.float32))
         cells = [f"1/{k}", str(system.virtual.shape[0]), f"{floor:.1e}", f"{error(exact.astype(jnp.float32)):.1e}"]
         for _, tol, acc in SOLVES:
-            x, inf = jax.jit(lambda b, x0: ppe.solve(system, b, x0, tol, 5000, 0, acc))(b, x0)
+            x, inf = jit(lambda b, x0: ppe.solve(system, b, x0, tol, 5000, 0, acc))(b, x0)
             cells.append(f"{float(inf.residual):.1e} ({'yes' if float(inf.residual) <= tol else 'no'}, "
                          f"{int(inf.iterations)}) / {error(x):.1e}")
         rows.append("| " + " | ".join(cells) + " |")

@@ -28,11 +28,12 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 from jaxmps import calibrate, casefile, cases
 from jaxmps.cases import ProbeSpec
+from jaxmps.compile import jit
 from jaxmps.simulate import Simulation, rollout
-from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -71,11 +72,11 @@ def cost_table(repeats, quick):
         s = Setup(case, probe)
         dtype = s.model.solver.dtype
         sigma = jnp.asarray(0.0728, dtype)
-        data = jax.jit(lambda x: s.readings(x, steps))(sigma)
-        forward = jax.jit(s.loss_fn(data, steps))
+        data = jit(lambda x: s.readings(x, steps))(sigma)
+        forward = jit(s.loss_fn(data, steps))
         t_fwd, c_fwd = timed(lambda: forward(sigma * 1.1), repeats)
         for remat in (None, 10):
-            grad = jax.jit(jax.value_and_grad(s.loss_fn(data, steps, checkpoint_every=remat)))
+            grad = jit(jax.value_and_grad(s.loss_fn(data, steps, checkpoint_every=remat)))
             t_grad, c_grad = timed(lambda: grad(sigma * 1.1), repeats)
             rows.append((label, s.n_particles, steps, remat, t_fwd, c_fwd, t_grad, c_grad))
     lines = ["| scene | particles | steps | checkpoint_every | forward s | forward compile s | gradient s | "
@@ -94,9 +95,9 @@ def memory_table(quick):
              "|---|---|---|---|"]
     for steps in ((100, 300) if quick else (200, 800)):
         data = jnp.zeros(steps, dtype)
-        fwd = jax.jit(s.loss_fn(data, steps)).lower(sigma).compile().memory_analysis().temp_size_in_bytes
+        fwd = jit(s.loss_fn(data, steps)).lower(sigma).compile().memory_analysis().temp_size_in_bytes
         for remat in (None, int(round(np.sqrt(steps)))):
-            grad = jax.jit(jax.grad(s.loss_fn(data, steps, checkpoint_every=remat)))
+            grad = jit(jax.grad(s.loss_fn(data, steps, checkpoint_every=remat)))
             mem = grad.lower(sigma).compile().memory_analysis().temp_size_in_bytes
             lines.append(f"| {steps} | {remat or '-'} | {mem / 2**20:.1f} | {fwd / 2**20:.1f} |")
     return lines
@@ -124,16 +125,16 @@ def horizon_study(quick):
     sigmas = np.geomspace(0.02, 0.3, 9 if not quick else 5)
     out = {"loss": {}, "grad": [], "secant": []}
     longest = max(horizons)
-    truth = np.asarray(jax.jit(lambda x: s.readings(x, longest))(0.0728))
+    truth = np.asarray(jit(lambda x: s.readings(x, longest))(0.0728))
     for n in horizons:
-        f = jax.jit(s.loss_fn(jnp.asarray(truth[:n]), n))
+        f = jit(s.loss_fn(jnp.asarray(truth[:n]), n))
         out["loss"][n] = [float(f(x)) for x in sigmas]
     grad_horizons = (10, 25, 50, 100, 200, 400) if not quick else (10, 25, 50, 100)
     for n in grad_horizons:
         f = s.loss_fn(jnp.asarray(truth[:n]), n)
-        g = jax.jit(jax.grad(lambda th: f(jnp.exp(th))))
+        g = jit(jax.grad(lambda th: f(jnp.exp(th))))
         out["grad"].append(abs(float(g(jnp.log(0.1)))))
-        fj = jax.jit(f)
+        fj = jit(f)
         out["secant"].append(abs(float((fj(0.1) - fj(0.05)) / np.log(2.0))))
     return horizons, sigmas, grad_horizons, out
 

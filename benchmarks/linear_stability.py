@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps import casefile, cases
+from jaxmps.compile import jit
 from jaxmps.neighbors import NeighborBuilder
 from jaxmps.simulate import RunFailed, settle
 from jaxmps.step import stepper
@@ -68,7 +69,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = model.physics()
-    state, neighbors, diag = jax.jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
+    state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
     nf, dim = scene.n_fluid, scene.dimension
 
     def step_map(x):
@@ -78,7 +79,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
         return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel()])
 
     x0 = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel()])
-    tangent = jax.jit(jax.vmap(lambda v: jax.jvp(step_map, (x0,), (v,))[1]))
+    tangent = jit(jax.vmap(lambda v: jax.jvp(step_map, (x0,), (v,))[1]))
     eye = np.eye(x0.size)
     t0 = time.perf_counter()
     jac = np.concatenate([np.asarray(tangent(jnp.asarray(eye[i:i + columns]))) for i in range(0, x0.size, columns)]).T

@@ -68,7 +68,11 @@ def section() -> str:
             "alone and 8% off the free-decay run at l0 = 0.02 m (6.66 against 7.23 ms per step, one process; "
             "run-to-run times on this machine vary by about 10%). The two cost tables below are the current step: corrected operators, the "
             "density-radius operators on the leading `slots` of each ordered neighbour row (`all slots`: "
-            "the same step reading all K, in the same run). Two runs of term_cost.py differed by up to "
+            "the same step reading all K; `XLA defaults ms`: the same step compiled by plain jax.jit, with "
+            "XLA's YNNPACK fusions, which jaxmps/compile.py turns off; both timed in turn with the step in the "
+            "same run). Absolute times on this shared machine move by up to a factor of two between hours "
+            "(a 2D step at 6,002 particles: 42.7 ms on 2026-12-15, 48-106 ms for the same code on 2026-12-16), "
+            "so compare within a table. Two runs of term_cost.py differed by up to "
             "10% in the ratios of terms that add no work (heave, sway: 0.94 against 1.14), so read a "
             "ratio within 1.1 as free.", ""]
     if (RESULTS / "term_cost.md").is_file():
@@ -79,12 +83,13 @@ def section() -> str:
     if (RESULTS / "step_cost.md").is_file():
         out += ["", "Cost per step against size (`benchmarks/step_cost.py`, still-water tank, float32, the default "
                 "solver: `auto` picks the two-level preconditioner from 80 spacings of domain width on):", "",
-                "| scene | particles (fluid / rows) | K / slots | ms per step | all slots ms | us per particle-step | "
-                "CG iterations | coarse cells |",
-                "|---|---|---|---|---|---|---|---|"]
+                "| scene | particles (fluid / rows) | K / slots | ms per step | all slots ms | XLA defaults ms | "
+                "us per particle-step | CG iterations | coarse cells |",
+                "|---|---|---|---|---|---|---|---|---|"]
         for r in table(RESULTS / "step_cost.md"):
             out.append(f"| {r['scene']} | {r['particles (fluid / rows)']} | {r['K']} / {r['slots']} | {r['step ms']} | "
-                       f"{r['all slots ms']} | {r['us/particle-step']} | {r['CG iters']} | {r['coarse']} |")
+                       f"{r['all slots ms']} | {r.get('XLA defaults ms', '-')} | {r['us/particle-step']} | "
+                       f"{r['CG iters']} | {r['coarse']} |")
     out += ["", END]
     return "\n".join(out)
 

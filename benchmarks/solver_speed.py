@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from timing import timed  # noqa: E402
 
 from jaxmps import scene as sc  # noqa: E402
+from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
 from jaxmps.simulate import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
@@ -66,7 +67,7 @@ def measure(scene, dt, state, fields, repeats):
     st = jax.tree_util.tree_map(lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, state)
     nbrs = sim.builder.allocate(st.position)
     phys = model.physics()
-    step = jax.jit(lambda s, nb: sim.step_fn(s, nb, phys))
+    step = jit(lambda s, nb: sim.step_fn(s, nb, phys))
     seconds, compile_s = timed(lambda: step(st, nbrs)[0].position, repeats)
     _, _, diag = step(st, nbrs)
     return dict(ms=seconds * 1e3, compile=compile_s, iters=int(diag.cg_iterations),

@@ -28,6 +28,7 @@ import numpy as np
 
 from jaxmps import casefile, cases, sweep
 from jaxmps import operators as ops
+from jaxmps.compile import jit
 from jaxmps.simulate import CAUSES, Simulation
 
 RESULTS = Path(__file__).parent / "results"
@@ -69,7 +70,7 @@ def long_run(case, t_end, label):
     n0 = model.density_ref.n0
     g = case.gravity
 
-    @jax.jit
+    @jit
     def figures(state, idx):
         p = ops.pairs(state.position, idx[:nf], l0, solver.re_density * l0, solver.re_laplacian * l0, solver.kernel,
                       ~state.escaped)

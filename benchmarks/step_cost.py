@@ -27,6 +27,7 @@ from jaxmps import casefile, cases  # noqa: E402
 from jaxmps import operators as ops  # noqa: E402
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
+from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
 from jaxmps.simulate import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
@@ -53,18 +54,26 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     m, nf = scene.n_rows, scene.n_fluid
     dref, lref = model.density_ref, model.laplacian_ref
 
-    step = jax.jit(lambda st, nb: sim.step_fn(st, nb, phys)[0].position)
-    step_ms, step_compile = timed(step, state, nbrs, repeats=repeats)
+    def one_step(st, nb):
+        return sim.step_fn(st, nb, phys)[0].position
+
+    ynn = solver.ynn_fusions(D)  # compiled as Simulation compiles them
+    step = jit(one_step, ynn_fusions=ynn)
+    _, step_compile = timed(step, state, nbrs, repeats=1)
     mem = step.lower(state, nbrs).compile().memory_analysis()
     mem_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes +
                                                 mem.temp_size_in_bytes) / 2**20
 
-    # the same step reading every slot at the density radius too (the layout before the ordered
-    # rows of neighbors.py): the A/B of that change, in the same process
+    # A/Bs timed in turn with the step itself: the same step reading every slot at the density
+    # radius too (the layout before the ordered rows of neighbors.py), and the same step compiled
+    # by plain jax.jit with XLA's default options (before jaxmps/compile.py)
     every = nbrs.set(density_slots=int(nbrs.idx.shape[1]))
-    every_ms, _ = timed(step, state, every, repeats=repeats)
+    plain = jax.jit(one_step)
+    medians = timing.paired({"step": lambda: step(state, nbrs), "every": lambda: step(state, every),
+                             "xla": lambda: plain(state, nbrs)}, repeats)
+    step_ms, every_ms, xla_ms = (medians[k] * 1e3 for k in ("step", "every", "xla"))
 
-    update = jax.jit(lambda r, nb: b.update(r, nb).idx)
+    update = jit(lambda r, nb: b.update(r, nb).idx, ynn_fusions=ynn)
     update_ms, _ = timed(update, state.position, nbrs, repeats=repeats)
     # a reference far from every particle makes the update rebuild (and order the new rows)
     shifted = nbrs.set(reference_position=nbrs.reference_position + 1e3)
@@ -87,10 +96,10 @@ def measure(label, scene, dt, repeats, solver=Solver()):
         lap = ops.laplacian(u, pn, lref, D)
         return n, surf, div, g, lap, pr, ops.number_density(pr.w_laplacian)
 
-    op_fn = jax.jit(lambda r, u, nb: operators(r, u, nb)[:5])
+    op_fn = jit(lambda r, u, nb: operators(r, u, nb)[:5], ynn_fusions=ynn)
     ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs, repeats=repeats)
 
-    n, surf, div, _, _, pr, n_lap = jax.jit(operators)(state.position, state.velocity, nbrs)
+    n, surf, div, _, _, pr, n_lap = jit(operators)(state.position, state.velocity, nbrs)
     system = ppe.assemble(pr.index, pr.w_laplacian, surf, n_lap, lref.n0)
     rho, gamma = model.fluid.density, solver.gamma
     p_ref = rho * l0**2 / dt**2
@@ -100,12 +109,12 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     if coarse is not None:
         system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
     n_agg = 0 if coarse is None else coarse.size
-    solve = jax.jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg))
+    solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg), ynn_fusions=ynn)
     x0 = state.pressure[:m] / p_ref
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
     _, info = solve(rhs, x0)
     return dict(label=label, N=scene.n_particles, fluid=nf, rows=m, K=int(nbrs.idx.shape[1]),
-                slots=int(nbrs.density_slots), every=every_ms, step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
+                slots=int(nbrs.density_slots), every=every_ms, xla=xla_ms, step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
                 solve=solve_ms, iters=int(info.iterations), residual=float(info.residual), memory=mem_mb,
                 coarse=n_agg, note=settle_note)
 
@@ -156,18 +165,21 @@ def main():
         "matrix, divergence, gradient and the viscous Laplacian; `K` is the neighbour capacity (pair slots per row)",
         "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
         "rebuild); `all slots ms` is the same step reading all K slots at the density radius too (the layout",
-        "before that change), timed in the same run; `solve` is the pressure solve from the previous pressure (tol "
+        "before that change), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
+        "fusions on, which `solver.cpu_ynn_fusions = \"auto\"` turns off in 2D and keeps in 3D, where this column",
+        "is the same compile again), both timed in turn with the step (one call of each per round, medians);",
+        "`solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",
         "",
-        "| scene | particles (fluid / rows) | K | slots | step ms | all slots ms | us/particle-step | compile s | "
-        "update ms | rebuild ms | operators ms | solve ms | CG iters | residual | coarse | memory MB |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scene | particles (fluid / rows) | K | slots | step ms | all slots ms | XLA defaults ms | us/particle-step | "
+        "compile s | update ms | rebuild ms | operators ms | solve ms | CG iters | residual | coarse | memory MB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(f"| {r['label']} | {r['N']} ({r['fluid']} / {r['rows']}) | {r['K']} | {r['slots']} | "
-                     f"{r['step']:.1f} | {r['every']:.1f} | "
+                     f"{r['step']:.1f} | {r['every']:.1f} | {r['xla']:.1f} | "
                      f"{1e3 * r['step'] / r['N']:.2f} | {r['compile']:.1f} | {r['update']:.2f} | {r['rebuild']:.1f} | "
                      f"{r['ops']:.1f} | {r['solve']:.1f} | {r['iters']} | {r['residual']:.1e} | {r['coarse']} | "
                      f"{r['memory']:.0f} |")

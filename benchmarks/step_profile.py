@@ -33,8 +33,8 @@ import re
 import shutil
 import statistics
 import sys
-import time
 import tempfile
+import time
 from pathlib import Path
 
 import jax
@@ -45,8 +45,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from timing import timed  # noqa: E402
 
 from jaxmps import pressure as ppe  # noqa: E402
-from jaxmps.compile import jit  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
+from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
 from jaxmps.simulate import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402

@@ -20,3 +20,18 @@ def timed(fn, repeats):
         runs.append(time.perf_counter() - t0)
     med = statistics.median(runs)
     return med, max(first - med, 0.0)
+
+
+def paired(fns: dict, repeats):
+    """Median seconds per call of each fn() in `fns`, the calls taken in turn (one of each per
+    round, after one warm-up call each): variants timed this way see the same machine load, which
+    on a shared machine moves absolute times by tens of per cent between minutes."""
+    for fn in fns.values():
+        jax.block_until_ready(fn())
+    runs = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            runs[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in runs.items()}

@@ -1,11 +1,13 @@
 """How jaxmps compiles: `jit` is `jax.jit` with the XLA options the MPS step runs faster under.
 
-On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the shapes an MPS step is made
-of, reductions over a short trailing axis (the D components of a pair vector, the slots of a
-neighbour row), that is several times slower than XLA's own loops: one step of the 2D tank at
-5,328 particles took 81.8 ms with them and 43.7 ms without, compiled from the same lowering and
-timed in turn in one process (benchmarks/results/step_profile.md). `jit` turns them off for CPU
-compiles. An XLA that no longer knows the option compiles without it (checked once).
+On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the 2D step, whose reductions
+run over short axes (the D components of a pair vector, the 85 slots of a neighbour row), that is
+much slower than XLA's own loops: one step of the 2D tank at 5,328 particles took 81.8 ms with
+them and 43.7 ms without, compiled from the same lowering and timed in turn in one process; in
+3D, whose rows hold 485 slots, they are about even (x1.01-1.16 without them)
+(benchmarks/results/step_cost.md, `XLA defaults ms`). `solver.cpu_ynn_fusions` chooses ("auto":
+off in 2D, on in 3D); `jit(fn, ynn_fusions=False)` turns them off for CPU compiles. An XLA that
+no longer knows the option compiles without it (checked once).
 """
 from __future__ import annotations
 
@@ -26,14 +28,15 @@ def _cpu_options_accepted() -> bool:
         return False
 
 
-def compiler_options() -> dict:
-    """The options `jit` passes for the default backend ({} off the CPU)."""
-    if jax.default_backend() == "cpu" and _cpu_options_accepted():
+def compiler_options(ynn_fusions: bool = False) -> dict:
+    """The options `jit` passes for the default backend ({} off the CPU, or with YNN fusions)."""
+    if not ynn_fusions and jax.default_backend() == "cpu" and _cpu_options_accepted():
         return dict(CPU_OPTIONS)
     return {}
 
 
-def jit(fn, **kwargs):
-    """`jax.jit(fn, **kwargs)` with `compiler_options()` added (a caller's own win)."""
-    options = {**compiler_options(), **kwargs.pop("compiler_options", {})}
+def jit(fn, *, ynn_fusions: bool = False, **kwargs):
+    """`jax.jit(fn, **kwargs)` with `compiler_options(ynn_fusions)` added (a caller's own win);
+    `ynn_fusions` is what `Solver.ynn_fusions(dimension)` says for the scene."""
+    options = {**compiler_options(ynn_fusions), **kwargs.pop("compiler_options", {})}
     return jax.jit(fn, compiler_options=options or None, **kwargs)

@@ -12,6 +12,7 @@ PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
 RESIDUAL_PRECISIONS = ("working", "float64")
+SWITCHES = ("auto", "on", "off")
 
 
 def _positive(name, value):
@@ -66,6 +67,10 @@ class Solver:
     neighbor_skin: float = 0.5  # neighbour-list skin, units of l0 (rebuild when a particle moved skin/2)
     capacity_multiplier: float = 1.25  # neighbour capacity over the count at allocation
     precision: str = "float32"
+    # XLA's YNNPACK fusions in CPU compiles: much slower on the 2D step's short-row reductions,
+    # about even on 3D's wide rows; "auto": off in 2D, on in 3D [choice: jaxmps/compile.py,
+    # benchmarks/results/step_cost.md]
+    cpu_ynn_fusions: str = "auto"
 
     def __post_init__(self):
         for f in ("cg_tol", "coarse_from", "coarse_unknowns", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
@@ -81,6 +86,7 @@ class Solver:
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
+                           ("cpu_ynn_fusions", SWITCHES),
                            ("ghost_pressure", GHOST_PRESSURES)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
@@ -98,6 +104,12 @@ class Solver:
         if self.preconditioner == "auto":
             return width_in_spacings >= self.coarse_from
         return self.preconditioner == "two-level"
+
+    def ynn_fusions(self, dimension: int) -> bool:
+        """Whether CPU compiles of a `dimension`-D scene keep XLA's YNNPACK fusions."""
+        if self.cpu_ynn_fusions == "auto":
+            return dimension == 3
+        return self.cpu_ynn_fusions == "on"
 
     @property
     def dtype(self):

@@ -85,7 +85,8 @@ class Simulation:
             raise ValueError(f"probes: names must be unique, got {names}")
         self.builder = NeighborBuilder.for_scene(model.scene, model.solver)
         self.init_fn, self.step_fn = stepper(model, self.builder)
-        self.chunk = jit(self._chunk)
+        self._ynn = model.solver.ynn_fusions(model.dimension)
+        self.chunk = jit(self._chunk, ynn_fusions=self._ynn)
         self._batch_chunk = None
 
     def classify(self, diag: Diagnostics):
@@ -166,7 +167,7 @@ class Simulation:
     def batch_chunk(self):
         if self._batch_chunk is None:
             # stop_step per member: a failed member is held at its last good state
-            self._batch_chunk = jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)))
+            self._batch_chunk = jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)), ynn_fusions=self._ynn)
         return self._batch_chunk
 
     def _allocate_batch(self, positions, extra):

@@ -86,6 +86,7 @@ class Model:
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
                 "residual_precision": self.solver.residual_precision,
+                "cpu_ynn_fusions": self.solver.ynn_fusions(self.dimension),
                 "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     def physics(self) -> Physics:

@@ -1,0 +1,44 @@
+"""jaxmps.compile.jit: jax.jit plus the CPU compile options (docs/method-choices.md, "Compiling for
+the CPU"). The speed it buys is measured in benchmarks/step_profile.py, not here."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import compile as jc
+
+YNN = '"kind":"__ynn_fusion"'  # how compiled HLO marks a YNNPACK fusion
+
+
+def pair_distances(position, index):
+    # the shape that made XLA's YNNPACK fusions slow: a sum over the D components of (N, K, D)
+    offset = position.at[index].get(mode="promise_in_bounds") - position[: index.shape[0], None, :]
+    return jnp.sum(offset**2, axis=-1)
+
+
+def test_jit_compiles_without_ynn_fusions_and_computes_the_same():
+    rng = np.random.default_rng(0)
+    position = jnp.asarray(rng.random((5000, 2)), jnp.float32)
+    index = jnp.asarray(rng.integers(0, 5000, (4500, 85)), jnp.int32)
+    ours = jc.jit(pair_distances)
+    text = ours.lower(position, index).compile().as_text()
+    assert YNN not in text
+    np.testing.assert_allclose(ours(position, index), jax.jit(pair_distances)(position, index), rtol=1e-6)
+    if jax.default_backend() == "cpu":
+        assert jc.compiler_options() == jc.CPU_OPTIONS
+        if YNN not in jax.jit(pair_distances).lower(position, index).compile().as_text():
+            pytest.skip("this XLA makes no YNN fusions of its own: the option changes nothing here")
+
+
+def test_jit_passes_arguments_through():
+    # static arguments and a caller's own compiler options reach jax.jit
+    f = jc.jit(lambda x, n: x * n, static_argnums=1, compiler_options={"xla_embed_ir_in_executable": False})
+    assert float(f(jnp.float32(2.0), 3)) == 6.0
+
+
+def test_the_solver_chooses_by_dimension_and_rejects_other_values():
+    from jaxmps.config import Solver
+    assert (Solver().ynn_fusions(2), Solver().ynn_fusions(3)) == (False, True)
+    assert Solver(cpu_ynn_fusions="on").ynn_fusions(2) and not Solver(cpu_ynn_fusions="off").ynn_fusions(3)
+    with pytest.raises(ValueError, match=r"solver.cpu_ynn_fusions: 'yes' is not one of \('auto', 'on', 'off'\)"):
+        Solver(cpu_ynn_fusions="yes")
