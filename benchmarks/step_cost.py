@@ -57,7 +57,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     def one_step(st, nb):
         return sim.step_fn(st, nb, phys)[0].position
 
-    ynn = solver.ynn_fusions(D)  # compiled as Simulation compiles them
+    ynn = solver.cpu_ynn_fusions  # compiled as Simulation compiles them
     step = jit(one_step, ynn_fusions=ynn)
     _, step_compile = timed(step, state, nbrs, repeats=1)
     mem = step.lower(state, nbrs).compile().memory_analysis()
@@ -166,8 +166,8 @@ def main():
         "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
         "rebuild); `all slots ms` is the same step reading all K slots at the density radius too (the layout",
         "before that change), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
-        "fusions on, which `solver.cpu_ynn_fusions = \"auto\"` turns off in 2D and keeps in 3D, where this column",
-        "is the same compile again), both timed in turn with the step (one call of each per round, medians);",
+        "fusions on, which jaxmps turns off unless `solver.cpu_ynn_fusions`), both timed in turn with the step",
+        "(one call of each per round, medians);",
         "`solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",

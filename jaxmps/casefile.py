@@ -80,8 +80,8 @@ FIELDS = {
     "solver.neighbor_skin": ("l0", "neighbour-list skin"),
     "solver.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
     "solver.precision": ("", "float32 | float64"),
-    "solver.cpu_ynn_fusions": ("", "auto (off in 2D, on in 3D) | on | off: XLA's YNNPACK fusions in CPU compiles "
-                               "(off: a 2D step about twice as fast)"),
+    "solver.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: a 2D step about twice as "
+                               "fast, a 3D neighbour rebuild 1.8 times)"),
     "output.frame_every": ("steps", "steps between saved frames, a multiple of time.chunk_steps; 0: every chunk"),
     "probes.name": ("", "probe name (the dataset /probes/<name>)"),
     "probes.kind": ("", "wave (highest particle) | wave-column (smooth) | wall-max | pressure (wall) | fluid-pressure"),

@@ -3,11 +3,11 @@
 On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the 2D step, whose reductions
 run over short axes (the D components of a pair vector, the 85 slots of a neighbour row), that is
 much slower than XLA's own loops: one step of the 2D tank at 5,328 particles took 81.8 ms with
-them and 43.7 ms without, compiled from the same lowering and timed in turn in one process; in
-3D, whose rows hold 485 slots, they are about even (x1.01-1.16 without them)
-(benchmarks/results/step_cost.md, `XLA defaults ms`). `solver.cpu_ynn_fusions` chooses ("auto":
-off in 2D, on in 3D); `jit(fn, ynn_fusions=False)` turns them off for CPU compiles. An XLA that
-no longer knows the option compiles without it (checked once).
+them and 43.7 ms without, compiled from the same lowering and timed in turn in one process; a 3D
+step without a neighbour rebuild is about even, a 3D rebuild 1.8 times faster without them, a 3D
+Faraday run x0.84 (benchmarks/results/compile_options.md). `jit` turns them off for CPU compiles unless
+`ynn_fusions=True` (`solver.cpu_ynn_fusions`). An XLA that no longer knows the option compiles
+without it (checked once).
 """
 from __future__ import annotations
 
@@ -37,6 +37,6 @@ def compiler_options(ynn_fusions: bool = False) -> dict:
 
 def jit(fn, *, ynn_fusions: bool = False, **kwargs):
     """`jax.jit(fn, **kwargs)` with `compiler_options(ynn_fusions)` added (a caller's own win);
-    `ynn_fusions` is what `Solver.ynn_fusions(dimension)` says for the scene."""
+    the simulation passes its `solver.cpu_ynn_fusions`."""
     options = {**compiler_options(ynn_fusions), **kwargs.pop("compiler_options", {})}
     return jax.jit(fn, compiler_options=options or None, **kwargs)

@@ -12,7 +12,6 @@ PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
 RESIDUAL_PRECISIONS = ("working", "float64")
-SWITCHES = ("auto", "on", "off")
 
 
 def _positive(name, value):
@@ -67,10 +66,9 @@ class Solver:
     neighbor_skin: float = 0.5  # neighbour-list skin, units of l0 (rebuild when a particle moved skin/2)
     capacity_multiplier: float = 1.25  # neighbour capacity over the count at allocation
     precision: str = "float32"
-    # XLA's YNNPACK fusions in CPU compiles: much slower on the 2D step's short-row reductions,
-    # about even on 3D's wide rows; "auto": off in 2D, on in 3D [choice: jaxmps/compile.py,
-    # benchmarks/results/step_cost.md]
-    cpu_ynn_fusions: str = "auto"
+    # XLA's YNNPACK fusions in CPU compiles: much slower on the 2D step's short-row reductions and
+    # on the neighbour rebuild, about even on a 3D step without one [choice: jaxmps/compile.py]
+    cpu_ynn_fusions: bool = False
 
     def __post_init__(self):
         for f in ("cg_tol", "coarse_from", "coarse_unknowns", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
@@ -79,6 +77,8 @@ class Solver:
             raise ValueError(f"solver.max_escaped: {self.max_escaped!r} must be a fraction in [0, 1]")
         if not (0.0 <= self.gamma <= 1.0):
             raise ValueError(f"solver.gamma: {self.gamma!r} must lie in [0, 1]")
+        if not isinstance(self.cpu_ynn_fusions, bool):
+            raise ValueError(f"solver.cpu_ynn_fusions: {self.cpu_ynn_fusions!r} must be True or False")
         if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):
             raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
         if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 4096):
@@ -86,7 +86,6 @@ class Solver:
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
-                           ("cpu_ynn_fusions", SWITCHES),
                            ("ghost_pressure", GHOST_PRESSURES)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
@@ -104,12 +103,6 @@ class Solver:
         if self.preconditioner == "auto":
             return width_in_spacings >= self.coarse_from
         return self.preconditioner == "two-level"
-
-    def ynn_fusions(self, dimension: int) -> bool:
-        """Whether CPU compiles of a `dimension`-D scene keep XLA's YNNPACK fusions."""
-        if self.cpu_ynn_fusions == "auto":
-            return dimension == 3
-        return self.cpu_ynn_fusions == "on"
 
     @property
     def dtype(self):

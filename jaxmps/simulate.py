@@ -85,7 +85,7 @@ class Simulation:
             raise ValueError(f"probes: names must be unique, got {names}")
         self.builder = NeighborBuilder.for_scene(model.scene, model.solver)
         self.init_fn, self.step_fn = stepper(model, self.builder)
-        self._ynn = model.solver.ynn_fusions(model.dimension)
+        self._ynn = model.solver.cpu_ynn_fusions
         self.chunk = jit(self._chunk, ynn_fusions=self._ynn)
         self._batch_chunk = None
 

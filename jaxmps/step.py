@@ -86,7 +86,7 @@ class Model:
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
                 "residual_precision": self.solver.residual_precision,
-                "cpu_ynn_fusions": self.solver.ynn_fusions(self.dimension),
+                "cpu_ynn_fusions": self.solver.cpu_ynn_fusions,
                 "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     def physics(self) -> Physics:

@@ -36,9 +36,22 @@ def test_jit_passes_arguments_through():
     assert float(f(jnp.float32(2.0), 3)) == 6.0
 
 
-def test_the_solver_chooses_by_dimension_and_rejects_other_values():
+def test_the_setting_is_a_boolean():
     from jaxmps.config import Solver
-    assert (Solver().ynn_fusions(2), Solver().ynn_fusions(3)) == (False, True)
-    assert Solver(cpu_ynn_fusions="on").ynn_fusions(2) and not Solver(cpu_ynn_fusions="off").ynn_fusions(3)
-    with pytest.raises(ValueError, match=r"solver.cpu_ynn_fusions: 'yes' is not one of \('auto', 'on', 'off'\)"):
-        Solver(cpu_ynn_fusions="yes")
+    with pytest.raises(ValueError, match=r"solver.cpu_ynn_fusions: 'on' must be True or False"):
+        Solver(cpu_ynn_fusions="on")
+
+
+def test_a_simulation_compiles_as_its_solver_says():
+    from jaxmps import scene as sc
+    from jaxmps.config import Solver
+    from jaxmps.simulate import Simulation
+    from jaxmps.step import make_model
+    s = sc.tank((0.2, 0.2), 0.1, 0.02)
+    for keep in (False, True):
+        sim = Simulation(make_model(s, solver=Solver(cpu_ynn_fusions=keep)), 2)
+        state = sim.init_fn()
+        nbrs = sim.builder.allocate(state.position)
+        args = (state, nbrs, sim.model.physics(), None, jnp.int32(2))
+        text = sim.chunk.lower(*args).compile().as_text()
+        assert (YNN in text) == keep
