@@ -17,8 +17,8 @@ the wall time (XLA runs some ops on both cores at once).
 
 The same step compiled with XLA's default options (plain jax.jit, YNNPACK fusions on) is timed in
 turn with the jaxmps one (jaxmps/compile.py), the A/B of that choice.
-Also timed, at each scene's coarse-grid size: 32 coarse corrections by two triangular solves
-(cho_solve) against one formed inverse and 32 dense products (pressure.py's choice).
+Also timed in turn, at each scene's coarse-grid size: 32 coarse corrections by two triangular
+solves (cho_solve) against one formed inverse and 32 dense products (pressure.py's choice).
 Writes benchmarks/results/step_profile.md (or --out).
 """
 from __future__ import annotations
@@ -31,10 +31,8 @@ import json
 import platform
 import re
 import shutil
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import jax
@@ -42,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from timing import timed  # noqa: E402
+import timing  # noqa: E402
 
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
@@ -103,7 +101,8 @@ def coarse_apply_ms(nc: int, repeats: int = 20):
         return jax.lax.fori_loop(0, 32, lambda i, y: (inv @ y) * 1e-3 + r, r)
 
     by_inverse = jax.jit(by_inverse)
-    return (timed(lambda: by_solves(chol, r), repeats)[0] * 1e3, timed(lambda: by_inverse(chol, r), repeats)[0] * 1e3)
+    medians = timing.paired({"solves": lambda: by_solves(chol, r), "inverse": lambda: by_inverse(chol, r)}, repeats)
+    return medians["solves"] * 1e3, medians["inverse"] * 1e3
 
 
 def measure(label, l0, variant, fields, repeats):
@@ -119,21 +118,13 @@ def measure(label, l0, variant, fields, repeats):
         return sim.step_fn(st, nb, phys)
 
     step = jit(one_step)
-    seconds, compile_s = timed(lambda: step(state, nbrs)[0].position, repeats)
-    lowered = step.lower(state, nbrs)
-    names = op_names(lowered.compile().as_text())
+    _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
+    names = op_names(step.lower(state, nbrs).compile().as_text())
     diag = step(state, nbrs)[2]
     # the A/B of compile.py's options: the same function compiled with XLA's defaults (plain
     # jax.jit), timed in turn with the jaxmps one so that both see the same machine load
-    plain = jax.jit(one_step).lower(state, nbrs).compile()
-    jaxmps_compiled = lowered.compile()
-    runs = {"jaxmps": [], "xla": []}
-    for _ in range(repeats):
-        for key, fn in (("jaxmps", jaxmps_compiled), ("xla", plain)):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(state, nbrs))
-            runs[key].append(time.perf_counter() - t0)
-    paired = {k: statistics.median(v) * 1e3 for k, v in runs.items()}
+    plain = jax.jit(one_step)
+    medians = timing.paired({"jaxmps": lambda: step(state, nbrs), "xla": lambda: plain(state, nbrs)}, repeats)
     per_op = profile(lambda: step(state, nbrs)[0].position, (), PROFILED_STEPS)
     iters = int(diag.cg_iterations)
     # the CG loop: ops inside its body, or the body compiled as one call (op_name .../while)
@@ -142,11 +133,10 @@ def measure(label, l0, variant, fields, repeats):
     total_ms = sum(per_op.values()) / 1e3
     top = [(k, v / 1e3, names.get(k, "")) for k, v in per_op.most_common(8)]
     coarse = ppe.coarse_grid_for(scene, model.solver)
-    return dict(label=label, variant=variant, particles=scene.n_particles, rows=scene.n_rows, step=seconds * 1e3,
+    return dict(label=label, variant=variant, particles=scene.n_particles, rows=scene.n_rows, step=medians["jaxmps"] * 1e3,
                 compile=compile_s, iters=iters, residual=float(diag.cg_residual), ops=total_ms, cg=cg_ms,
                 per_iter=cg_ms / max(iters, 1), rest=total_ms - cg_ms, top=top,
-                coarse=0 if coarse is None else coarse.size, K=int(nbrs.idx.shape[1]),
-                paired=paired["jaxmps"], xla=paired["xla"])
+                coarse=0 if coarse is None else coarse.size, K=int(nbrs.idx.shape[1]), xla=medians["xla"] * 1e3)
 
 
 def main():
@@ -171,7 +161,7 @@ def main():
         f"Made by `.venv/bin/python benchmarks/step_profile.py{' --quick' if args.quick else ''}` on "
         f"{platform.machine()}, {jax.default_backend()}, jax {jax.__version__}, Python {platform.python_version()}; "
         f"{jax.local_device_count()} device, 2 cores. `step ms`: median wall time of one step after warm-up "
-        f"(block_until_ready); `ops ms`: XLA's profile of {PROFILED_STEPS} steps, op times summed per step "
+        f"(block_until_ready), timed in turn with `XLA defaults ms`; `ops ms`: XLA's profile of {PROFILED_STEPS} steps, op times summed per step "
         "(XLA runs some ops on both cores at once, so this can exceed the wall time); `CG loop ms`: the ops "
         "inside the pressure solve's CG loop; `ms / iteration`: that over the CG iterations; `rest ms`: every "
         "other op (neighbour update, pair geometry at both radii, number density, surface detection, "
@@ -187,7 +177,7 @@ def main():
     ]
     for r in rows:
         lines.append(f"| {r['label']} | {r['particles']} ({r['rows']}) | {r['K']} | {r['variant']} | {r['step']:.1f} | "
-                     f"{r['target']:.0f} | {r['xla']:.1f} | {r['paired'] / r['xla']:.2f} | {r['iters']} | "
+                     f"{r['target']:.0f} | {r['xla']:.1f} | {r['step'] / r['xla']:.2f} | {r['iters']} | "
                      f"{r['residual']:.1e} | {r['ops']:.1f} | {r['cg']:.1f} | {r['per_iter']:.2f} | {r['rest']:.1f} |")
     lines += ["", "## The floor", ""]
     for r in rows:

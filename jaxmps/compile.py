@@ -2,10 +2,11 @@
 
 On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the 2D step, whose reductions
 run over short axes (the D components of a pair vector, the 85 slots of a neighbour row), that is
-much slower than XLA's own loops: one step of the 2D tank at 5,328 particles took 81.8 ms with
-them and 43.7 ms without, compiled from the same lowering and timed in turn in one process; a 3D
-step without a neighbour rebuild is about even, a 3D rebuild 1.8 times faster without them, a 3D
-Faraday run x0.84 (benchmarks/results/compile_options.md). `jit` turns them off for CPU compiles unless
+much slower than XLA's own loops: one step of the 2D tank at 5,328 particles took 52.0 ms with
+them and 34.5 ms without, both compiled in one process and timed in turn, its neighbour rebuild
+41.7 and 20.5 ms; a 3D step without a rebuild is about even, a 3D rebuild 1.8 times faster
+without them, a 3D Faraday run x0.84 (benchmarks/results/compile_options.md; step_cost.md's
+`XLA defaults ms` column over sizes). `jit` turns them off for CPU compiles unless
 `ynn_fusions=True` (`solver.cpu_ynn_fusions`). An XLA that no longer knows the option compiles
 without it (checked once).
 """

@@ -144,7 +144,7 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0):
     chol = jnp.where(usable, chol, eye)
     # the coarse inverse, formed once per solve and symmetrised: each application is then one
     # small dense product instead of two triangular solves, which XLA's CPU runs slowly
-    # (32 applications at 154 / 252 cells: 0.33 / 0.80 ms with forming it, 0.51 / 1.26 ms by
+    # (32 applications at 154 / 252 cells: 0.30 / 0.96 ms with forming it, 0.49 / 1.27 ms by
     # cho_solve; benchmarks/results/step_profile.md)
     inverse = cho_solve((chol, True), eye)
     inverse = jnp.where(usable, 0.5 * (inverse + inverse.T), 0.0)
