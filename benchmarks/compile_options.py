@@ -57,7 +57,7 @@ def faraday_run(name="faraday-validation-probe-3d", l0=0.04, dt=0.004, chunk=50,
         r = sim.run(state=c.initial_state(sim, scene), n_steps=chunk, excitation=excitation)  # compiles
         runs[keep] = [sim, r, excitation]
     per_step = {keep: [] for keep in runs}
-    rebuilds = {keep: 0 for keep in runs}
+    rebuilt = 0  # chunks in which jaxmps's setting rebuilt the list (the other follows the same flow)
     for _ in range(chunks):
         for keep, entry in runs.items():
             sim, r, excitation = entry
@@ -65,11 +65,12 @@ def faraday_run(name="faraday-validation-probe-3d", l0=0.04, dt=0.004, chunk=50,
             new = sim.run(state=r.state, neighbors=r.neighbors, n_steps=chunk, excitation=excitation)
             jax.block_until_ready(new.state.position)
             per_step[keep].append((time.perf_counter() - t0) / chunk)
-            rebuilds[keep] += int(bool((new.neighbors.reference_position != r.neighbors.reference_position).any()))
+            if not keep:
+                rebuilt += int(bool((new.neighbors.reference_position != r.neighbors.reference_position).any()))
             entry[1] = new
     return dict(label=f"{name}, l0 = {l0} m, {chunks} x {chunk} steps", particles=scene.n_particles,
                 on=statistics.median(per_step[True]) * 1e3, off=statistics.median(per_step[False]) * 1e3,
-                chunks_rebuilt=rebuilds[False], chunks=chunks)
+                chunks_rebuilt=rebuilt, chunks=chunks)
 
 
 def main():

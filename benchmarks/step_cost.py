@@ -99,7 +99,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     op_fn = jit(lambda r, u, nb: operators(r, u, nb)[:5], ynn_fusions=ynn)
     ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs, repeats=repeats)
 
-    n, surf, div, _, _, pr, n_lap = jit(operators)(state.position, state.velocity, nbrs)
+    n, surf, div, _, _, pr, n_lap = jit(operators, ynn_fusions=ynn)(state.position, state.velocity, nbrs)
     system = ppe.assemble(pr.index, pr.w_laplacian, surf, n_lap, lref.n0)
     rho, gamma = model.fluid.density, solver.gamma
     p_ref = rho * l0**2 / dt**2

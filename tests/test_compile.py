@@ -24,10 +24,9 @@ def test_jit_compiles_without_ynn_fusions_and_computes_the_same():
     text = ours.lower(position, index).compile().as_text()
     assert YNN not in text
     np.testing.assert_allclose(ours(position, index), jax.jit(pair_distances)(position, index), rtol=1e-6)
+    # that XLA's default does make them is asserted by test_a_simulation_compiles_as_its_solver_says
     if jax.default_backend() == "cpu":
         assert jc.compiler_options() == jc.CPU_OPTIONS
-        if YNN not in jax.jit(pair_distances).lower(position, index).compile().as_text():
-            pytest.skip("this XLA makes no YNN fusions of its own: the option changes nothing here")
 
 
 def test_jit_passes_arguments_through():
