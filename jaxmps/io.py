@@ -7,6 +7,8 @@ docs/output.md:
 /diagnostics/<n>   (T,) per accepted step; /diagnostics/time (T,)
 /probes/time (T,), /probes/<name> (T,)
 /frames/time (F,), /frames/position (F, N, D), velocity (F, N, D), pressure (F, N), surface (F, N)
+/xdmf              what run.xdmf reads: /xdmf/vertex (N,) and, per frame k, /xdmf/frames/<k>/*:
+                   HDF5 virtual datasets (views of frame k, no copy), vectors padded to 3
 /restart           the last completed chunk's full state and neighbour list (for --resume)
 root attrs         status_code, status_message
 """
@@ -81,6 +83,7 @@ class RunWriter:
             "pressure": fr.create_dataset("pressure", shape=(0, n), maxshape=(None, n), dtype="f4", chunks=(1, n)),
             "surface": fr.create_dataset("surface", shape=(0, n), maxshape=(None, n), dtype="i1", chunks=(1, n)),
         }
+        self.f.create_dataset("xdmf/vertex", data=np.arange(n, dtype=np.int32))
         self.status(RUNNING, "running")
 
     # ---- writing -------------------------------------------------------------------------
@@ -105,6 +108,7 @@ class RunWriter:
             self._append(self._frames[name], np.asarray(getattr(state, name))[None])
         self._append(self._frames["surface"], np.asarray(state.surface, np.int8)[None])
         self._append(self._frames["time"], [float(state.time)])
+        frame_views(self.f, self._frames["time"].shape[0] - 1)
         self.f.flush()
         write_xdmf(self.f, self.xdmf_path)
 
@@ -154,6 +158,9 @@ class RunWriter:
                     ds.resize(n_series, axis=0)
             for ds in f["frames"].values():
                 ds.resize(n_frames, axis=0)
+            views = f.require_group("xdmf/frames")
+            for k in [k for k in views if int(k) >= n_frames]:
+                del views[k]
         except Exception:
             f.close()
             raise
@@ -163,45 +170,66 @@ class RunWriter:
         return writer, case, restart
 
 
-def _slab(path_in_file, h5name, k, shape, dtype, precision):
-    """XDMF hyperslab selecting frame k of an (F, ...) dataset, as a (1, ...) array."""
-    rest = shape[1:]
-    start = " ".join(["%d" % k] + ["0"] * len(rest))
-    stride = " ".join(["1"] * len(shape))
-    count = " ".join(["1"] + [str(s) for s in rest])
-    return (f'<DataItem ItemType="HyperSlab" Type="HyperSlab" Dimensions="{count}">'
-            f'<DataItem Dimensions="3 {len(shape)}" Format="XML">{start} {stride} {count}</DataItem>'
-            f'<DataItem Dimensions="{" ".join(str(s) for s in shape)}" NumberType="{dtype}" '
-            f'Precision="{precision}" Format="HDF">{h5name}:{path_in_file}</DataItem></DataItem>')
+# what run.xdmf calls each array, its HDF5 source, number type and unit
+_XDMF_ARRAYS = (("velocity", "Vector", "Float", 4, "m/s"), ("pressure", "Scalar", "Float", 4, "Pa"),
+                ("surface", "Scalar", "Char", 1, "1 free surface, 0 not"))
+
+
+def frame_views(f, k):
+    """Views of frame k for ParaView, /xdmf/frames/<k>/{position, velocity, pressure, surface}:
+    HDF5 virtual datasets mapping /frames/<name>[k] (no data copied), with 2D vectors padded to
+    three components by the fill value 0. Both of ParaView's XDMF readers read plain datasets,
+    where its Xdmf3 reader cannot read hyperslabs of the (F, N, D) frame arrays."""
+    g = f.require_group(f"xdmf/frames/{k}")
+    for name in ("position", "velocity", "pressure", "surface"):
+        if name in g:
+            continue
+        src = f["frames/" + name]
+        shape = (src.shape[1], 3) if src.ndim == 3 else (src.shape[1],)
+        layout = h5py.VirtualLayout(shape=shape, dtype=src.dtype)
+        source = h5py.VirtualSource(".", src.name, shape=src.shape)[k]
+        if src.ndim == 3:
+            layout[:, :src.shape[2]] = source
+        else:
+            layout[:] = source
+        g.create_virtual_dataset(name, layout, fillvalue=0)
+
+
+def _item(h5name, path, dims, number_type="Float", precision=4):
+    return (f'<DataItem Dimensions="{dims}" NumberType="{number_type}" Precision="{precision}" '
+            f'Format="HDF">{h5name}:{path}</DataItem>')
 
 
 def write_xdmf(f, xdmf_path):
-    """An XDMF index of the frames in `f`: a temporal collection of one Polyvertex grid per
-    frame whose arrays are hyperslabs of the HDF5 datasets. 2D positions are read as XY (z = 0).
-    Checked with ParaView's XDMF reader (tests/test_cli.py)."""
+    """An XDMF index of the frames in `f`: a temporal collection of one grid of N vertices per
+    frame, its geometry XYZ (z = 0 in 2D), its arrays the frame views of `frame_views`, each with
+    an explicit number type, precision and unit. Read by both ParaView readers, the Xdmf3 one that
+    File > Open picks and the older XDMF one (tests/test_cli.py)."""
     xdmf_path = Path(xdmf_path)
     h5name = Path(f.filename).name
     times = f["frames/time"][:]
-    pos = f["frames/position"]
-    n_frames, n, d = pos.shape
-    geometry = "XYZ" if d == 3 else "XY"
+    n = f["kind"].shape[0]
+    if "xdmf/vertex" not in f:  # a file written before the views existed
+        f.create_dataset("xdmf/vertex", data=np.arange(n, dtype=np.int32))
+    topology = (f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1">'
+                f'{_item(h5name, "/xdmf/vertex", n, "Int")}</Topology>')
+    kind = (f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
+            f'<Information Name="units" Value="0 fluid, 1 wall, 2 ghost"/>{_item(h5name, "/kind", n, "Char", 1)}'
+            f'</Attribute>')
     grids = []
-    for k in range(n_frames):
+    for k in range(len(times)):
+        frame_views(f, k)
+        base = f"/xdmf/frames/{k}"
+        arrays = "".join(
+            f'<Attribute Name="{name}" AttributeType="{kind_}" Center="Node"><Information Name="units" Value="{unit}"/>'
+            f'{_item(h5name, f"{base}/{name}", f"{n} 3" if kind_ == "Vector" else n, number_type, precision)}'
+            f'</Attribute>'
+            for name, kind_, number_type, precision, unit in _XDMF_ARRAYS)
         grids.append(
-            f'<Grid Name="frame {k}" GridType="Uniform"><Time Value="{float(times[k])!r}"/>'
-            f'<Topology TopologyType="Polyvertex" NodesPerElement="{n}" NumberOfElements="1"/>'
-            f'<Geometry GeometryType="{geometry}">{_slab("/frames/position", h5name, k, pos.shape, "Float", 4)}'
-            f'</Geometry>'
-            f'<Attribute Name="velocity" AttributeType="Vector" Center="Node">'
-            f'{_slab("/frames/velocity", h5name, k, pos.shape, "Float", 4)}</Attribute>'
-            f'<Attribute Name="pressure" AttributeType="Scalar" Center="Node">'
-            f'{_slab("/frames/pressure", h5name, k, (n_frames, n), "Float", 4)}</Attribute>'
-            f'<Attribute Name="surface" AttributeType="Scalar" Center="Node">'
-            f'{_slab("/frames/surface", h5name, k, (n_frames, n), "Char", 1)}</Attribute>'
-            f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
-            f'<DataItem Dimensions="{n}" NumberType="Char" Precision="1" Format="HDF">{h5name}:/kind</DataItem>'
-            f'</Attribute></Grid>')
-    text = ('<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n<Xdmf Version="2.0">\n<Domain>\n'
+            f'<Grid Name="frame {k}" GridType="Uniform"><Time Value="{float(times[k])!r}"/>{topology}'
+            f'<Geometry GeometryType="XYZ"><Information Name="units" Value="m"/>'
+            f'{_item(h5name, f"{base}/position", f"{n} 3")}</Geometry>{arrays}{kind}</Grid>')
+    text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0">\n<Domain>\n'
             '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
             + "\n".join(grids) + "\n</Grid>\n</Domain>\n</Xdmf>\n")
     tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")

@@ -109,6 +109,10 @@ def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
                   "diagnostics/cg_residual", "restart/position", "restart/velocity", "restart/pressure"):
             assert np.array_equal(a[k][()], b[k][()]), k  # bit for bit (same machine, same build)
         assert b.attrs["status_code"] == 0
+        # the frames cut back on resume took their ParaView views along; the index names each once
+        frames = len(b["frames/time"])
+        assert sorted(int(k) for k in b["xdmf/frames"]) == list(range(frames))
+    assert _frames_in(d / "cut/run.xdmf") == frames
 
 
 def test_resume_refuses_a_changed_case(full_run):
@@ -149,33 +153,94 @@ def test_a_probe_outside_the_tank_is_refused(tmp_path):
     assert r.returncode == 2 and "probes.position: [1.5] (probe 'far') is outside the tank" in r.stderr
 
 
+PV_READ = """
+import sys
+import numpy as np
+from paraview.simple import OpenDataFile, XDMFReader
+from paraview import servermanager as sm
+from vtkmodules.util.numpy_support import vtk_to_numpy
+path, how, out = sys.argv[1:4]
+r = OpenDataFile(path) if how == "open" else XDMFReader(FileNames=[path])
+tv = r.TimestepValues
+times = list(tv) if hasattr(tv, "__len__") else [tv]
+saved = {"reader": np.array(r.GetXMLName()), "times": np.array(times)}
+for k, t in enumerate(times):
+    r.UpdatePipeline(t)
+    d = sm.Fetch(r)
+    pd = d.GetPointData()
+    saved[f"{k}/points"] = vtk_to_numpy(d.GetPoints().GetData()).copy()  # a view would dangle
+    for i in range(pd.GetNumberOfArrays()):
+        saved[f"{k}/{pd.GetArrayName(i)}"] = vtk_to_numpy(pd.GetArray(i)).copy()
+np.savez(out, **saved)
+print("READ", len(times))
+"""
+
+
+def paraview_read(tmp_path, xdmf: Path, how: str) -> dict:
+    """Every frame of `xdmf` as ParaView reads it: `how` = "open" lets ParaView pick the reader
+    (what File > Open does), "xdmf" asks for the older XDMF reader by name."""
+    script, out = tmp_path / "pv_read.py", tmp_path / f"pv_{how}.npz"
+    script.write_text(PV_READ)
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    pv = subprocess.run(["pvpython", str(script), str(xdmf.resolve()), how, str(out)], capture_output=True,
+                        text=True, timeout=300, env=env)
+    assert pv.returncode == 0 and "READ" in pv.stdout, (pv.returncode, pv.stdout[-2000:], pv.stderr[-2000:])
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+def check_paraview_matches_hdf5(read: dict, h5path: Path):
+    with h5py.File(h5path) as f:
+        times, kind = f["frames/time"][:], f["kind"][:]
+        assert np.allclose(read["times"], times, rtol=0, atol=1e-6)  # every frame, float32 times
+        n, d = len(kind), f["frames/position"].shape[2]
+        for k in range(len(times)):
+            pts = read[f"{k}/points"]
+            assert pts.shape == (n, 3)
+            # geometry XYZ; a 2D run is the z = 0 plane; vectors have three components
+            assert np.array_equal(pts[:, :d], f["frames/position"][k])
+            assert np.array_equal(read[f"{k}/velocity"][:, :d], f["frames/velocity"][k])
+            if d == 2:
+                assert not pts[:, 2].any() and not read[f"{k}/velocity"][:, 2].any()
+            assert np.array_equal(read[f"{k}/pressure"].ravel(), f["frames/pressure"][k])
+            assert np.array_equal(read[f"{k}/surface"].ravel(), f["frames/surface"][k])
+            assert np.array_equal(read[f"{k}/kind"].ravel(), kind)
+
+
 @pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView's pvpython is not installed")
-def test_paraview_reads_the_xdmf(full_run):
+@pytest.mark.parametrize("how, reader", [("open", "Xdmf3ReaderS"), ("xdmf", "XdmfReader")])
+def test_paraview_reads_the_2d_run_with_either_reader(full_run, tmp_path, how, reader):
     d, r = full_run
     assert r.returncode == 0, r.stderr
-    script = d / "pv_check.py"
-    script.write_text(
-        "import sys\n"
-        "from paraview.simple import XDMFReader\n"
-        "from paraview import servermanager as sm\n"
-        "r = XDMFReader(FileNames=[sys.argv[1]])\n"
-        "tv = r.TimestepValues\n"
-        "times = list(tv) if hasattr(tv, '__len__') else [tv]\n"
-        "r.UpdatePipeline(times[-1])\n"
-        "d = sm.Fetch(r)\n"
-        "pd = d.GetPointData()\n"
-        "names = sorted(pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays()))\n"
-        "print('RESULT', len(times), d.GetNumberOfPoints(), ','.join(names), pd.GetArray('velocity').GetNumberOfComponents())\n")
-    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
-    pv = subprocess.run(["pvpython", str(script), str(d / "full/run.xdmf")], capture_output=True, text=True,
-                        timeout=300, env=env)
-    line = [ln for ln in pv.stdout.splitlines() if ln.startswith("RESULT")]
-    assert line, pv.stdout + pv.stderr
-    _, n_times, n_points, names, components = line[0].split()
-    with h5py.File(d / "full/run.h5") as f:
-        assert int(n_times) == len(f["frames/time"]) and int(n_points) == len(f["kind"])
-    assert names.split(",") == ["kind", "pressure", "surface", "velocity"]
-    assert components == "3"  # 2D vectors padded to 3D by the reader
+    read = paraview_read(tmp_path, d / "full/run.xdmf", how)
+    assert str(read["reader"]) == reader
+    assert sorted(k.split("/")[1] for k in read if k.startswith("0/")) == ["kind", "points", "pressure",
+                                                                           "surface", "velocity"]
+    check_paraview_matches_hdf5(read, d / "full/run.h5")
+
+
+@pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView's pvpython is not installed")
+def test_paraview_reads_a_3d_run_file_with_either_reader(tmp_path):
+    """A 3D run file from the writer itself (frames of a 3D scene with made-up values, so that
+    every array differs from frame to frame), read both ways."""
+    from jaxmps import cases
+    from jaxmps.io import RunWriter
+    from jaxmps.step import State
+    case = cases.get("still-water-3d").override({"scene.l0": 0.05})
+    scene = case.build_scene()
+    n = scene.n_particles
+    rng = np.random.default_rng(0)
+
+    def state(k):
+        return State(scene.position + 0.001 * k, rng.normal(size=(n, 3)), rng.normal(size=n) * 1e3,
+                     rng.random(n) < 0.3, np.float32(0.1 * k), k, np.zeros(n, bool))
+
+    w = RunWriter(tmp_path / "run.h5", case, scene, [], [])
+    for k in range(3):
+        w.frame(state(k))
+    w.close()
+    for how in ("open", "xdmf"):
+        check_paraview_matches_hdf5(paraview_read(tmp_path, tmp_path / "run.xdmf", how), tmp_path / "run.h5")
 
 
 def test_fit_writes_history_fitted_case_and_plot(tmp_path):
