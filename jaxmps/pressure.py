@@ -93,7 +93,7 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells)
 
 
-def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None) -> PressureSystem:
+def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None, held=None) -> PressureSystem:
     """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
 
     `index` (M, K) holds neighbour ids of the full particle set; the unknowns are particles
@@ -101,12 +101,22 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     (the caller closes those terms); they only complete number densities and stencils.
     A surface row gets the missing neighbours as virtual particles at p = 0:
     diagonal += n0 - n_i (eq. 13).
+
+    `held` (M,) bool marks rows held at the atmosphere, p = 0 (dry wall rows): a held row keeps
+    only a diagonal (n0, the scale of every other row's), and a neighbour of it sees it as a
+    virtual particle at p = 0, its coupling moved onto the diagonal. The matrix stays symmetric
+    and positive definite; the caller sets the held rows' right-hand side to 0.
     """
     m = index.shape[0]
     coupled = index < m
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
     virtual = jnp.where(surface, jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
+    if held is not None:
+        to_held = held[local] & coupled
+        virtual = virtual + jnp.sum(jnp.where(to_held, weight, 0.0), axis=1)
+        weight = jnp.where(to_held | held[:, None], 0.0, weight)
+        virtual = jnp.where(held, jnp.asarray(n0_laplacian, virtual.dtype), virtual)
     return PressureSystem(local, weight, virtual, aggregate)
 
 

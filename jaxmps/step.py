@@ -23,7 +23,9 @@ from .surface import free_surface
 class State(NamedTuple):
     position: jnp.ndarray  # (N, D)
     velocity: jnp.ndarray  # (N, D), relative to the tank
-    pressure: jnp.ndarray  # (N,) Pa; ghosts hold their interpolated value
+    # (N,) Pa, the pressure the step applied: clamped at 0 with solver.clamp_negative_pressure,
+    # 0 on dry wall rows; ghosts hold their interpolated value
+    pressure: jnp.ndarray
     surface: jnp.ndarray  # (N,) bool, free-surface flags of the last step
     time: jnp.ndarray  # scalar, s
     step: jnp.ndarray  # scalar int32
@@ -190,10 +192,22 @@ def stepper(model: Model, builder):
         deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
-        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate)
+        # a wall row with no fluid particle within the Laplacian radius is dry: held at the
+        # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
+        # corner's lattice is not full) sources no suction that its wet neighbours would feel
+        dry = None
+        if n_rows > n_fluid:
+            wet = jnp.any((pr.index < n_fluid) & (pr.w_laplacian > 0), axis=1)
+            dry = (jnp.arange(n_rows) >= n_fluid) & ~wet
+        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
         b = -source / coefficient / p_ref
-        p_hat, info = ppe.solve(system, b, state.pressure[:n_rows] / p_ref, solver.cg_tol, solver.cg_maxiter,
+        x0 = state.pressure[:n_rows] / p_ref
+        if dry is not None:
+            b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
+        p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
                                 0 if coarse is None else coarse.size, accumulate)
+        if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
+            p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref
 
         # ghosts take the pressure of their wall particle (section 1.6)
@@ -201,12 +215,16 @@ def stepper(model: Model, builder):
             p_ghost = p[ghost_source]
             if solver.ghost_pressure == "hydrostatic":
                 p_ghost = p_ghost + rho * jnp.sum((r_star[n_rows:] - r_star[ghost_source]) * g_eff, axis=-1)
+            if dry is not None:
+                p_ghost = jnp.where(dry[ghost_source], 0.0, p_ghost)
             p = jnp.concatenate([p, p_ghost])
 
-        # 4. correction of the fluid rows
-        p_force = jnp.maximum(p, 0.0) if solver.clamp_negative_pressure else p
-        grad_p = (ops.gradient(p_force, ops.rows(pd, n_fluid), dref, D, correction) if corrected
-                  else gradient(p_force, ops.rows(pd, n_fluid), dref, D))
+        # 4. correction of the fluid rows by the pressure the step applies; that pressure is
+        # also what the state carries (probes, frames, the next solve's start)
+        if solver.clamp_negative_pressure:
+            p = jnp.maximum(p, 0.0)
+        grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
+                  else gradient(p, ops.rows(pd, n_fluid), dref, D))
         u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
         if model.relaxation:
             u_new = u_new * (1.0 - model.relaxation)
