@@ -1,4 +1,4 @@
-"""Accuracy against cost (issue 8, first part): each validation scene's error against its
+"""Accuracy against cost : each validation scene's error against its
 independent reference, with the wall time, over resolution and solver variants.
 
     .venv/bin/python benchmarks/accuracy.py [--quick]

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick]
 
 1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
-   rollout (the ratio the issue targets at <= 3x), plain and rematerialised, after warm-up,
+   rollout (targeted at <= 3x), plain and rematerialised, after warm-up,
    median of `repeats`, compile time apart: the twin scene (drop-coarse-2d, float64) and the
    2D tank (parametric-2d at l0 = 0.02 m, float32).
 2. Memory: the compiled gradient's temporary buffer size (XLA's memory analysis, which is

@@ -9,7 +9,7 @@ derivatives through the pressure solve, `jax.jvp` column by column) and its eige
 computed. An eigenvalue outside the unit circle is a perturbation the discrete dynamics
 amplify every step: a real negative one alternates sign each step (period 2), a real one just
 above 1 grows slowly. Still water at rest is then not a stable state of the scheme, whatever
-the start: the issue-2 jitter (tests/test_still_water.py) regrows after any damping.
+the start: the still-water jitter (tests/test_still_water.py) regrows after any damping.
 
 For each mode of modulus above 1 the table says where it lives: the share of its weight on
 surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to

@@ -1,11 +1,11 @@
-"""Write the README's speed-accuracy section from the benchmark results, so that nothing in it is
-typed in by hand.
+"""Write the speed-accuracy section of docs/status.md from the benchmark results, so that nothing
+in it is typed in by hand.
 
     .venv/bin/python benchmarks/readme_tables.py
 
 Reads benchmarks/results/accuracy.md (benchmarks/accuracy.py), term_cost.md
 (benchmarks/term_cost.py) and step_cost.md (benchmarks/step_cost.py) and replaces what stands between the markers
-`<!-- speed-accuracy:start -->` and `<!-- speed-accuracy:end -->` in README.md: a compact table
+`<!-- speed-accuracy:start -->` and `<!-- speed-accuracy:end -->` in docs/status.md: a compact table
 (one row per scene, metric and resolution: error, ms per step, total seconds), the chart
 benchmarks/results/accuracy.png, the cost of each optional term, the cost per step against the
 number of particles, and a recommendation computed from the table (the cheapest run within a
@@ -34,14 +34,14 @@ def table(path: Path):
 
 def section() -> str:
     acc = table(RESULTS / "accuracy.md")
-    out = [START, "", "Measured by `benchmarks/accuracy.py` on a 2-core CPU (2D, float32; written into this README by "
+    out = [START, "", "Measured by `benchmarks/accuracy.py` on a 2-core CPU (2D, float32; written into this page by "
            "`benchmarks/readme_tables.py`). Error against the reference named; cost per step without compile "
            "and the run's total seconds with compile and settling.", "",
            "| scene | metric | variant | error | ms per step | total s |", "|---|---|---|---|---|---|"]
     for r in acc:
         out.append(f"| {r['scene']} | {r['metric']} | {r['variant']} | {r['error']} | {r['ms per step']} | "
                    f"{r['total s']} |")
-    out += ["", "![error against cost](benchmarks/results/accuracy.png)", ""]
+    out += ["", "![error against cost](../benchmarks/results/accuracy.png)", ""]
     # the recommendation: per metric, the cheapest completed run with an error under 1%
     out.append("For an error under 1%, per metric (the cheapest completed run that reached it):")
     out.append("")
@@ -95,14 +95,14 @@ def section() -> str:
 
 
 def main():
-    readme = ROOT / "README.md"
+    readme = ROOT / "docs" / "status.md"
     text = readme.read_text()
     if START not in text or END not in text:
-        raise SystemExit(f"README.md has no {START} ... {END} markers")
+        raise SystemExit(f"{readme} has no {START} ... {END} markers")
     head, rest = text.split(START, 1)
     _, tail = rest.split(END, 1)
     readme.write_text(head + section() + tail)
-    print("README.md: speed-accuracy section rewritten")
+    print(f"{readme}: speed-accuracy section rewritten")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""What each pressure-solver choice costs and saves, measured in one run: the record of issue 8's
+"""What each pressure-solver choice costs and saves, measured in one run: the record of the speed targets'
 "make the step faster" changes.
 
     .venv/bin/python benchmarks/solver_speed.py [--quick]

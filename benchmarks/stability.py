@@ -1,4 +1,4 @@
-"""Stability at the extremes (issue 9), the long part: the stable envelope in (dt, l0, kappa_v)
+"""Stability at the extremes , the long part: the stable envelope in (dt, l0, kappa_v)
 and 60 s runs with their conservation figures.
 
     .venv/bin/python benchmarks/stability.py [--t-map 5] [--t-long 60] [--skip-long]

@@ -1,9 +1,9 @@
 """Where one step's time goes, op by op (XLA's own profile), and what that says about the
-step-time floor of this design on this machine: issue 8's targets against measurement.
+step-time floor of this design on this machine: the speed targets against measurement.
 
     .venv/bin/python benchmarks/step_profile.py [--quick]
 
-Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at issue 8's two target sizes,
+Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at the speed targets' two sizes,
 about 5,000 particles (l0 = 1/150 m) and about 16,000 (l0 = 1/270 m), settled 40 steps.
 Variants: the default (float32, cg_tol 1e-5) and the targets' tolerance (cg_tol 1e-6, reached
 in float32 with the float64 residual, `solver.residual_precision = "float64"`).
@@ -51,7 +51,7 @@ from jaxmps.step import make_model  # noqa: E402
 
 SCENES = [("2D l0 = 1/150 m", 1 / 150), ("2D l0 = 1/270 m", 1 / 270)]
 VARIANTS = [("f32, 1e-5", dict()), ("f32 + f64 residual, 1e-6", dict(cg_tol=1e-6, residual_precision="float64"))]
-TARGET_MS = {0: 10.0, 1: 40.0}  # issue 8: about 5,000 particles under 10 ms, 16,000 under 40 ms
+TARGET_MS = {0: 10.0, 1: 40.0}  # the speed targets: about 5,000 particles under 10 ms, 16,000 under 40 ms
 PROFILED_STEPS = 10
 
 
@@ -169,7 +169,7 @@ def main():
         "`XLA defaults ms`: the same step compiled with plain jax.jit, that is with XLA's YNNPACK fusions "
         "(jaxmps/compile.py turns them off), and `ratio` the jaxmps step over it, both timed in turn in this "
         "run (medians of the paired runs). "
-        "`target ms`: issue 8's target for the size (about 5,000 particles: 10 ms; 16,000: 40 ms; "
+        "`target ms`: the speed target for the size (about 5,000 particles: 10 ms; 16,000: 40 ms; "
         "relative residual 1e-6 or tighter).",
         "",
         "| scene | particles (rows) | K | solver | step ms | target ms | XLA defaults ms | ratio | CG iterations | residual | ops ms | CG loop ms | ms / iteration | rest ms |",

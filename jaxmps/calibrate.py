@@ -169,8 +169,8 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
     """The loss as a pure function of theta = log(parameter values), ready for jax.grad."""
     import jax.numpy as jnp
 
-    from .simulate import Simulation, rollout
-    from .sweep import traced
+    from .params import CASE_FIELDS
+    from .simulate import Simulation
     check_parameters(case, parameters)
     check_data(case, data)
     case = case.override(dict(parameters))  # compiles what the start values need (surface tension on)
@@ -186,12 +186,12 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
     dt = case.time.dt
     n_steps = int(math.ceil(windowed.time[-1] / dt - 1e-9))
 
-    scene, model, probes, _ = case.build()
-    sim = Simulation(model, case.time.chunk_steps, [p for p in probes if p.name in data.values])
-    state0 = case.initial_state(sim, scene)
-    neighbors = sim.builder.allocate(state0.position, extra_capacity=64)
+    sim = Simulation(case, probes=list(data.values))
+    model = sim.model
+    state0 = sim.initial_state()
     dtype = model.solver.dtype
     names = tuple(parameters)
+    base = sim.params()
     t_model = jnp.arange(n_steps + 1, dtype=dtype) * dt
     t_data = jnp.asarray(windowed.time, dtype)
     targets = {k: jnp.asarray(v, dtype) for k, v in windowed.values.items()}
@@ -199,18 +199,15 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
     initial = {p.name: p.reading(state0) for p in sim.probes}
 
     def loss(theta):
-        values = {n: jnp.exp(theta[i]) for i, n in enumerate(names)}
-        physics, excitation = traced(case, model, values)
-        _, readings, diags, overflow = rollout(sim, state0, neighbors, physics, excitation, n_steps,
-                                               checkpoint_every=checkpoint_every, segment_steps=segment_steps)
+        params = base._replace(**{CASE_FIELDS[n]: jnp.exp(theta[i]) for i, n in enumerate(names)})
+        out = sim.rollout(params, n_steps, checkpoint_every=checkpoint_every, segment_steps=segment_steps)
         total = 0.0
         at_data = {}
         for name, target in targets.items():
-            series = jnp.concatenate([initial[name][None], readings[name]])
+            series = jnp.concatenate([initial[name][None], out.probes[name]])
             at_data[name] = jnp.interp(t_data, t_model, series)
             total = total + jnp.mean((at_data[name] - target) ** 2) / scales[name]
-        bad = overflow | ~jnp.all(diags.finite) | jnp.any(diags.cg_residual > model.solver.cg_tol)
-        return total, (at_data, bad)
+        return total, (at_data, ~out.ok)
 
     theta0 = jnp.log(jnp.asarray([parameters[n] for n in names], dtype))
     return Objective(loss, names, theta0, n_steps, windowed)

@@ -240,8 +240,7 @@ class Case:
         `progress` shows a bar (tqdm, in simulated seconds; also in Jupyter); `run_kwargs` go
         to `Simulation.run` (on_chunk, throw, ...)."""
         from .simulate import Simulation
-        scene, model, probes, excitation = self.build()
-        sim = Simulation(model, self.time.chunk_steps, probes)
+        sim = Simulation(self)
         t_end = self.time.t_end if t_end is None else t_end
         if progress:
             from tqdm.auto import tqdm
@@ -255,7 +254,7 @@ class Case:
                     inner(chunk)
             run_kwargs["on_chunk"] = on_chunk
         try:
-            return sim.run(t_end=t_end, state=self.initial_state(sim, scene), excitation=excitation, **run_kwargs)
+            return sim.run(t_end=t_end, **run_kwargs)
         finally:
             if progress:
                 bar.close()
@@ -365,7 +364,7 @@ def _dam_break_2d():
                 probes=(ProbeSpec("right-wall-pressure", "pressure", (1.0, 0.05)),))
 
 
-# The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (CASES.md). 2D cases are its x-z slice.
+# The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (the paper's section 2). 2D cases are its x-z slice.
 B, H_STILL = 1.0, 0.2
 _G = theory.G
 _W1 = theory.omega_n(1, B, H_STILL)  # 4.143 rad/s
@@ -412,7 +411,7 @@ _VALIDATION = (
 )
 
 def _drops():
-    """Water drops without gravity or walls (surface tension, issue 5): R = 1 cm, l0 = R / 10.
+    """Water drops without gravity or walls (surface tension): R = 1 cm, l0 = R / 10.
     Laplace pressure sigma / R (2D), 2 sigma / R (3D); mode-2 frequency
     omega^2 = (n^3 - n) sigma / (rho R^3) in 2D, (n - 1) n (n + 2) sigma / (rho R^3) in 3D."""
     fluid = Fluid(surface_tension=0.0728)
@@ -429,7 +428,7 @@ def _drops():
                         fluid=Fluid(viscosity=1e-4, surface_tension=0.0728), gravity=0.0,
                         time=TimeSpec(2.5e-4 * l0 / 0.001, 1.5, 100),
                         probes=(ProbeSpec("centre-pressure", "fluid-pressure", tuple([0.0] * d)),)))
-    # the calibration scene (issue 7): coarse enough for gradients through a whole window in a
+    # the calibration scene: coarse enough for gradients through a whole window in a
     # test, in float64 (cg_tol 1e-12) so that the derivative is not round-off; the column probe
     # is smooth (differentiable) and reads the drop's height through its centre
     out.append(Case("drop-coarse-2d", "2D water drop, R = 1 cm at R = 5 l0, 10% mode-2 deformation, float64: the "

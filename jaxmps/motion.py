@@ -5,7 +5,7 @@ over them and differentiated with respect to them; which motions exist at all is
 `Motion`), so a scene without sway compiles no sway code. Accelerations are the exact second
 time derivatives of the displacements, taken with jax.grad.
 
-Sign and phase conventions (CASES.md):
+Sign and phase conventions (docs/method.md, "Tank motion"):
 - heave: z_tank(t) = a_v cos(omega_v t), so g_eff,z = -g (1 - kappa_v cos(omega_v t)) with
   kappa_v = a_v omega_v^2 / g: the tank starts at its highest point, where the fluid feels the
   least gravity.

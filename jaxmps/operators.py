@@ -44,7 +44,7 @@ def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active
         valid = valid & active[jnp.minimum(neighbor_index, n - 1)] & active[:rows, None]
     j = jnp.where(valid, neighbor_index, row)
     offset = gather(position, j) - position[:rows, None, :]
-    # clamp before the root: sqrt(0) has an infinite derivative (PITFALLS).
+    # clamp before the root: sqrt(0) has an infinite derivative, and a NaN gradient would follow.
     d2 = jnp.maximum(jnp.sum(offset**2, axis=-1), (1e-6 * l0) ** 2)
     r = jnp.sqrt(d2)
     w_d = jnp.where(valid, weight(r, re_density, kernel, jnp), 0.0)

@@ -12,7 +12,7 @@ With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric pa
 surface row add to its diagonal only, which makes every connected cluster holding a surface
 particle strictly diagonally dominant somewhere, hence the system SPD. Only fluid and wall particles are unknowns (ghost pressures are filled in
 afterwards), so the operator is SPD on the whole space it acts on, which the implicit (adjoint)
-differentiation of `lax.custom_linear_solve` needs (PITFALLS).
+differentiation of `lax.custom_linear_solve` needs (its transpose solve reuses the same CG).
 """
 from __future__ import annotations
 

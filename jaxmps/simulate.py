@@ -71,10 +71,44 @@ def _select(pred, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(pred, a, b), new, old)
 
 
-class Simulation:
-    """A compiled scene: `run` advances it; `chunk` is the jitted scan of `chunk_steps` steps."""
+class Rollout(NamedTuple):
+    """What `Simulation.rollout` returns: arrays only, so jax transforms take it as it is."""
 
-    def __init__(self, model: Model, chunk_steps: int = 100, probes=()):
+    probes: dict  # name -> (n_steps,) readings after each step
+    state: State  # the state after the last step
+    diagnostics: Diagnostics  # (n_steps,) per-step figures
+    # False when a step failed a check of the run loop (non-finite, pressure solve, Courant,
+    # escaped fluid) or the neighbour list overflowed: then the readings are not to be trusted
+    ok: jnp.ndarray
+
+
+class Simulation:
+    """A compiled scene. `Simulation(case)` builds itself from a case (its probes, chunk length,
+    initial state and parameters; `probes` may then name a subset of the case's probes);
+    `Simulation(model, chunk_steps, probes)` from parts.
+
+    `rollout(params, n_steps)` is one pure function of the parameter pytree, for `jax.grad`,
+    `jax.jvp`, `jax.vmap` and `jax.jit`; `run` advances in checked, saved chunks (the CLI's way)
+    and `run_batch` runs vmapped members the same way; `chunk` is the jitted scan of
+    `chunk_steps` steps."""
+
+    def __init__(self, model, chunk_steps: int | None = None, probes=None):
+        from .cases import Case
+        self.case = model if isinstance(model, Case) else None
+        self._excitation = None
+        if self.case is not None:
+            scene, model, case_probes, self._excitation = self.case.build()
+            chunk_steps = self.case.time.chunk_steps if chunk_steps is None else chunk_steps
+            if probes is not None and all(isinstance(p, str) for p in probes):  # names of the case's probes
+                known = {p.name: p for p in case_probes}
+                unknown = [p for p in probes if p not in known]
+                if unknown:
+                    raise ValueError(f"probes: {unknown} are not probes of case {self.case.name!r} "
+                                     f"(it has {sorted(known)})")
+                probes = [known[p] for p in probes]
+            probes = case_probes if probes is None else probes
+        chunk_steps = 100 if chunk_steps is None else chunk_steps
+        probes = () if probes is None else probes
         if not (isinstance(chunk_steps, int) and chunk_steps >= 1):
             raise ValueError(f"chunk_steps: {chunk_steps!r} must be an integer >= 1")
         self.model = model
@@ -88,6 +122,56 @@ class Simulation:
         self._ynn = model.solver.cpu_ynn_fusions
         self.chunk = jit(self._chunk, ynn_fusions=self._ynn)
         self._batch_chunk = None
+        self._start = None  # the initial state, made once
+        self._rollout_neighbors = None  # a neighbour list with head-room for rollouts, made once
+        if self.case is not None:  # now, not inside a later trace: settling runs a host loop
+            self._start = self.case.initial_state(self, self.model.scene)
+            self._prepared()
+
+    # ---- the pure interface --------------------------------------------------------------
+    def params(self):
+        """The parameter pytree (`jaxmps.params.Params`) of the case, or of the model's fluid
+        and gravity with no tank motion when built from a model."""
+        from . import params as pm
+        if self.case is not None:
+            return pm.of_case(self.case, self.model.solver.dtype)
+        f, dt = self.model.fluid, self.model.solver.dtype
+        return pm.Params(*(jnp.asarray(v, dt) for v in pm.Params(density=f.density, viscosity=f.viscosity,
+                                                                  surface_tension=f.surface_tension,
+                                                                  gravity=self.model.gravity)))
+
+    def initial_state(self) -> State:
+        """The state at t = 0: the case's (settled and with its initial wave, if it asks; made
+        when the Simulation is), else the lattice at rest."""
+        if self._start is None:
+            with jax.ensure_compile_time_eval():  # concrete even when first asked for inside a trace
+                self._start = self.init_fn()
+        return self._start
+
+    def _prepared(self):
+        if self._rollout_neighbors is None:
+            # head-room for the particles' motion over a rollout, where no host can reallocate
+            with jax.ensure_compile_time_eval():
+                self._rollout_neighbors = self.builder.allocate(self.initial_state().position, extra_capacity=64)
+        return self.initial_state(), self._rollout_neighbors
+
+    def rollout(self, params, n_steps: int, *, state: State | None = None, checkpoint_every: int | None = None,
+                segment_steps: int | None = None) -> Rollout:
+        """`n_steps` steps from `state` (default `initial_state()`) as one pure function of
+        `params` (`jaxmps.params.Params`): differentiable through the time loop and, by its
+        adjoint, the pressure solve; vmap it over a batch of params. No host checks run inside;
+        `Rollout.ok` says whether every step would have passed them. `checkpoint_every` and
+        `segment_steps`: as in `jaxmps.simulate.rollout` (memory, truncated gradients)."""
+        from .params import split
+        if not (isinstance(n_steps, int) and n_steps >= 1):
+            raise ValueError(f"rollout: n_steps = {n_steps!r} must be an integer >= 1")
+        start, neighbors = self._prepared()
+        physics, excitation = split(params, self.model)
+        final, readings, diags, overflow = rollout(self, start if state is None else state, neighbors, physics,
+                                                   excitation, n_steps, checkpoint_every=checkpoint_every,
+                                                   segment_steps=segment_steps)
+        ok = (overflow == 0) & jnp.all(self.classify(diags) == OK)
+        return Rollout(readings, final, diags, ok)
 
     def classify(self, diag: Diagnostics):
         s = self.model.solver
@@ -119,13 +203,18 @@ class Simulation:
         return state, neighbors, code, overflow, out
 
     def run(self, t_end: float | None = None, *, n_steps: int | None = None, state: State | None = None,
-            physics=None, excitation=None, on_chunk: Callable | None = None,
+            params=None, physics=None, excitation=None, on_chunk: Callable | None = None,
             throw: bool = False, neighbors=None) -> Result:
-        """Advance to `t_end` (or by `n_steps`). `on_chunk(Chunk)` is called after each completed
-        chunk (saving, progress; an exception raised there stops the run after that chunk).
-        With `throw` a failure raises RunFailed."""
-        state = self.init_fn() if state is None else state
+        """Advance to `t_end` (or by `n_steps`) from `state` (default `initial_state()`) with
+        `params` (default `params()`; or the solver's own `physics` and `excitation`).
+        `on_chunk(Chunk)` is called after each completed chunk (saving, progress; an exception
+        raised there stops the run after that chunk). With `throw` a failure raises RunFailed."""
+        state = self.initial_state() if state is None else state
+        if params is not None:
+            from .params import split
+            physics, excitation = split(params, self.model)
         physics = self.model.physics() if physics is None else physics
+        excitation = self._excitation if excitation is None else excitation
         total = self._total(t_end, n_steps, int(state.step))
         nbrs = self.builder.allocate(state.position) if neighbors is None else neighbors
         allocate = lambda st, extra: self.builder.allocate(st.position, extra_capacity=extra)

@@ -1,4 +1,4 @@
-"""One MPS time step (the standard fractional step of METHOD.md), as an `init_fn, step_fn` pair.
+"""One MPS time step (the fractional step of docs/method.md), as an `init_fn, step_fn` pair.
 
 Dimension-generic: the same code runs 2D and 3D scenes. Wall and ghost particles are fixed in
 the tank frame; the fluid feels the effective gravity g_eff(t) = g - a_tank(t).

@@ -1,6 +1,6 @@
 """Surface tension as a continuum surface force (section 1.8): F_s = sigma kappa grad C.
 
-[choice, METHOD.md] The paper takes the curvature from the contoured CSF of Duan, Koshizuka &
+[choice, docs/method.md] The paper takes the curvature from the contoured CSF of Duan, Koshizuka &
 Chen (2015); jaxmps uses a smoothed-colour CSF with a tangential-moment curvature, measured in
 tests/test_surface_tension.py against discs and balls of known radius:
 

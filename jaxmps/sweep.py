@@ -23,10 +23,11 @@ import numpy as np
 from . import analysis
 from .cases import Case, MotionSpec
 from .config import Fluid
+from .params import CASE_FIELDS, of_case as params_of_case, split
 
 MOTION_FIELDS = tuple(f.name for f in dataclasses.fields(MotionSpec))
 FLUID_FIELDS = ("density", "viscosity", "surface_tension")
-TRACED = (*(f"motion.{f}" for f in MOTION_FIELDS), *(f"fluid.{f}" for f in FLUID_FIELDS), "gravity")
+TRACED = tuple(CASE_FIELDS)  # the fields of `Params` by their case-file names
 
 
 class Members(NamedTuple):
@@ -86,27 +87,12 @@ def members(case: Case, model, changes: dict) -> Members:
 
 
 def traced(case: Case, model, values: dict):
-    """The traced pytrees (Physics, Excitation or None) with the given fields replaced: `values`
-    maps "section.field" names of TRACED to arrays of one common shape S (a batch (B,), or ()
-    for one run, traced values included, as calibrate passes them); the other fields take the
-    case's value. Leaves have shape S (gravity S + (D,))."""
-    import jax.numpy as jnp
-
-    from .motion import Excitation
-    dtype = model.solver.dtype
-    shape = jnp.shape(next(iter(values.values()))) if values else ()
-    col = lambda key, default: jnp.asarray(values[key], dtype) if key in values else jnp.full(shape, default, dtype)
-    base = model.physics()
-    if "gravity" in values:
-        g = jnp.zeros((*shape, model.dimension), dtype).at[..., -1].set(-jnp.asarray(values["gravity"], dtype))
-    else:
-        g = jnp.broadcast_to(base.gravity, (*shape, model.dimension))
-    physics = type(base)(col("fluid.density", case.fluid.density), col("fluid.viscosity", case.fluid.viscosity), g,
-                         col("fluid.surface_tension", case.fluid.surface_tension))
-    excitation = None
-    if model.tank_acceleration is not None:
-        excitation = Excitation(*(col(f"motion.{f}", getattr(case.motion, f)) for f in MOTION_FIELDS))
-    return physics, excitation
+    """The solver's traced pytrees (Physics, Excitation or None) of the case with the given fields
+    replaced: `values` maps "section.field" names of TRACED to arrays of one common shape S (a
+    batch (B,), or () for one run, traced values included); the other fields take the case's
+    value (`jaxmps.params`: the one parameter pytree, split for the solver)."""
+    base = params_of_case(case, model.solver.dtype)
+    return split(base._replace(**{CASE_FIELDS[k]: v for k, v in values.items()}), model)
 
 
 def default_sharding(size: int):

@@ -1,4 +1,4 @@
-"""Calibration (issue 7): the twin experiment recovers sigma, probe data load from CSV and run
+"""Calibration: the twin experiment recovers sigma, probe data load from CSV and run
 files, and bad input fails before anything compiles.
 
 Twin experiment: data from `drop-coarse-2d` (R = 5 l0, float64) at sigma = 0.0728 N/m over its

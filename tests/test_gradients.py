@@ -1,5 +1,5 @@
 """Gradients through a whole run (`simulate.rollout`), in float64: reverse mode equals forward
-mode, and both equal central finite differences, for each traced parameter (issue 7, first part).
+mode, and both equal central finite differences, for each traced parameter.
 
 Loss: the mean square of a smooth probe over 40 steps, over its first value. Tolerances: grad
 against jvp 1e-6 (the same derivative two ways, through a forward tangent solve and an adjoint

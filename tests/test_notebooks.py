@@ -1,4 +1,4 @@
-"""The notebooks (issue 10) are kept without outputs, say at their top what they show and how
+"""The notebooks are kept without outputs, say at their top what they show and how
 long they take at each size, and are linked from the README. They are executed by `make test`
 (pytest --nbmake notebooks)."""
 import json

@@ -1,4 +1,4 @@
-"""Stability at the extremes (issue 9), the fast part: escape, a falling drop without walls,
+"""Stability at the extremes , the fast part: escape, a falling drop without walls,
 hard forcing, shallow and coarse water. Each run either completes with its checks or stops
 with a message naming the cause, the step and the time, and what it wrote is finite. The long
 runs and the envelope map are in benchmarks/stability.py (docs/stability.md).

@@ -12,7 +12,7 @@ Tolerances (float32, dt = 2e-3 s, l0 = 0.02 m) and what was measured:
   1.07% and maximum 4.2% / 4.6% / 6.4% / 9.9% / 5.6% (rows in jax-md order; ordered for the
   density slots; float64; cg_tol 1e-6; dt 1.9 ms), 1.9-2.5% maximum with the uncorrected
   operators, whose lattice stiffness also held particle-scale disorder down
-  (docs/method-choices.md, "The corrective matrix"). Issue 2 asks for a maximum below 1%: not
+  (docs/method-choices.md, "The corrective matrix"). The target is a maximum below 1%: not
   met (a particle-scale jitter that regrows within 0.5 s after a damped settling, at dt 2 ms
   and 1 ms alike);
 - the surface (highest particle in each 2 l0 wide column) within 0.5 l0 of its median

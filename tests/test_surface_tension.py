@@ -1,4 +1,4 @@
-"""Surface tension (issue 5): curvature of discs and balls of known radius, the Laplace pressure
+"""Surface tension: curvature of discs and balls of known radius, the Laplace pressure
 of a relaxed drop, the mode-2 oscillation of a 2D drop, and bounded spurious currents.
 
 Float32 throughout. The analytic references are independent of the code: kappa = (D - 1) / R,

@@ -1,4 +1,4 @@
-"""Batched sweeps (issue 6): a vmapped batch equals separate runs, a failing member does not
+"""Batched sweeps: a vmapped batch equals separate runs, a failing member does not
 take the others down, sharding over two host devices changes nothing, bad members are refused
 before anything compiles, and the CLI writes the sweep file and its plots."""
 import os

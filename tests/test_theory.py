@@ -8,7 +8,7 @@ from jaxmps import theory as th
 
 
 def test_natural_frequencies_of_the_paper_tank():
-    # METHOD.md: B = 1 m, h = 0.2 m gives omega_1 = 4.143 rad/s (period 1.517 s), omega_2 = 7.24 rad/s
+    # the paper's tank: B = 1 m, h = 0.2 m gives omega_1 = 4.143 rad/s (period 1.517 s), omega_2 = 7.24 rad/s
     assert th.omega_n(1, 1.0, 0.2) == pytest.approx(4.143, abs=5e-4)
     assert 2 * math.pi / th.omega_n(1, 1.0, 0.2) == pytest.approx(1.517, abs=5e-4)
     assert th.omega_n(2, 1.0, 0.2) == pytest.approx(7.24, abs=5e-3)
@@ -19,7 +19,7 @@ def test_natural_frequencies_of_the_paper_tank():
 
 
 def test_kappa_amplitude_round_trip():
-    # CASES.md: a_v = 0.0045 m at 2 omega_2 is kappa_v = 0.096; 0.025 m is 0.534
+    # the paper's cases: a_v = 0.0045 m at 2 omega_2 is kappa_v = 0.096; 0.025 m is 0.534
     w = 2 * th.omega_n(2, 1.0, 0.2)
     assert th.kappa_from_amplitude(0.0045, w) == pytest.approx(0.096, abs=1e-3)
     assert th.kappa_from_amplitude(0.025, w) == pytest.approx(0.534, abs=1e-3)

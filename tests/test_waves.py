@@ -1,4 +1,4 @@
-"""Free-surface waves against linear theory (issue 3's acceptance; the full checks behind `slow`,
+"""Free-surface waves against linear theory (the full checks behind `slow`,
 `make test-slow`, a coarse guard in the default suite). With the uncorrected operators (eqs. 5-6)
 they failed: waves 20-25% too fast and damped, the parametric mode decaying; the corrective
 matrix fixed it (docs/method-choices.md, "The corrective matrix")."""
