@@ -69,7 +69,7 @@ FIELDS = {
     "solver.correction_det_low": ("", "corrected: no correction where det M is at or below this"),
     "solver.correction_det_high": ("", "corrected: full correction where det M is at or above this (a full "
                                    "neighbourhood has det M = 1, a flat free surface about 0.5)"),
-    "solver.clamp_negative_pressure": ("", "negative pressure enters the gradient as 0"),
+    "solver.clamp_negative_pressure": ("", "negative pressure is applied (and written) as 0"),
     "solver.ghost_pressure": ("", "hydrostatic (from the nearest wall particle) | copy (its value)"),
     "solver.surface_low": ("", "eq. 10: n/n0 below this is free surface"),
     "solver.surface_high": ("", "eq. 10: n/n0 above this is interior"),

@@ -56,7 +56,7 @@ class Solver:
     # to none at correction_det_low (a full neighbourhood has det M = 1, a flat free surface 0.5)
     correction_det_low: float = 0.7
     correction_det_high: float = 0.9
-    clamp_negative_pressure: bool = True  # [choice] negative pressure enters the gradient as 0
+    clamp_negative_pressure: bool = True  # [choice] negative pressure is applied, carried and written as 0
     ghost_pressure: str = "hydrostatic"  # [choice] p_ghost = p_wall + rho g_eff . (r_ghost - r_wall)
     surface_low: float = 0.8  # eq. 10: n/n0 below this is surface
     surface_high: float = 0.97  # eq. 10: n/n0 above this is interior
