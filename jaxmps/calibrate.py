@@ -215,13 +215,11 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
 
 def default_optimizer(learning_rate: float = 0.1, decay: float = 0.97, clip: float = 10.0):
     """Adam on theta = log(value), learning rate `learning_rate` decaying by `decay` per
-    iteration, after clipping the gradient's norm to `clip`. The clip bounds what one
-    outsized gradient can do: over windows longer than the tangent growth allows, exact
-    gradients reach 1e4-1e13 where the loss's slope is of order 1 (docs/calibration.md), and
-    unclipped such a value fills Adam's second moment and stalls the next steps (seen with a
-    -2.6e21 gradient, which then turned out to be the adjoint-solve bug fixed in
-    pressure.solve). The loss is normalised by the data's variance, so gradients of order 1-10
-    are the normal range."""
+    iteration, after clipping the gradient's norm to `clip`. The clip bounds what one outsized
+    gradient can do: over windows longer than the tangent growth allows, exact gradients reach
+    far beyond the loss's slope of order 1 (docs/calibration.md), and unclipped such a value
+    fills Adam's second moment and stalls the next steps. The loss is normalised by the data's
+    variance, so gradients of order 1-10 are the normal range."""
     import optax
     return optax.chain(optax.clip_by_global_norm(clip),
                        optax.adam(optax.exponential_decay(learning_rate, transition_steps=1, decay_rate=decay)))
@@ -238,9 +236,8 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     the value) in `patience` consecutive iterations, or with a message when a forward run fails.
     Returns the parameters (and model) of the lowest loss seen, not the last iterate: a loss of
     a particle run is piecewise smooth (surface flags switch as a parameter moves), so near the
-    minimum its pathwise gradient can point the optimiser uphill for a while (measured in the
-    twin experiment: from 5.5e-4 at sigma 0.0714 to 4.9e-2 at 0.088). on_iteration(k, values,
-    loss) is called each iteration (a progress bar, a log)."""
+    minimum its pathwise gradient can point the optimiser uphill for a while (docs/calibration.md).
+    on_iteration(k, values, loss) is called each iteration (a progress bar, a log)."""
     import jax
     import jax.numpy as jnp
     import optax

@@ -1,14 +1,10 @@
 """How jaxmps compiles: `jit` is `jax.jit` with the XLA options the MPS step runs faster under.
 
-On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"). For the 2D step, whose reductions
-run over short axes (the D components of a pair vector, the 85 slots of a neighbour row), that is
-much slower than XLA's own loops: one step of the 2D tank at 5,328 particles took 52.0 ms with
-them and 34.5 ms without, both compiled in one process and timed in turn, its neighbour rebuild
-41.7 and 20.5 ms; a 3D step without a rebuild is about even, a 3D rebuild 1.8 times faster
-without them, a 3D Faraday run x0.84 (benchmarks/results/compile_options.md; step_cost.md's
-`XLA defaults ms` column over sizes). `jit` turns them off for CPU compiles unless
-`ynn_fusions=True` (`solver.cpu_ynn_fusions`). An XLA that no longer knows the option compiles
-without it (checked once).
+On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"), which is much slower than XLA's own
+loops on the step's reductions over short axes (the D components of a pair vector, the slots of
+a neighbour row). `jit` turns them off for CPU compiles unless `ynn_fusions=True`
+(`solver.cpu_ynn_fusions`); an XLA that no longer knows the option compiles without it (checked
+once). Measured in benchmarks/results/compile_options.md and step_cost.md.
 """
 from __future__ import annotations
 

@@ -29,7 +29,7 @@ class Pairs(NamedTuple):
 def gather(values, index):
     """values[index] for neighbour indices, which are always in bounds (padding points at the row
     itself): promising that skips the negative-index wrap and bounds handling of plain indexing
-    [choice: a step at 5,328 particles 70.0 -> 63.3 ms, docs/method-choices.md]."""
+    [choice: faster, docs/method-choices.md]."""
     return values.at[index].get(mode="promise_in_bounds")
 
 
@@ -117,8 +117,7 @@ def corrective_inverse(m, det_low: float, det_high: float):
 def determinant_and_adjugate(m):
     """det M and adj M (M^-1 = adj M / det M) of a stack of 2 x 2 or 3 x 3 matrices, in closed
     form: elementwise arithmetic, where jnp.linalg's batched LU runs one tiny factorisation per
-    particle (a 2D step at 5,328 particles 36.4 -> 34.7 ms with this, both compiled in one process
-    and timed in turn; docs/method-choices.md, "Compiling for the CPU")."""
+    particle, slowly on the CPU (docs/method-choices.md, "Compiling for the CPU")."""
     if m.shape[-1] == 2:
         a, b, c, d = m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]
         adjugate = jnp.stack([jnp.stack([d, -b], axis=-1), jnp.stack([-c, a], axis=-1)], axis=-2)

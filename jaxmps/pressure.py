@@ -3,10 +3,9 @@ solved matrix-free by preconditioned conjugate gradient.
 
 Two preconditioners: Jacobi, and a two-level one (Jacobi plus a coarse-grid correction on
 aggregates: the unknowns inside one cell of a regular grid over the domain). Jacobi's CG needs
-iterations in proportion to the system's width in particles (33 / 70 / 123 at 2D l0 = 0.02 /
-0.01 / 0.005 m), which makes a step's cost per particle grow with N; the coarse correction removes
-the smooth error CG is slow on, at the price of one small dense Cholesky per solve
-[choice: measured in benchmarks/results/solver_speed.md].
+iterations in proportion to the system's width in particles, which makes a step's cost per
+particle grow with N; the coarse correction removes the smooth error CG is slow on, at the price
+of one small dense Cholesky per solve [choice: benchmarks/results/solver_speed.md].
 
 With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
 surface row add to its diagonal only, which makes every connected cluster holding a surface
@@ -154,8 +153,7 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0):
     chol = jnp.where(usable, chol, eye)
     # the coarse inverse, formed once per solve and symmetrised: each application is then one
     # small dense product instead of two triangular solves, which XLA's CPU runs slowly
-    # (32 applications at 154 / 252 cells: 0.30 / 0.96 ms with forming it, 0.49 / 1.27 ms by
-    # cho_solve; benchmarks/results/step_profile.md)
+    # (benchmarks/results/step_profile.md)
     inverse = cho_solve((chol, True), eye)
     inverse = jnp.where(usable, 0.5 * (inverse + inverse.T), 0.0)
 
@@ -178,9 +176,9 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggre
     `accumulate` (None: the working precision of b) is the precision of x and of the true
     residual. float64 for a float32 system is mixed-precision refinement: the passes still
     iterate in float32, but the residual they correct is exact to float64, so the solve reaches
-    tolerances below float32's floor (at 4,772 unknowns the float32 rounding of the exact
-    solution already leaves a relative residual of 2.3e-6: benchmarks/results/float32_floor.md). The solution returned is x rounded to
-    the working precision; the residual reported is that of x."""
+    tolerances below float32's floor (the float32 rounding of the exact solution already leaves
+    a residual of a few 1e-6: benchmarks/results/float32_floor.md). The solution returned is x
+    rounded to the working precision; the residual reported is that of x."""
     work = b.dtype
     acc = work if accumulate is None else jnp.dtype(accumulate)
     exact = system if acc == work else system._replace(weight=system.weight.astype(acc),
@@ -251,9 +249,8 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates:
     serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other
     directions and scales: each solve starts from the best multiple of x0 in the A-norm,
     alpha x0 with alpha = x0.b / x0.A x0, which is x0 itself for the pressure (b ~ A x0) and
-    never a worse start than zero. (Starting the adjoint solve from x0 itself returned garbage
-    whenever the cotangent was small against x0: one gradient of -2.6e21 where forward mode
-    gave 0.38, on a drop; tests/test_pressure.py.)"""
+    never a worse start than zero (starting the adjoint solve from x0 itself returns garbage
+    when the cotangent is small against x0; tests/test_pressure.py)."""
     x0 = lax.stop_gradient(x0)
     frozen = lax.stop_gradient(system)
 

@@ -423,9 +423,8 @@ def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps:
     """Relax the scene's lattice start to hydrostatic equilibrium: run `duration` seconds with
     a fraction `relaxation` of the fluid velocity removed each step, no tank motion. A lattice
     start sinks by a fraction of a spacing as it settles and releases potential energy of the
-    order of a small wave's energy (measured in the 2D tank: the kinetic energy rose from 0.61 to
-    1.76 J/m in the first 0.1 s of a 1 cm mode-1 wave started on the lattice, whose own energy is
-    about 0.25 J/m); settling first keeps that out of the wave. Returns the settled positions."""
+    order of a small wave's energy (docs/method-choices.md); settling first keeps that out of the
+    wave. Returns the settled positions."""
     if duration <= 0:
         return model.scene.position
     relaxed = dataclasses.replace(model, relaxation=float(relaxation), tank_acceleration=None)
