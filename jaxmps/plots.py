@@ -21,17 +21,22 @@ def plot_run(path, out_dir=None, snapshots: int = 4) -> list[Path]:
         if len(times):
             picks = np.unique(np.linspace(0, len(times) - 1, min(snapshots, len(times))).astype(int))
             fig, axes = plt.subplots(1, len(picks), figsize=(4.5 * len(picks), 3.6), squeeze=False)
+            fl = kind == 0
+            # one colour scale for every snapshot, set by the bulk of the fluid's pressures: a few
+            # impact or splash particles do not hide the hydrostatic field (they show as the end colour)
+            fluid_p = np.concatenate([f["frames/pressure"][k][fl] for k in picks])
+            vmin = min(0.0, float(np.percentile(fluid_p, 0.5)))
+            vmax = max(float(np.percentile(fluid_p, 99.5)), vmin + 1.0)
             for ax, k in zip(axes[0], picks):
                 r = f["frames/position"][k]
                 p = f["frames/pressure"][k]
-                fl = kind == 0
                 ax.scatter(r[~fl, 0], r[~fl, -1], s=2, c="0.6")
-                sc = ax.scatter(r[fl, 0], r[fl, -1], s=3, c=p[fl], cmap="viridis")
+                sc = ax.scatter(r[fl, 0], r[fl, -1], s=3, c=p[fl], cmap="viridis", vmin=vmin, vmax=vmax)
                 ax.set_aspect("equal")
                 ax.set_title(f"t = {times[k]:.3f} s")
                 ax.set_xlabel("x [m]")
             axes[0][0].set_ylabel("height [m]")
-            fig.colorbar(sc, ax=axes[0].tolist(), label="pressure [Pa]", shrink=0.8)
+            fig.colorbar(sc, ax=axes[0].tolist(), label="pressure [Pa]", shrink=0.8, extend="both")
             written.append(out_dir / "snapshots.png")
             fig.savefig(written[-1], dpi=110)
             plt.close(fig)

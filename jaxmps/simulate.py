@@ -126,7 +126,6 @@ class Simulation:
         self._rollout_neighbors = None  # a neighbour list with head-room for rollouts, made once
         if self.case is not None:  # now, not inside a later trace: settling runs a host loop
             self._start = self.case.initial_state(self, self.model.scene)
-            self._prepared()
 
     # ---- the pure interface --------------------------------------------------------------
     def params(self):
