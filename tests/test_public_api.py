@@ -26,22 +26,27 @@ def test_params_name_the_case_fields():
     sim = jaxmps.Simulation(jaxmps.cases.get("parametric-2d").override({"scene.l0": 0.05, "time.dt": 0.005,
                                                                         "time.settle": 0.0}))
     p = sim.params()
-    assert float(p.heave_amplitude) == sim.case.motion.heave_amplitude and float(p.gravity) == 9.81
+    # float32 leaves
+    assert float(p.heave_amplitude) == pytest.approx(sim.case.motion.heave_amplitude, rel=1e-6)
+    assert float(p.gravity) == pytest.approx(9.81, rel=1e-6)
     from jaxmps.params import split
     physics, excitation = split(p, sim.model)
-    assert physics.gravity.shape == (2,) and float(physics.gravity[-1]) == -9.81
+    assert physics.gravity.shape == (2,) and float(physics.gravity[-1]) == pytest.approx(-9.81, rel=1e-6)
     assert float(excitation.heave_omega) == pytest.approx(sim.case.motion.heave_omega, rel=1e-6)
 
 
 def test_rollout_equals_the_checked_run_and_reports_ok():
-    case = jaxmps.cases.get("still-water-2d").override({"scene.l0": 0.05, "time.dt": 0.005, "time.chunk_steps": 10})
+    # float64 with a tight solve: the two paths compile differently (sum orders), and a float32
+    # pressure solve at 1e-5 would leave differences of that size in the readings
+    case = jaxmps.cases.get("still-water-2d").override({"scene.l0": 0.05, "time.dt": 0.005, "time.chunk_steps": 10,
+                                                        "solver.precision": "float64", "solver.cg_tol": 1e-12})
     sim = jaxmps.Simulation(case)
     out = jax.jit(lambda p: sim.rollout(p, 20))(sim.params())
     ran = sim.run(n_steps=20)
     assert ran.ok and bool(out.ok)
     for name, series in ran.probes.items():
-        np.testing.assert_allclose(np.asarray(out.probes[name]), series, rtol=1e-5, atol=1e-6 * np.abs(series).max())
-    np.testing.assert_allclose(np.asarray(out.state.position), np.asarray(ran.state.position), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(out.probes[name]), series, rtol=1e-8, atol=1e-9 * np.abs(series).max())
+    np.testing.assert_allclose(np.asarray(out.state.position), np.asarray(ran.state.position), atol=1e-12)
 
 
 def test_bad_simulation_input_is_named():

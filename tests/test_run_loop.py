@@ -21,15 +21,16 @@ def test_neighbour_overflow_is_repaired_and_equals_ample_capacity():
     # differently) stay at round-off instead of being amplified by a tolerance-sized noise
     s, small = dam_break(capacity_multiplier=0.5, precision="float64", cg_tol=1e-11)
     _, ample = dam_break(capacity_multiplier=2.0, precision="float64", cg_tol=1e-11)
-    r_small = Simulation(small, 50).run(n_steps=150)
-    r_ample = Simulation(ample, 50).run(n_steps=150)
+    r_small = Simulation(small, 50).run(n_steps=100)
+    r_ample = Simulation(ample, 50).run(n_steps=100)
     assert r_small.ok and r_ample.ok
     assert r_small.neighbor_reallocations >= 1 and r_ample.neighbor_reallocations == 0
-    # measured 7.3e-6 m after 150 steps (1.4e-7 m with the uncorrected operators): round-off
-    # grows through the discontinuous surface switches; 1e-3 l0 is far below any physical
-    # difference and far above round-off
+    # the collapsing column amplifies round-off by about e^0.3 per step (measured: 7e-15 m after
+    # 50 steps, 1e-12 after 100, 1.5e-6 to 2e-4 after 150 depending on the discrete switches
+    # crossed), so the lists are compared at 100 steps, where the two runs still agree to
+    # round-off; 1e-9 m is 1,000 times the measured difference there
     np.testing.assert_allclose(np.asarray(r_small.state.position), np.asarray(r_ample.state.position),
-                               atol=1e-3 * s.l0)
+                               atol=1e-9)
 
 
 def test_courant_bound_stops_before_blow_up():
