@@ -1,6 +1,6 @@
 """Command line, entry point `jaxmps`:
 
-    jaxmps run NAME|FILE.toml [-o DIR] [--set section.key=value ...] [--resume] [--quiet]
+    jaxmps run NAME|FILE.toml [-o DIR] [--set section.key=value ...] [--resume] [--quiet] [--no-plots]
     jaxmps cases                 the built-in cases
     jaxmps show-case NAME|FILE   a case as commented TOML, to copy and edit
     jaxmps info RUN.h5           what a run file holds
@@ -17,7 +17,10 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from pathlib import Path
+
+_STARTED = time.perf_counter()  # the process's start, for the time-to-first-chunk report
 
 
 def _parser():
@@ -31,6 +34,7 @@ def _parser():
     r.add_argument("--resume", action="store_true",
                    help="continue the stopped run in the output folder from its last completed chunk")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-plots", action="store_true", help="write no PNG plots (`jaxmps plot RUN.h5` makes them later)")
     w = sub.add_parser("sweep", help="run a batch of heave frequencies (and amplitudes) as one program")
     w.add_argument("case", help="built-in case name or a .toml case file (it must have heave)")
     w.add_argument("--omega", required=True, metavar="START:STOP:COUNT",
@@ -272,9 +276,11 @@ def cmd_run(args) -> int:
     every = case.output.frame_every
     start = int(state.step)
     bar = _Progress(case.name, total, dt, args.quiet, start)
-    progress = {"frame_step": start}
+    progress = {"frame_step": start, "first_chunk": None}
 
     def on_chunk(chunk):
+        if progress["first_chunk"] is None:
+            progress["first_chunk"] = time.perf_counter() - _STARTED
         writer.chunk(chunk.diagnostics, chunk.probes, chunk.time)
         steps = int(chunk.state.step)
         if every == 0 or steps % every == 0 or steps >= total:
@@ -302,8 +308,11 @@ def cmd_run(args) -> int:
         writer.frame(result.state)  # the last good state is always a frame
     writer.status(result.status, result.message)
     writer.close()
-    pngs = plot_run(path, out)
-    print(f"{case.name}: {result.message} ({int(result.state.step) - start} steps in {result.wall_seconds:.1f} s)")
+    pngs = [] if args.no_plots else plot_run(path, out)
+    first = progress["first_chunk"]
+    started = "" if first is None else f"; first chunk of {case.time.chunk_steps} done {first:.1f} s after start"
+    print(f"{case.name}: {result.message} ({int(result.state.step) - start} steps in {result.wall_seconds:.1f} s"
+          f"{started})")
     print(f"results: {path} (ParaView: {path.with_suffix('.xdmf')})")
     for p in pngs:
         print(f"plot:    {p}")

@@ -15,10 +15,37 @@ from __future__ import annotations
 
 import dataclasses
 
+import importlib
+import importlib.util
+import sys
+import types
+
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
+
+
+def _jax_md(*names):
+    """jax-md's modules `names`, imported without running the package's __init__, which imports
+    every jax-md module (energies, rigid bodies, neural networks and e3nn) and evaluates jax
+    programs at import time: most of a run's start-up (benchmarks/results/startup.md) for the
+    two modules used here. A stand-in package object is in sys.modules only while they load; a
+    later `import jax_md` runs the real __init__, which reuses the loaded modules."""
+    if "jax_md" in sys.modules:
+        return [importlib.import_module(f"jax_md.{n}") for n in names]
+    spec = importlib.util.find_spec("jax_md")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("jaxmps needs jax-md (pip install jax-md)")
+    stand_in = types.ModuleType("jax_md")
+    stand_in.__path__ = list(spec.submodule_search_locations)
+    sys.modules["jax_md"] = stand_in
+    try:
+        return [importlib.import_module(f"jax_md.{n}") for n in names]
+    finally:
+        del sys.modules["jax_md"]
+
+
+partition, space = _jax_md("partition", "space")
 
 
 @jax.tree_util.register_pytree_node_class
@@ -67,6 +94,9 @@ class NeighborBuilder:
     origin: np.ndarray
     box: np.ndarray
     capacity_multiplier: float
+    # inside `jax.vmap(..., axis_name=batch_axis)`: the name of the batch axis, so that `update`
+    # takes the rebuild decision once for all members (see there); None for a single run
+    batch_axis: str | None = None
 
     @classmethod
     def for_scene(cls, scene, solver) -> "NeighborBuilder":
@@ -104,11 +134,28 @@ class NeighborBuilder:
 
     def update(self, position, neighbors):
         """Update inside jit; shapes are kept, an overflow sets a sticky flag. A rebuild (jax-md
-        rebuilds when a particle moved half the skin) orders the new rows."""
-        wide = neighbors.wide.update(position - self.origin.astype(position.dtype))
-        new = Neighbors(wide, neighbors.density_overflow, neighbors.density_slots)
-        rebuilt = jnp.any(wide.reference_position != neighbors.wide.reference_position)
-        return jax.lax.cond(rebuilt, self._ordered, lambda n: n, new)
+        rebuilds when a particle moved half the skin) orders the new rows.
+
+        Under `jax.vmap` a `lax.cond` whose predicate differs between members becomes a select
+        that evaluates both branches, so every member would pay a rebuild every step. With
+        `batch_axis` the batch first asks, as one scalar, whether any member is near the rebuild
+        threshold (98% of it, so never later than jax-md's own test); only then does each member
+        take jax-md's update, which rebuilds exactly the members that need it. A member's list,
+        and so its run, is the same as alone."""
+        shifted = position - self.origin.astype(position.dtype)
+
+        def per_member(n):
+            wide = n.wide.update(shifted)
+            new = Neighbors(wide, n.density_overflow, n.density_slots)
+            rebuilt = jnp.any(wide.reference_position != n.wide.reference_position)
+            return jax.lax.cond(rebuilt, self._ordered, lambda m: m, new)
+
+        if self.batch_axis is None:
+            return per_member(neighbors)
+        moved2 = jnp.max(jnp.sum((shifted - neighbors.wide.reference_position) ** 2, axis=-1))
+        near = (moved2 > 0.98 * (0.5 * self.skin) ** 2).astype(jnp.int32)
+        any_member = jax.lax.psum(near, self.batch_axis) > 0
+        return jax.lax.cond(any_member, per_member, lambda n: n, neighbors)
 
     def _near(self, wide):
         """Per pair slot: whether it lies within the density radius plus the skin at the list's

@@ -9,6 +9,7 @@ its start state (jax-md truncates silently inside a scan otherwise).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time as _time
 from typing import Callable, NamedTuple
@@ -17,11 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .compile import jit
+from .compile import jit, use_persistent_cache
 from .neighbors import NeighborBuilder, capacity
 from .step import Diagnostics, Model, State, stepper
 
 OK, NONFINITE, CG_FAILED, COURANT, ESCAPED = 0, 1, 2, 3, 4
+BATCH_AXIS = "members"  # the vmap axis of run_batch
 CAUSES = {
     NONFINITE: "the state went non-finite (NaN or inf in position, velocity or pressure)",
     CG_FAILED: "the pressure solve did not converge",
@@ -111,6 +113,7 @@ class Simulation:
         probes = () if probes is None else probes
         if not (isinstance(chunk_steps, int) and chunk_steps >= 1):
             raise ValueError(f"chunk_steps: {chunk_steps!r} must be an integer >= 1")
+        use_persistent_cache()  # compiled chunks are kept between runs (jaxmps.compile)
         self.model = model
         self.chunk_steps = chunk_steps
         self.probes = tuple(probes)
@@ -119,6 +122,8 @@ class Simulation:
             raise ValueError(f"probes: names must be unique, got {names}")
         self.builder = NeighborBuilder.for_scene(model.scene, model.solver)
         self.init_fn, self.step_fn = stepper(model, self.builder)
+        # the batch's step: the same, with the rebuild decision taken once for all members
+        self._batch_step_fn = stepper(model, dataclasses.replace(self.builder, batch_axis=BATCH_AXIS))[1]
         self._ynn = model.solver.cpu_ynn_fusions
         self.chunk = jit(self._chunk, ynn_fusions=self._ynn)
         self._batch_chunk = None
@@ -182,10 +187,12 @@ class Simulation:
         code = jnp.where(~diag.finite, NONFINITE, code)
         return code
 
-    def _chunk(self, state, neighbors, physics, excitation, stop_step):
+    def _chunk(self, state, neighbors, physics, excitation, stop_step, step_fn=None):
+        step_fn = self.step_fn if step_fn is None else step_fn
+
         def body(carry, _):
             state, neighbors, code, overflow = carry
-            new, new_nbrs, diag = self.step_fn(state, neighbors, physics, excitation)
+            new, new_nbrs, diag = step_fn(state, neighbors, physics, excitation)
             active = (code == OK) & ~overflow & (state.step < stop_step)
             step_overflow = new_nbrs.did_buffer_overflow != 0
             bad = self.classify(diag)
@@ -255,7 +262,9 @@ class Simulation:
     def batch_chunk(self):
         if self._batch_chunk is None:
             # stop_step per member: a failed member is held at its last good state
-            self._batch_chunk = jit(jax.vmap(self._chunk, in_axes=(0, 0, 0, 0, 0)), ynn_fusions=self._ynn)
+            chunk = functools.partial(self._chunk, step_fn=self._batch_step_fn)
+            self._batch_chunk = jit(jax.vmap(chunk, in_axes=(0, 0, 0, 0, 0), axis_name=BATCH_AXIS),
+                                    ynn_fusions=self._ynn)
         return self._batch_chunk
 
     def _allocate_batch(self, positions, extra):

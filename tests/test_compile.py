@@ -54,3 +54,37 @@ def test_a_simulation_compiles_as_its_solver_says():
         args = (state, nbrs, sim.model.physics(), None, jnp.int32(2))
         text = sim.chunk.lower(*args).compile().as_text()
         assert (YNN in text) == keep
+
+
+def test_a_second_run_loads_its_compiled_chunk_from_the_persistent_cache(tmp_path):
+    """`jaxmps run` twice with one cache folder: the first run writes compiled programs there,
+    the second finds them (JAX counts persistent-cache hits) and gets to its first chunk
+    sooner. The cache is off for the rest of the suite (conftest.py)."""
+    import os
+    import re
+    import subprocess
+    import sys
+    cache = tmp_path / "cache"
+    env = dict(os.environ, JAXMPS_CACHE_DIR=str(cache))
+    args = [sys.executable, "-m", "jaxmps", "run", "dam-break-2d", "--set", "scene.l0=0.05", "--set", "time.dt=2e-3",
+            "--set", "time.t_end=0.1", "--set", "time.chunk_steps=25", "--quiet", "--no-plots"]
+    first = [], []
+    for k in range(2):
+        r = subprocess.run([*args, "-o", f"run{k}"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert not list((tmp_path / f"run{k}").glob("*.png"))  # --no-plots
+        first[k].append(float(re.search(r"first chunk of 25 done ([0-9.]+) s after start", r.stdout).group(1)))
+        if k == 0:
+            entries = sorted(p.name for p in cache.iterdir())
+            assert any("chunk" in name for name in entries), entries  # the run's scan was written
+    assert first[1][0] < first[0][0]
+
+
+def test_the_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv(jc.CACHE_ENV, "off")
+    assert jc.default_cache_dir() is None
+    monkeypatch.setenv(jc.CACHE_ENV, str(tmp_path / "x"))
+    assert jc.default_cache_dir() == tmp_path / "x"
+    monkeypatch.delenv(jc.CACHE_ENV)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert jc.default_cache_dir() == tmp_path / "jaxmps" / "xla"
