@@ -7,6 +7,7 @@
     jaxmps plot RUN.h5 [-o DIR]  probe histories, spectra, diagnostics and snapshots as PNG
     jaxmps sweep NAME|FILE --omega START:STOP:COUNT [--omega-unit omega_1|rad/s]
                  [--amplitude A,...|--kappa K,...] [-o DIR] [--set ...] [--quiet]
+                 [--batch-size N] [--resume]
 
 Heavy imports (jax, jax-md) happen inside the commands that need them, so `jaxmps --help` and
 every input check answer at once. Exit codes: 0 completed, 1 the run stopped (unstable, solver
@@ -47,6 +48,10 @@ def _parser():
     w.add_argument("-o", "--output", default=None, help="output folder (default results/NAME-sweep)")
     w.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument("--batch-size", type=int, default=None, metavar="N",
+                   help="members per vmapped batch (default: as many as fit in half the free memory)")
+    w.add_argument("--resume", action="store_true",
+                   help="continue an interrupted sweep in the output folder (same case and members)")
     ft = sub.add_parser("fit", help="fit traced parameters (surface tension first) to probe records")
     ft.add_argument("case", help="built-in case name or a .toml case file (its probes name the data's probes)")
     ft.add_argument("--data", required=True, help="probe records: CSV (t, then one column per probe) or a run.h5")
@@ -117,6 +122,7 @@ def cmd_show_case(args) -> int:
 
 def cmd_info(args) -> int:
     import h5py
+    import numpy as np
     path = Path(args.run)
     if not path.is_file():
         return _fail(f"info: {str(path)!r} does not exist")
@@ -128,7 +134,9 @@ def cmd_info(args) -> int:
             b = len(next(iter(members.values())))
             print(f"{path}: sweep of case {case.name!r}, {b} members over {', '.join(members)}")
             print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
-            print(f"  steps recorded: {len(f['probes/time'])} of {case.n_steps()}")
+            steps = f["steps"][:] if "steps" in f else np.array([len(f["probes/time"])])
+            batch = f" in batches of {int(f.attrs['batch_size'])}" if "batch_size" in f.attrs else ""
+            print(f"  steps recorded: {int(steps.min())}-{int(steps.max())} of {case.n_steps()} per member{batch}")
             if "status" in f:
                 for m in range(b):
                     values = ", ".join(f"{k} = {v[m]:.4g}" for k, v in members.items())
@@ -377,13 +385,24 @@ def cmd_sweep(args) -> int:
         sweep.members(case, model, changes)  # every member checked before anything compiles
     except ValueError as e:
         return _fail(str(e))
+    if args.batch_size is not None and args.batch_size < 1:
+        return _fail(f"--batch-size: {args.batch_size} must be an integer >= 1")
     out = Path(args.output or f"results/{case.name}-sweep")
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "sweep.h5"
-    writer = SweepWriter(path, case, {**changes, "kappa_v": kappas}, [p.name for p in probes], Diagnostics._fields,
-                         model.terms)
-    dt, total = case.time.dt, case.n_steps()
+    values = {**changes, "kappa_v": kappas}
     b = len(kappas)
+    if args.resume:
+        try:
+            writer = SweepWriter.resume(path, case, values)
+        except ValueError as e:
+            return _fail(str(e))
+        batch_size = writer.batch_size
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        batch_size = args.batch_size or sweep.default_batch_size(case.build_scene(), model.solver, b)
+        writer = SweepWriter(path, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
+                             n_steps=case.n_steps(), batch_size=batch_size)
+    dt, total = case.time.dt, case.n_steps()
     bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)
 
     def on_chunk(chunk):
@@ -393,27 +412,31 @@ def cmd_sweep(args) -> int:
 
     try:
         with _Interrupts() as interrupts:
-            result = sweep.run(case, changes, on_chunk=on_chunk)
+            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size, skip=writer.done,
+                               on_batch=writer.batch_done)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         writer.f.attrs["status_code"] = INTERRUPTED
-        writer.f.attrs["status_message"] = f"interrupted at t = {bar.step * dt:.6g} s; completed chunks are saved"
+        writer.f.attrs["status_message"] = "interrupted; completed batches and chunks are saved (continue with --resume)"
         writer.close()
-        print(f"jaxmps: interrupted; every member up to step {bar.step} is in {path}", file=sys.stderr)
+        print(f"jaxmps: interrupted; completed batches are in {path}; continue with: jaxmps sweep {args.case} ... "
+              f"-o {out} --resume (the same options)", file=sys.stderr)
         return 1
     bar.close()
-    failed = int((result.status != 0).sum())
-    writer.finish(result, 0, f"completed; {b - failed} of {b} members ran to the end")
+    full = writer.batch_result()  # every member, the batches of an earlier run included
+    summary = sweep.summarise(case, full, result.omega_1)
+    failed = int((full.status != 0).sum())
+    writer.finish(summary, result.omega_1, 0, f"completed; {b - failed} of {b} members ran to the end")
     writer.close()
     pngs = plot_sweep(path, out)
-    print(f"{case.name}: {b} members, {b - failed} completed, {failed} stopped early "
+    print(f"{case.name}: {b} members in batches of {batch_size}, {b - failed} completed, {failed} stopped early "
           f"({result.batch.wall_seconds:.1f} s)")
     print(f"{'omega_v/omega_1':>15} {'a_v [m]':>9} {'kappa_v':>8} {'max wall [mm]':>13} {'response/omega_1':>16} "
           f"{'growth [1/s]':>12}  status")
     for m in range(b):
         print(f"{changes['motion.heave_omega'][m] / result.omega_1:15.3f} {changes['motion.heave_amplitude'][m]:9.4g} "
-              f"{kappas[m]:8.3f} {1e3 * result.summary['max_wall_elevation'][m]:13.2f} "
-              f"{result.summary['response_omega'][m]:16.3f} {result.summary['growth_rate'][m]:12.3f}  {result.message[m]}")
+              f"{kappas[m]:8.3f} {1e3 * summary['max_wall_elevation'][m]:13.2f} "
+              f"{summary['response_omega'][m]:16.3f} {summary['growth_rate'][m]:12.3f}  {full.message[m]}")
     print(f"results: {path}")
     for p in pngs:
         print(f"plot:    {p}")

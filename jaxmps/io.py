@@ -240,74 +240,132 @@ def write_xdmf(f, xdmf_path):
 class SweepWriter:
     """`sweep.h5`, written per chunk and flushed (a killed sweep keeps its completed chunks):
 
-    /config                 attrs as in run.h5 (the base case as TOML)
+    /config                 attrs as in run.h5 (the base case as TOML); attrs batch_size, dt
     /members/<field>        (B,) the varied values, e.g. /members/motion.heave_omega
-    /probes/time            (T,) the common time axis
-    /probes/<name>          (B, T) per-member readings; NaN after a member stopped (see /steps)
+    /probes/time            (T,) the common time axis: step k at (k + 1) dt, T the run's steps
+    /probes/<name>          (B, T) per-member readings; NaN where a member took no such step
+                            (it stopped earlier, or its batch has not run yet)
     /diagnostics/<name>     (B, T) likewise
-    /steps, /status, /message, /last_good_time   (B,) per member; written at the end
+    /steps, /status, /message, /last_good_time   (B,) per member, written as each batch ends;
+                            status -2 until then
     /summary/<name>         (B,) max_wall_elevation [m], response_omega [omega_1], growth_rate [1/s]
+
+    Members run in batches (`jaxmps.sweep.run`); `SweepWriter.resume(path)` reopens a stopped
+    sweep, and `done(members)` says whether a batch finished before.
     """
 
-    def __init__(self, path, case, values: dict, probe_names, diagnostic_names, terms=None):
+    def __init__(self, path, case, values: dict, probe_names, diagnostic_names, terms=None, *, n_steps: int,
+                 batch_size: int, _file=None):
         self.path = Path(path)
-        self.f = h5py.File(self.path, "w")
-        write_config(self.f, case, "SI: m, s, kg, Pa; response_omega in units of omega_1", terms)
-        g = self.f.create_group("members")
-        for k, v in values.items():
-            g.create_dataset(k, data=np.asarray(v, float))
-        self.size = len(next(iter(values.values())))
-        b = self.size
-        self._time = self.f.create_group("probes").create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
-        self._series = {}
-        for group, names in (("probes", probe_names), ("diagnostics", diagnostic_names)):
-            grp = self.f.require_group(group)
-            for n in names:
-                self._series[(group, n)] = grp.create_dataset(n, shape=(b, 0), maxshape=(b, None), dtype="f8",
-                                                              chunks=(b, 256))
-        self.f.attrs["status_code"] = RUNNING
-        self.f.attrs["status_message"] = "running"
+        if _file is not None:
+            self.f = _file
+        else:
+            self.f = h5py.File(self.path, "w")
+            write_config(self.f, case, "SI: m, s, kg, Pa; response_omega in units of omega_1", terms)
+            g = self.f.create_group("members")
+            for k, v in values.items():
+                g.create_dataset(k, data=np.asarray(v, float))
+            b = len(next(iter(values.values())))
+            dt = case.time.dt
+            self.f.attrs["batch_size"] = int(batch_size)
+            self.f.attrs["dt"] = float(dt)
+            self.f.create_group("probes").create_dataset("time", data=(np.arange(n_steps) + 1) * dt)
+            for group, names in (("probes", probe_names), ("diagnostics", diagnostic_names)):
+                grp = self.f.require_group(group)
+                for n in names:
+                    grp.create_dataset(n, shape=(b, n_steps), dtype="f8", fillvalue=np.nan,
+                                       chunks=(min(b, 16), min(n_steps, 256)))
+            self.f.create_dataset("steps", data=np.zeros(b, np.int64))
+            self.f.create_dataset("status", data=np.full(b, RUNNING, np.int64))
+            self.f.create_dataset("message", data=np.array([b"not run yet"] * b, dtype="S400"))
+            self.f.create_dataset("last_good_time", data=np.zeros(b))
+            self.f.attrs["status_code"] = RUNNING
+            self.f.attrs["status_message"] = "running"
+        self.size = self.f["steps"].shape[0]
+        self.dt = float(self.f.attrs["dt"])
+        self.batch_size = int(self.f.attrs["batch_size"])
+        self._series = {(g, n): self.f[g][n] for g in ("probes", "diagnostics") for n in self.f[g] if n != "time"}
         self.f.flush()
+
+    @classmethod
+    def resume(cls, path, case, values: dict):
+        """Reopen a stopped sweep of the same case and members: (writer, batch_size)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"--resume: {str(path)!r} does not exist; run the sweep without --resume first")
+        f = h5py.File(path, "r+")
+        try:
+            stored = read_case(f)
+            if case_text(stored) != case_text(case):
+                raise ValueError(f"--resume: {str(path)!r} holds another case or other settings; resume with the "
+                                 "same case, --set options and members")
+            same = set(values) == set(f["members"]) and all(
+                np.array_equal(np.asarray(v, float), f["members"][k][:]) for k, v in values.items())
+            if not same:
+                raise ValueError(f"--resume: {str(path)!r} holds other members; resume with the same --omega, "
+                                 "--amplitude or --kappa")
+        except Exception:
+            f.close()
+            raise
+        writer = cls(path, None, values, (), (), n_steps=0, batch_size=0, _file=f)
+        f.attrs["status_code"] = RUNNING
+        f.attrs["status_message"] = "running (resumed)"
+        return writer
+
+    def done(self, members: slice) -> bool:
+        """Whether every member of this batch finished (in an earlier, interrupted run)."""
+        return bool(np.all(self.f["status"][members] != RUNNING))
 
     def chunk(self, chunk):
-        """A batched Chunk: (B, steps) arrays with the accepted mask; rejected steps become NaN."""
+        """A batch's Chunk: (b, steps) arrays with the accepted mask; written at their steps' columns."""
+        rows = chunk.members or slice(0, self.size)
         accepted = np.asarray(chunk.accepted)
-        any_step = accepted.any(axis=0)  # the steps some member took
-        if not any_step.any():
+        if not accepted.any():
             return
-        times = np.asarray(chunk.time)[accepted.argmax(axis=0), np.arange(accepted.shape[1])][any_step]
-        k = self._time.shape[0]
-        self._time.resize(k + len(times), axis=0)
-        self._time[k:] = times
+        cols = np.rint(np.asarray(chunk.time, float) / self.dt).astype(int) - 1  # (b, steps)
+        n_cols = self.f["probes/time"].shape[0]
+        ok = accepted & (cols >= 0) & (cols < n_cols)
+        lo, hi = int(cols[ok].min()), int(cols[ok].max()) + 1
         for (group, name), ds in self._series.items():
             src = chunk.probes[name] if group == "probes" else getattr(chunk.diagnostics, name)
-            v = np.where(accepted, np.asarray(src, float), np.nan)[:, any_step]
-            ds.resize(k + v.shape[1], axis=1)
-            ds[:, k:] = v
+            block = ds[rows, lo:hi]
+            v = np.asarray(src, float)
+            for m in range(accepted.shape[0]):
+                sel = ok[m]
+                block[m, cols[m, sel] - lo] = v[m, sel]
+            ds[rows, lo:hi] = block
         self.f.flush()
 
-    def finish(self, result, code: int, message: str):
-        b = self.result_arrays(result)
-        for k, v in b.items():
-            if k in self.f:
-                del self.f[k]
-            self.f.create_dataset(k, data=v)
+    def batch_done(self, members: slice, batch):
+        """Per-member outcome of a finished batch (a BatchResult of just these members)."""
+        self.f["steps"][members] = np.asarray(batch.steps)
+        self.f["status"][members] = np.asarray(batch.status)
+        self.f["message"][members] = np.array([m.encode()[:400] for m in batch.message], dtype="S400")
+        self.f["last_good_time"][members] = np.array([t[-1] if len(t) else 0.0 for t in batch.time])
+        self.f.flush()
+
+    def batch_result(self):
+        """Every member's record as a BatchResult (no state), read back from the file: what the
+        summary of a resumed sweep is computed from."""
+        from .simulate import BatchResult
+        steps = self.f["steps"][:]
+        t = self.f["probes/time"][:]
+        series = {(g, n): ds[:] for (g, n), ds in self._series.items()}
+        probes = {n: [v[m, :steps[m]] for m in range(self.size)] for (g, n), v in series.items() if g == "probes"}
+        diags = [{n: v[m, :steps[m]] for (g, n), v in series.items() if g == "diagnostics"} for m in range(self.size)]
+        return BatchResult(None, diags, [t[:k] for k in steps], self.f["status"][:],
+                           [m.decode() for m in self.f["message"][:]], 0, 0.0, probes, steps)
+
+    def finish(self, summary: dict, omega_1: float, code: int, message: str):
         s = self.f.require_group("summary")
-        for k, v in result.summary.items():
+        for k, v in summary.items():
             if k in s:
                 del s[k]
             s.create_dataset(k, data=np.asarray(v, float))
-        self.f.attrs["omega_1"] = result.omega_1
+        self.f.attrs["omega_1"] = omega_1
         self.f.attrs["status_code"] = int(code)
         self.f.attrs["status_message"] = message
         self.f.flush()
-
-    @staticmethod
-    def result_arrays(result):
-        batch = result.batch
-        return {"steps": np.asarray(batch.steps), "status": np.asarray(batch.status),
-                "message": np.array([m.encode() for m in batch.message]),
-                "last_good_time": np.asarray(result.summary["last_good_time"], float)}
 
     def close(self):
         if self.f.id.valid:

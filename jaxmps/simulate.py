@@ -67,6 +67,8 @@ class Chunk(NamedTuple):
     # batches (run_batch): the fields above are (B, chunk_steps), and this (B, chunk_steps) mask
     # says which steps each member accepted; None for a single run (already filtered)
     accepted: np.ndarray | None = None
+    # a sweep run in batches (jaxmps.sweep): which of the sweep's members this batch is
+    members: slice | None = None
 
 
 def _select(pred, new, old):

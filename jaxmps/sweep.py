@@ -153,19 +153,116 @@ def summarise(case, batch, omega_1: float, response: str | None = None) -> dict:
     return out
 
 
+def _slice(tree, lo, hi):
+    import jax
+    return None if tree is None else jax.tree_util.tree_map(lambda a: a[lo:hi], tree)
+
+
+def member_bytes(scene, solver) -> int:
+    """An estimate of one member's memory in a batch: the pair arrays dominate (neighbour ids,
+    offsets, distances and weights of every slot of every row, a few of each alive at once),
+    about 128 bytes per slot in float32, twice that in float64, plus the state. Measured by XLA's
+    memory analysis of the compiled batch at 848 particles: 6.6 MiB per member
+    (benchmarks/results/sweep_cost.md), which this gives within a factor of two."""
+    import math
+    slots = math.ceil(solver.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
+                      solver.re_laplacian ** scene.dimension * 1.3) + 8
+    width = 8 if solver.precision == "float64" else 4
+    return int(scene.n_particles * (slots * 32 * width + 16 * scene.dimension * width))
+
+
+def available_bytes() -> int:
+    """Memory a batch may use: half of what the device reports free (an accelerator's memory
+    statistics, the host's available pages on a CPU), 2 GiB where neither is known."""
+    import os
+
+    import jax
+    try:
+        stats = jax.devices()[0].memory_stats() or {}
+        if "bytes_limit" in stats:
+            return int(0.5 * (stats["bytes_limit"] - stats.get("bytes_in_use", 0)))
+        return int(0.5 * os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 2 * 2**30
+
+
+def default_batch_size(scene, solver, size: int) -> int:
+    """As many members as fit in `available_bytes()` by `member_bytes`, at most all `size`."""
+    return int(max(1, min(size, available_bytes() // max(member_bytes(scene, solver), 1))))
+
+
+def batches(size: int, batch_size: int) -> list:
+    """The sweep's members in consecutive batches of `batch_size` (the last may be smaller)."""
+    return [slice(lo, min(lo + batch_size, size)) for lo in range(0, size, batch_size)]
+
+
 def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto",
-        on_chunk: Callable | None = None, response: str | None = None) -> SweepResult:
-    """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case."""
-    from .simulate import Simulation
+        on_chunk: Callable | None = None, response: str | None = None, batch_size: int | None = None,
+        skip: Callable | None = None, on_batch: Callable | None = None) -> SweepResult:
+    """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case.
+
+    The members run as vmapped batches of `batch_size` (default: as many as fit in half the free
+    memory by `member_bytes`, all of them when they fit), one after another; `on_chunk` gets
+    each batch's chunks with `Chunk.members` saying which members they are. `skip(members)`
+    (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
+    then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
+    as each batch ends, with its BatchResult (the sweep file records it)."""
+    from .simulate import BatchResult, Simulation
     from .theory import omega_n
     scene, model, probes, _ = case.build()
     batch_members = members(case, model, changes)
+    b = batch_members.size
+    batch_size = default_batch_size(scene, model.solver, b) if batch_size is None else batch_size
+    if not (isinstance(batch_size, int) and batch_size >= 1):
+        raise ValueError(f"sweep: batch_size = {batch_size!r} must be an integer >= 1")
     sim = Simulation(model, case.time.chunk_steps, probes)
     state = case.initial_state(sim, scene)
-    if sharding == "auto":
-        sharding = default_sharding(batch_members.size)
-    batch = sim.run_batch(batch_members.physics, batch_members.excitation,
-                          t_end=case.time.t_end if t_end is None else t_end, state=state, on_chunk=on_chunk,
-                          sharding=sharding)
+    t_end = case.time.t_end if t_end is None else t_end
+    parts = []
+    for part in batches(b, batch_size):
+        if skip is not None and skip(part):
+            continue
+        size = part.stop - part.start
+        shard = default_sharding(size) if sharding == "auto" else sharding
+        forward = None if on_chunk is None else (lambda chunk, part=part: on_chunk(chunk._replace(members=part)))
+        parts.append((part, sim.run_batch(_slice(batch_members.physics, part.start, part.stop),
+                                          _slice(batch_members.excitation, part.start, part.stop), t_end=t_end,
+                                          state=state, on_chunk=forward, sharding=shard)))
+        if on_batch is not None:
+            on_batch(part, parts[-1][1])
+    batch = _merge(parts, b)
     w1 = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity) if case.scene.type == "tank" else math.nan
     return SweepResult(case, batch_members.values, batch, summarise(case, batch, w1, response), w1)
+
+
+def _merge(parts, size: int):
+    """One BatchResult of `size` members from the batches that ran; members of skipped batches
+    have status -2 ("not run here"), no steps and no state."""
+    import jax
+    import jax.numpy as jnp
+
+    from .simulate import BatchResult
+    if len(parts) == 1 and parts[0][0] == slice(0, size):
+        return parts[0][1]
+    status = np.full(size, -2)
+    message = ["not run here (done before: --resume)"] * size
+    steps = np.zeros(size, int)
+    times = [np.zeros(0)] * size
+    diags = [{}] * size
+    probes: dict = {}
+    states, wall, realloc = [], 0.0, 0
+    for part, r in parts:
+        idx = range(part.start, part.stop)
+        status[part] = r.status
+        steps[part] = r.steps
+        for k, m in enumerate(idx):
+            message[m], times[m], diags[m] = r.message[k], r.time[k], r.diagnostics[k]
+        for name, series in r.probes.items():
+            probes.setdefault(name, [np.zeros(0)] * size)
+            for k, m in enumerate(idx):
+                probes[name][m] = series[k]
+        states.append(r.state)
+        wall += r.wall_seconds
+        realloc += r.neighbor_reallocations
+    state = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *states) if states else None
+    return BatchResult(state, diags, times, status, message, realloc, wall, probes, steps)

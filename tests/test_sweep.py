@@ -135,3 +135,46 @@ def test_the_sweep_command_writes_its_file_and_plots(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "jaxmps", "sweep", "still-water-2d", "--omega", "1:2:3"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "the case has no heave" in bad.stderr
+
+
+def test_a_sweep_in_batches_resumes_and_equals_one_batch(tmp_path):
+    """Five members in batches of 2 (2 + 2 + 1) write one sweep.h5 equal to the same sweep in
+    one batch; a sweep interrupted after its first batch and resumed equals it too (the CLI's
+    batches run from the file's own batch size; a finished batch is not run again)."""
+    base = [sys.executable, "-m", "jaxmps", "sweep", "parametric-2d", "--omega", "1.8:2.2:5", "--kappa", "0.3",
+            "--quiet", "--set", "time.t_end=0.3"]
+    for s in TINY:
+        base += ["--set", s]
+
+    def sweep(out, *extra, env=None):
+        return subprocess.run([*base, "-o", out, *extra], cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                              env=env)
+
+    for out, extra in (("one", ["--batch-size", "5"]), ("batches", ["--batch-size", "2"])):
+        r = sweep(out, *extra)
+        assert r.returncode == 0, r.stderr
+    # interrupted: the first batch completes, the process is stopped before the second (SIGINT at
+    # the first chunk of batch 2, through the progress callback's interrupt check)
+    code = ("import signal, os, sys\n"
+            "import jaxmps.io as io\n"
+            "orig = io.SweepWriter.batch_done\n"
+            "def once(self, members, batch):\n"
+            "    orig(self, members, batch)\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "io.SweepWriter.batch_done = once\n"
+            "from jaxmps.cli import main\n"
+            f"sys.exit(main({[*base[3:], '-o', 'cut', '--batch-size', '2']!r}))\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1 and "--resume" in r.stderr, r.stderr
+    with h5py.File(tmp_path / "cut/sweep.h5") as f:
+        assert list(f["status"][:2]) == [0, 0] and list(f["status"][2:]) == [-2] * 3
+    r = sweep("cut", "--resume")
+    assert r.returncode == 0 and "batches of 2" in r.stdout, r.stderr
+    with h5py.File(tmp_path / "one/sweep.h5") as a:
+        for other in ("batches", "cut"):
+            with h5py.File(tmp_path / other / "sweep.h5") as b:
+                assert list(b["status"][:]) == [0] * 5 and list(b["steps"][:]) == list(a["steps"][:])
+                for name in ("probes/side", "probes/wall-max", "diagnostics/cg_iterations", "summary/growth_rate"):
+                    np.testing.assert_allclose(b[name][:], a[name][:], rtol=0, atol=ATOL_M, err_msg=f"{other} {name}")
+    bad = sweep("cut", "--resume", "--set", "solver.gamma=0.02")
+    assert bad.returncode == 2 and "another case or other settings" in bad.stderr
