@@ -207,7 +207,7 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
     as each batch ends, with its BatchResult (the sweep file records it)."""
-    from .simulate import BatchResult, Simulation
+    from .simulate import Simulation
     from .theory import omega_n
     scene, model, probes, _ = case.build()
     batch_members = members(case, model, changes)
