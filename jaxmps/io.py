@@ -15,6 +15,7 @@ root attrs         status_code, status_message
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
@@ -53,6 +54,16 @@ def read_case(f):
     return loads(f["config"].attrs["case"], "run file /config")
 
 
+@contextmanager
+def _closed_on_error(f):
+    """Yield the open file `f`; close it if the block raises (a refused resume keeps no handle)."""
+    try:
+        yield f
+    except Exception:
+        f.close()
+        raise
+
+
 class RunWriter:
     """Writes one run. `frame` appends a saved frame, `chunk` the per-step series, `checkpoint`
     the state to resume from; each flushes. `RunWriter.resume(path)` reopens a stopped run."""
@@ -83,7 +94,6 @@ class RunWriter:
             "pressure": fr.create_dataset("pressure", shape=(0, n), maxshape=(None, n), dtype="f4", chunks=(1, n)),
             "surface": fr.create_dataset("surface", shape=(0, n), maxshape=(None, n), dtype="i1", chunks=(1, n)),
         }
-        self.f.create_dataset("xdmf/vertex", data=np.arange(n, dtype=np.int32))
         self.status(RUNNING, "running")
 
     # ---- writing -------------------------------------------------------------------------
@@ -108,9 +118,7 @@ class RunWriter:
             self._append(self._frames[name], np.asarray(getattr(state, name))[None])
         self._append(self._frames["surface"], np.asarray(state.surface, np.int8)[None])
         self._append(self._frames["time"], [float(state.time)])
-        frame_views(self.f, self._frames["time"].shape[0] - 1)
-        self.f.flush()
-        write_xdmf(self.f, self.xdmf_path)
+        write_xdmf(self.f, self.xdmf_path)  # makes the new frame's views and flushes
 
     def checkpoint(self, state, neighbors):
         """The full state (native precision) and the neighbour list after a completed chunk:
@@ -145,7 +153,7 @@ class RunWriter:
         if not path.is_file():
             raise ValueError(f"--resume: {str(path)!r} does not exist; run without --resume first")
         f = h5py.File(path, "r+")
-        try:
+        with _closed_on_error(f):
             case = read_case(f)
             if "restart" not in f:
                 raise ValueError(f"--resume: {str(path)!r} has no completed chunk to resume from")
@@ -161,9 +169,6 @@ class RunWriter:
             views = f.require_group("xdmf/frames")
             for k in [k for k in views if int(k) >= n_frames]:
                 del views[k]
-        except Exception:
-            f.close()
-            raise
         writer = cls(path, case, None, (), (), _file=f)
         writer.status(RUNNING, "running (resumed)")
         write_xdmf(f, writer.xdmf_path)
@@ -202,23 +207,26 @@ def _item(h5name, path, dims, number_type="Float", precision=4):
 
 def write_xdmf(f, xdmf_path):
     """An XDMF index of the frames in `f`: a temporal collection of one grid of N vertices per
-    frame, its geometry XYZ (z = 0 in 2D), its arrays the frame views of `frame_views`, each with
-    an explicit number type, precision and unit. Read by both ParaView readers, the Xdmf3 one that
+    frame, its geometry XYZ (z = 0 in 2D), its arrays the frame views of `frame_views` (made here
+    for frames that have none yet, so a file from before the views gets them too), each with
+    an explicit number type, precision and unit; `f` is flushed first. Read by both ParaView readers, the Xdmf3 one that
     File > Open picks and the older XDMF one (tests/test_cli.py)."""
     xdmf_path = Path(xdmf_path)
     h5name = Path(f.filename).name
     times = f["frames/time"][:]
     n = f["kind"].shape[0]
-    if "xdmf/vertex" not in f:  # a file written before the views existed
+    if "xdmf/vertex" not in f:
         f.create_dataset("xdmf/vertex", data=np.arange(n, dtype=np.int32))
     topology = (f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1">'
                 f'{_item(h5name, "/xdmf/vertex", n, "Int")}</Topology>')
     kind = (f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
             f'<Information Name="units" Value="0 fluid, 1 wall, 2 ghost"/>{_item(h5name, "/kind", n, "Char", 1)}'
             f'</Attribute>')
-    grids = []
     for k in range(len(times)):
         frame_views(f, k)
+    f.flush()  # the data and views on disk before the index that names them
+    grids = []
+    for k in range(len(times)):
         base = f"/xdmf/frames/{k}"
         arrays = "".join(
             f'<Attribute Name="{name}" AttributeType="{kind_}" Center="Node"><Information Name="units" Value="{unit}"/>'
@@ -289,12 +297,13 @@ class SweepWriter:
 
     @classmethod
     def resume(cls, path, case, values: dict):
-        """Reopen a stopped sweep of the same case and members: (writer, batch_size)."""
+        """Reopen a stopped sweep of the same case and members (its batch size is the writer's
+        `batch_size`); ValueError when the file holds another case or other members."""
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"--resume: {str(path)!r} does not exist; run the sweep without --resume first")
         f = h5py.File(path, "r+")
-        try:
+        with _closed_on_error(f):
             stored = read_case(f)
             if case_text(stored) != case_text(case):
                 raise ValueError(f"--resume: {str(path)!r} holds another case or other settings; resume with the "
@@ -304,9 +313,6 @@ class SweepWriter:
             if not same:
                 raise ValueError(f"--resume: {str(path)!r} holds other members; resume with the same --omega, "
                                  "--amplitude or --kappa")
-        except Exception:
-            f.close()
-            raise
         writer = cls(path, None, values, (), (), n_steps=0, batch_size=0, _file=f)
         f.attrs["status_code"] = RUNNING
         f.attrs["status_message"] = "running (resumed)"

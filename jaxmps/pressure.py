@@ -92,6 +92,13 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells)
 
 
+def dry_wall_rows(index, w_laplacian, n_fluid: int):
+    """(M,) bool: the wall rows (ids n_fluid..M-1) with no fluid particle within the Laplacian
+    radius, which `assemble(held=...)` holds at the atmosphere."""
+    wet = jnp.any((index < n_fluid) & (w_laplacian > 0), axis=1)
+    return (jnp.arange(index.shape[0]) >= n_fluid) & ~wet
+
+
 def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None, held=None) -> PressureSystem:
     """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
 

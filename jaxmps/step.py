@@ -195,10 +195,7 @@ def stepper(model: Model, builder):
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
         # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
-        dry = None
-        if n_rows > n_fluid:
-            wet = jnp.any((pr.index < n_fluid) & (pr.w_laplacian > 0), axis=1)
-            dry = (jnp.arange(n_rows) >= n_fluid) & ~wet
+        dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
         system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
         b = -source / coefficient / p_ref
         x0 = state.pressure[:n_rows] / p_ref

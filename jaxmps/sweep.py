@@ -161,9 +161,9 @@ def _slice(tree, lo, hi):
 def member_bytes(scene, solver) -> int:
     """An estimate of one member's memory in a batch: the pair arrays dominate (neighbour ids,
     offsets, distances and weights of every slot of every row, a few of each alive at once),
-    about 128 bytes per slot in float32, twice that in float64, plus the state. Measured by XLA's
-    memory analysis of the compiled batch at 848 particles: 6.6 MiB per member
-    (benchmarks/results/sweep_cost.md), which this gives within a factor of two."""
+    about 128 bytes per slot in float32, twice that in float64, plus the state: 9.5 MiB at 848
+    particles in 2D, where XLA's memory analysis of the compiled batch gives 6.6 MiB per member
+    (benchmarks/results/sweep_cost.md), so the estimate errs on the safe side."""
     import math
     slots = math.ceil(solver.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
                       solver.re_laplacian ** scene.dimension * 1.3) + 8

@@ -31,8 +31,7 @@ def test_held_rows_are_dirichlet_rows_of_an_spd_system(rng):
     pr = ops.pairs(R, nb.idx[: s.n_rows], s.l0, 2.1 * s.l0, 4.01 * s.l0, "improved")
     n_lap = ops.number_density(pr.w_laplacian)
     surface = ops.number_density(pr.w_density) / m.density_ref.n0 < 0.8
-    wet = np.asarray(jnp.any((pr.index < s.n_fluid) & (pr.w_laplacian > 0), axis=1))
-    held = (np.arange(s.n_rows) >= s.n_fluid) & ~wet
+    held = np.asarray(ppe.dry_wall_rows(pr.index, pr.w_laplacian, s.n_fluid))
     assert 0.3 * s.count(WALL) < held.sum() < s.count(WALL)  # most of the box is dry at t = 0
     free = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, m.laplacian_ref.n0)
     system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, m.laplacian_ref.n0, None, jnp.asarray(held))
