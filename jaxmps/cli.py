@@ -52,6 +52,11 @@ def _parser():
                    help="members per vmapped batch (default: as many as fit in half the free memory)")
     w.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep in the output folder (same case and members)")
+    w.add_argument("--processes", type=int, default=1, metavar="P",
+                   help="spread the batches over P JAX processes (run the same command once per process)")
+    w.add_argument("--process-id", type=int, default=0, metavar="K", help="this process's number, 0..P-1")
+    w.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="process 0's address and a free port, the same for every process (with --processes > 1)")
     ft = sub.add_parser("fit", help="fit traced parameters (surface tension first) to probe records")
     ft.add_argument("case", help="built-in case name or a .toml case file (its probes name the data's probes)")
     ft.add_argument("--data", required=True, help="probe records: CSV (t, then one column per probe) or a run.h5")
@@ -369,6 +374,12 @@ def sweep_members(case, args):
 
 
 def cmd_sweep(args) -> int:
+    from . import distributed
+    try:
+        processes = distributed.check(args.coordinator, args.processes, args.process_id)
+    except ValueError as e:
+        return _fail(str(e))
+    distributed.initialize(args.coordinator, processes)  # before JAX computes anything
     try:
         case = resolve_case(args.case, args.set)
         changes, kappas = sweep_members(case, args)
@@ -388,7 +399,9 @@ def cmd_sweep(args) -> int:
     if args.batch_size is not None and args.batch_size < 1:
         return _fail(f"--batch-size: {args.batch_size} must be an integer >= 1")
     out = Path(args.output or f"results/{case.name}-sweep")
-    path = out / "sweep.h5"
+    final = out / "sweep.h5"
+    # with several processes each writes its own batches to its own part file
+    path = final if processes.count == 1 else out / distributed.part_name(processes)
     values = {**changes, "kappa_v": kappas}
     b = len(kappas)
     if args.resume:
@@ -413,7 +426,7 @@ def cmd_sweep(args) -> int:
     try:
         with _Interrupts() as interrupts:
             result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size, skip=writer.done,
-                               on_batch=writer.batch_done)
+                               on_batch=writer.batch_done, processes=processes)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         writer.f.attrs["status_code"] = INTERRUPTED
@@ -423,6 +436,21 @@ def cmd_sweep(args) -> int:
               f"-o {out} --resume (the same options)", file=sys.stderr)
         return 1
     bar.close()
+    if processes.count > 1:
+        writer.close()
+        distributed.barrier("jaxmps-sweep-batches-done", processes)
+        if processes.index != 0:
+            print(f"process {processes.index} of {processes.count}: its batches are in {path}; process 0 "
+                  f"gathers them into {final}")
+            return 0
+        writer = SweepWriter(final, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
+                             n_steps=case.n_steps(), batch_size=batch_size)
+        parts = [out / distributed.part_name(distributed.Processes(processes.count, k)) for k in range(processes.count)]
+        for part in parts:
+            writer.gather(part)
+        for part in parts:
+            part.unlink()
+        path = final
     full = writer.batch_result()  # every member, the batches of an earlier run included
     summary = sweep.summarise(case, full, result.omega_1)
     failed = int((full.status != 0).sum())

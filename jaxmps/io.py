@@ -362,6 +362,23 @@ class SweepWriter:
         return BatchResult(None, diags, [t[:k] for k in steps], self.f["status"][:],
                            [m.decode() for m in self.f["message"][:]], 0, 0.0, probes, steps)
 
+    def gather(self, path):
+        """Copy the finished members of another file of this sweep (a process's part) into this
+        one."""
+        with h5py.File(path, "r") as g:
+            same = set(g["members"]) == set(self.f["members"]) and all(
+                np.array_equal(g["members"][k][:], self.f["members"][k][:]) for k in g["members"])
+            if not same:
+                raise ValueError(f"{str(path)!r} is a part of another sweep (other members)")
+            rows = np.flatnonzero(g["status"][:] != RUNNING)
+            if not len(rows):
+                return
+            for (group, name), ds in self._series.items():
+                ds[rows, :] = g[group][name][rows, :]
+            for k in ("steps", "status", "message", "last_good_time"):
+                self.f[k][rows] = g[k][rows]
+        self.f.flush()
+
     def finish(self, summary: dict, omega_1: float, code: int, message: str):
         s = self.f.require_group("summary")
         for k, v in summary.items():

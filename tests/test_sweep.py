@@ -178,3 +178,41 @@ def test_a_sweep_in_batches_resumes_and_equals_one_batch(tmp_path):
                     np.testing.assert_allclose(b[name][:], a[name][:], rtol=0, atol=ATOL_M, err_msg=f"{other} {name}")
     bad = sweep("cut", "--resume", "--set", "solver.gamma=0.02")
     assert bad.returncode == 2 and "another case or other settings" in bad.stderr
+
+
+def _free_port():
+    import socket
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_a_sweep_over_two_processes_equals_one_process(tmp_path):
+    """The same sweep spread over two JAX processes on localhost (jax.distributed, CPU
+    collectives), batches dealt round-robin, writes one sweep.h5 equal to a single process's
+    (float64); each process wrote only its own batches, and their part files are gone."""
+    base = [sys.executable, "-m", "jaxmps", "sweep", "parametric-2d", "--omega", "1.8:2.2:3", "--kappa", "0.3",
+            "--quiet", "--set", "time.t_end=0.2", "--batch-size", "1"]
+    for s in TINY:
+        base += ["--set", s]
+    one = subprocess.run([*base, "-o", "one"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert one.returncode == 0, one.stderr
+    coordinator = f"localhost:{_free_port()}"
+    procs = [subprocess.Popen([*base, "-o", "two", "--processes", "2", "--process-id", str(k), "--coordinator",
+                               coordinator], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for k in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-3000:]
+    assert "process 1 of 2" in outs[1][0] and "3 completed" in outs[0][0]
+    assert sorted(x.name for x in (tmp_path / "two").glob("*.h5")) == ["sweep.h5"]
+    with h5py.File(tmp_path / "one/sweep.h5") as a, h5py.File(tmp_path / "two/sweep.h5") as b:
+        assert list(b["status"][:]) == [0] * 3 and list(b["steps"][:]) == list(a["steps"][:])
+        for name in ("probes/side", "probes/wall-max", "diagnostics/cg_iterations", "summary/growth_rate"):
+            np.testing.assert_allclose(b[name][:], a[name][:], rtol=0, atol=ATOL_M, err_msg=name)
+    bad = subprocess.run([*base, "-o", "bad", "--processes", "2", "--process-id", "2"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--process-id: 2 must be an integer in [0, 1]" in bad.stderr
+    bad = subprocess.run([*base, "-o", "bad", "--processes", "2"], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "--coordinator: None must be HOST:PORT" in bad.stderr
