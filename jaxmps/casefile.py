@@ -79,6 +79,7 @@ FIELDS = {
                            "counted) before a run stops"),
     "solver.neighbor_skin": ("l0", "neighbour-list skin"),
     "solver.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
+    "solver.neighbor_list": ("", "neighbour-list build: \"sorted\" cell list (default) or \"jax-md\""),
     "solver.precision": ("", "float32 | float64"),
     "solver.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: a 2D step about twice as "
                                "fast, a 3D neighbour rebuild 1.8 times)"),

@@ -11,6 +11,7 @@ GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
+NEIGHBOR_LISTS = ("sorted", "jax-md")
 RESIDUAL_PRECISIONS = ("working", "float64")
 
 
@@ -65,6 +66,9 @@ class Solver:
     max_escaped: float = 0.01  # fraction of the fluid particles that may leave the domain before a run stops
     neighbor_skin: float = 0.5  # neighbour-list skin, units of l0 (rebuild when a particle moved skin/2)
     capacity_multiplier: float = 1.25  # neighbour capacity over the count at allocation
+    # "sorted": the sorted cell-list build (jaxmps/cell_list.py); "jax-md": jax-md's Dense list
+    # [choice: benchmarks/results/neighbor_build.md]
+    neighbor_list: str = "sorted"
     precision: str = "float32"
     # XLA's YNNPACK fusions in CPU compiles: much slower on the 2D step's short-row reductions and
     # on the neighbour rebuild, about even on a 3D step without one [choice: jaxmps/compile.py]
@@ -86,7 +90,7 @@ class Solver:
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
-                           ("ghost_pressure", GHOST_PRESSURES)):
+                           ("ghost_pressure", GHOST_PRESSURES), ("neighbor_list", NEIGHBOR_LISTS)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
         if self.re_density < 1.0 or self.re_laplacian < 1.0:

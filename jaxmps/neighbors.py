@@ -1,4 +1,6 @@
-"""Neighbour lists from jax-md: allocated on the host, updated inside jit.
+"""Neighbour lists: allocated on the host, updated inside jit. `NeighborBuilder.for_scene`
+gives the scene's builder: the sorted cell-list build of `cell_list.py` (the default) or, with
+`solver.neighbor_list = "jax-md"`, jax-md's Dense list (this module), both with the layout below.
 
 One Dense (N x K) list at the larger (Laplacian) radius serves both radii. Each row is ordered
 at every rebuild so that the pairs within the density radius plus the skin come first: until
@@ -79,8 +81,11 @@ class Neighbors:
         return self.wide.did_buffer_overflow | self.density_overflow
 
     def set(self, **kw):
-        """As jax-md's `NeighborList.set`, plus `density_slots`."""
+        """As jax-md's `NeighborList.set`, plus `density_slots`; a new `idx` sets the row
+        capacity (`max_occupancy`) to its width."""
         slots = kw.pop("density_slots", self.density_slots)
+        if "idx" in kw:
+            kw.setdefault("max_occupancy", int(kw["idx"].shape[1]))
         return Neighbors(self.wide.set(**kw) if kw else self.wide, self.density_overflow, slots)
 
 
@@ -99,13 +104,17 @@ class NeighborBuilder:
     batch_axis: str | None = None
 
     @classmethod
-    def for_scene(cls, scene, solver) -> "NeighborBuilder":
+    def for_scene(cls, scene, solver):
+        """The builder `solver.neighbor_list` names for this scene."""
         l0 = scene.l0
         cutoff = max(solver.re_laplacian, solver.re_density) * l0
         skin = solver.neighbor_skin * l0
         margin = cutoff + skin
         origin = np.asarray(scene.domain_lo, float) - margin
         box = np.asarray(scene.domain_hi, float) + margin - origin
+        if solver.neighbor_list == "sorted":
+            from .cell_list import CellListBuilder
+            return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
         return cls(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):
@@ -131,6 +140,21 @@ class NeighborBuilder:
         near = int(np.max(np.asarray(self._near(wide)[1]), initial=0))
         slots = min(int(np.ceil(near * self.capacity_multiplier)) + int(extra_capacity), int(wide.idx.shape[1]))
         return self._ordered(Neighbors(wide, jnp.asarray(False), max(slots, 1)))
+
+    def allocate_batch(self, positions, extra_capacity: int = 0):
+        """One list per member with a shared capacity (the worst member's) and cell capacity,
+        stacked along the batch axis."""
+        lists = [self.allocate(jnp.asarray(p), extra_capacity=extra_capacity) for p in positions]
+        k = max(capacity(n) for n in lists)
+        cells = max(int(n.wide.cell_list_capacity or 0) for n in lists)
+        lists = [self.allocate(jnp.asarray(p), extra_capacity=extra_capacity + k - capacity(n))
+                 for p, n in zip(positions, lists)]
+        # jax-md builds new cell-list functions per allocation; equal parameters make them
+        # interchangeable, and one shared set is what lets the lists stack as a pytree
+        slots = max(n.density_slots for n in lists)
+        lists = [n.set(cell_list_capacity=cells or None, max_occupancy=k, cell_list_fn=lists[0].wide.cell_list_fn,
+                       density_slots=slots) for n in lists]
+        return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
 
     def update(self, position, neighbors):
         """Update inside jit; shapes are kept, an overflow sets a sticky flag. A rebuild (jax-md
@@ -197,7 +221,10 @@ class NeighborBuilder:
 
 
 def snapshot(neighbors) -> dict:
-    """What `NeighborBuilder.restore` needs to rebuild this list exactly (host arrays and ints)."""
+    """What the builder's `restore` needs to rebuild this list exactly (host arrays and ints)."""
+    if not isinstance(neighbors, Neighbors):
+        from .cell_list import CellListBuilder
+        return CellListBuilder.snapshot(neighbors)
     wide = neighbors.wide
     return {"idx": np.asarray(wide.idx), "reference_position": np.asarray(wide.reference_position),
             "cell_list_capacity": int(wide.cell_list_capacity or 0), "max_occupancy": int(wide.max_occupancy),

@@ -270,19 +270,7 @@ class Simulation:
         return self._batch_chunk
 
     def _allocate_batch(self, positions, extra):
-        """One list per member with a shared capacity (the worst member's) and cell capacity,
-        stacked along the batch axis."""
-        lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra) for p in positions]
-        k = max(capacity(n) for n in lists)
-        cells = max(int(n.wide.cell_list_capacity or 0) for n in lists)
-        lists = [self.builder.allocate(jnp.asarray(p), extra_capacity=extra + k - capacity(n))
-                 for p, n in zip(positions, lists)]
-        # jax-md builds new cell-list functions per allocation; equal parameters make them
-        # interchangeable, and one shared set is what lets the lists stack as a pytree
-        slots = max(n.density_slots for n in lists)
-        lists = [n.set(cell_list_capacity=cells or None, max_occupancy=k, cell_list_fn=lists[0].wide.cell_list_fn,
-                       density_slots=slots) for n in lists]
-        return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
+        return self.builder.allocate_batch(positions, extra)
 
     def _total(self, t_end, n_steps, start):
         if n_steps is None:

@@ -85,8 +85,7 @@ def test_capacity_exhausted_mid_run_is_repaired_and_equals_ample_capacity():
     sim = Simulation(m, 20)
     ample = first.neighbors
     half = ample.idx.shape[1] // 2
-    starved = ample.set(idx=ample.idx[:, :half], max_occupancy=half,
-                        reference_position=ample.reference_position + 10 * s.l0)
+    starved = ample.set(idx=ample.idx[:, :half], reference_position=ample.reference_position + 10 * s.l0)
     a = sim.run(n_steps=40, state=first.state, neighbors=starved)
     b = sim.run(n_steps=40, state=first.state, neighbors=ample)
     assert a.ok and b.ok and int(a.state.step) == int(b.state.step) == 140

@@ -1,0 +1,206 @@
+"""A sorted cell-list build of the Dense neighbour list (the default; jax-md's is one setting
+away, `solver.neighbor_list = "jax-md"`).
+
+The particles are sorted by a key that is their cell in all axes but the longest, then their
+coordinate along the longest (quantised to 16 bits): the particles of one row of cells along that
+axis are then contiguous and ordered along it. A particle's candidates are, for each of the
+(2 s + 1)^(D-1) rows of cells around it (cells of side (cutoff + skin) / s, s = `split`), the
+contiguous run of that row within (cutoff + skin) of it along the long axis: two binary searches.
+Each run is read through a fixed window of `window` slots; distances are computed once; the pairs
+within the density radius plus the skin go first, the rest after, each in candidate order, by one
+sort of a packed key per row (what `NeighborBuilder` does with jax-md's list and an argsort).
+jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
+every distance twice and compacts by a scatter: about 2.5-6x more time at 7,000-11,500 3D
+particles (benchmarks/results/neighbor_build.md).
+
+The list's pair order depends only on the positions, not on the capacities, so a list
+allocated afresh equals a restored one.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+QUANTUM = 1 << 16  # steps of the long axis in the sort key
+TIER = 20  # bit of the packed sort key above the candidate number (candidates < 2^20)
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class CellNeighbors:
+    """A Dense list (N x K) whose rows put the density-radius pairs first. `window` and
+    `density_slots` are static; `overflow` is a sticky flag (a row, a window or the density
+    slots were too small at a rebuild: the host reallocates)."""
+
+    idx: jnp.ndarray
+    reference_position: jnp.ndarray
+    overflow: jnp.ndarray
+    window: int
+    density_slots: int
+
+    def tree_flatten(self):
+        return (self.idx, self.reference_position, self.overflow), (self.window, self.density_slots)
+
+    @classmethod
+    def tree_unflatten(cls, static, children):
+        return cls(*children, *static)
+
+    @property
+    def did_buffer_overflow(self):
+        return self.overflow
+
+    def set(self, **kw):
+        return dataclasses.replace(self, **kw)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CellListBuilder:
+    """Allocation (host) and update (jit) of the sorted cell-list build of one scene; the same
+    interface as `neighbors.NeighborBuilder`."""
+
+    cutoff: float
+    density_cutoff: float
+    skin: float
+    origin: np.ndarray
+    box: np.ndarray
+    capacity_multiplier: float
+    batch_axis: str | None = None
+    split: int = 3  # cells per list radius: 3 reads fewer candidates than 2 in 3D (the benchmark)
+
+    def _layout(self):
+        d = len(self.box)
+        long = int(np.argmax(self.box))
+        lead = [a for a in range(d) if a != long]
+        side = (self.cutoff + self.skin) / self.split
+        grid = np.maximum(1, np.ceil(self.box[lead] / side).astype(np.int64))
+        if np.prod(grid) * QUANTUM >= 2**31:
+            raise ValueError(f"neighbour list: {int(np.prod(grid))} rows of cells are too many for the int32 sort key")
+        strides = np.array([int(np.prod(grid[k + 1:])) for k in range(d - 1)], np.int32)
+        offsets = np.stack(np.meshgrid(*[np.arange(-self.split, self.split + 1)] * (d - 1), indexing="ij"),
+                           -1).reshape(-1, d - 1).astype(np.int32)
+        scale = (QUANTUM - 1) / float(self.box[long])
+        reach = int(math.ceil((self.cutoff + self.skin) * scale)) + 1
+        return long, lead, side, grid.astype(np.int32), strides, offsets, scale, reach
+
+    def _runs(self, x):
+        """Sort order, and per particle and row of cells the run [start, stop) of sorted ids."""
+        long, lead, side, grid, strides, offsets, scale, reach = self._layout()
+        cell = jnp.clip(jnp.floor(x[:, lead] / side).astype(jnp.int32), 0, grid - 1)
+        q = jnp.clip(jnp.floor(x[:, long] * scale).astype(jnp.int32), 0, QUANTUM - 1)
+        key = jnp.sum(cell * strides, axis=-1) * QUANTUM + q
+        order = jnp.argsort(key, stable=True).astype(jnp.int32)
+        sorted_key = key[order]
+        rows = cell[:, None, :] + offsets[None]
+        inside = jnp.all((rows >= 0) & (rows < grid), axis=-1)
+        row = jnp.sum(jnp.clip(rows, 0, grid - 1) * strides, axis=-1) * QUANTUM
+        start = jnp.searchsorted(sorted_key, row + jnp.maximum(q - reach, 0)[:, None], side="left")
+        stop = jnp.searchsorted(sorted_key, row + jnp.minimum(q + reach, QUANTUM - 1)[:, None], side="right")
+        return order, start.astype(jnp.int32), jnp.where(inside, stop, start).astype(jnp.int32)
+
+    def _candidates(self, x, window):
+        """(N, C) candidate ids, and whether each lies within the list radius / the density
+        radius (plus the skin); the longest run."""
+        n = x.shape[0]
+        order, start, stop = self._runs(x)
+        slot = start[..., None] + jnp.arange(window, dtype=jnp.int32)
+        valid = (slot < stop[..., None]).reshape(n, -1)
+        j = order[jnp.minimum(slot, n - 1)].reshape(n, -1)
+        d2 = jnp.sum((x[j] - x[:, None, :]) ** 2, axis=-1)
+        other = valid & (j != jnp.arange(n, dtype=jnp.int32)[:, None])
+        within = other & (d2 < (self.cutoff + self.skin) ** 2)
+        near = within & (d2 < (self.density_cutoff + self.skin) ** 2)
+        return j, within, near, jnp.max(stop - start)
+
+    def _build(self, x, window: int, capacity: int, density_slots: int):
+        """(idx (N, capacity), overflow) at positions x (shifted into the box)."""
+        n = x.shape[0]
+        j, within, near, longest = self._candidates(x, window)
+        c = j.shape[1]
+        tier = jnp.where(near, 0, jnp.where(within, 1, 2)).astype(jnp.int32)
+        packed = jnp.sort((tier << TIER) | jnp.arange(c, dtype=jnp.int32)[None, :], axis=1)[:, :capacity]
+        if packed.shape[1] < capacity:  # fewer candidates than slots: pad
+            packed = jnp.pad(packed, ((0, 0), (0, capacity - packed.shape[1])), constant_values=2 << TIER)
+        idx = jnp.where((packed >> TIER) < 2, jnp.take_along_axis(j, packed & ((1 << TIER) - 1), axis=1), n)
+        count, count_near = jnp.sum(within, axis=1), jnp.sum(near, axis=1)
+        overflow = (longest > window) | jnp.any(count > capacity) | jnp.any(count_near > density_slots)
+        return idx.astype(jnp.int32), overflow
+
+    def _jit(self, name, static=()):
+        """One compiled function per builder: allocations (a start, an overflow, every member of
+        a batch) reuse it instead of tracing again."""
+        cache = self.__dict__.setdefault("_jit_cache", {})
+        if name not in cache:
+            cache[name] = jax.jit(getattr(self, name), static_argnums=static)
+        return cache[name]
+
+    def _shifted(self, position):
+        return position - self.origin.astype(position.dtype)
+
+    def sizes(self, position, extra_capacity: int = 0):
+        """(window, capacity, density slots) for these positions: the counts times the capacity
+        multiplier, plus `extra_capacity` (host)."""
+        x = self._shifted(jnp.asarray(position))
+        _, start, stop = self._jit("_runs")(x)
+        longest = int(np.max(np.asarray(stop - start), initial=1))
+        window = int(math.ceil(longest * self.capacity_multiplier)) + int(extra_capacity)
+        _, within, near, _ = self._jit("_candidates", (1,))(x, longest)
+        m = self.capacity_multiplier
+        capacity = int(math.ceil(int(np.max(np.asarray(jnp.sum(within, 1)), initial=1)) * m)) + int(extra_capacity)
+        slots = int(math.ceil(int(np.max(np.asarray(jnp.sum(near, 1)), initial=1)) * m)) + int(extra_capacity)
+        return max(window, 1), max(capacity, 1), max(min(slots, capacity), 1)
+
+    def allocate(self, position, extra_capacity: int = 0, sizes=None):
+        """Allocate on the host (not jittable); `sizes` (window, capacity, density slots)
+        overrides the counted ones (a batch shares the worst member's)."""
+        position = jnp.asarray(position)
+        window, capacity, slots = self.sizes(position, extra_capacity) if sizes is None else sizes
+        idx, overflow = self._jit("_build", (1, 2, 3))(self._shifted(position), window, capacity, slots)
+        return CellNeighbors(idx, position, overflow, window, slots)
+
+    def allocate_batch(self, positions, extra_capacity: int = 0):
+        """One list per member with the worst member's sizes, stacked along a leading axis."""
+        sizes = np.max([self.sizes(p, extra_capacity) for p in positions], axis=0)
+        lists = [self.allocate(p, sizes=tuple(int(s) for s in sizes)) for p in positions]
+        return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
+
+    def _rebuild(self, position, n: CellNeighbors):
+        idx, overflow = self._build(self._shifted(position), n.window, n.idx.shape[1], n.density_slots)
+        return CellNeighbors(idx, position, n.overflow | overflow, n.window, n.density_slots)
+
+    def update(self, position, neighbors: CellNeighbors):
+        """Inside jit: rebuild once a particle moved half the skin since the last build (as
+        jax-md), shapes kept, an overflow sets the sticky flag. With `batch_axis` (inside
+        `jax.vmap`) the batch asks once, as a scalar, whether any member needs it, and only then
+        each member rebuilds or not (`neighbors.NeighborBuilder.update`)."""
+        moved2 = jnp.max(jnp.sum((position - neighbors.reference_position) ** 2, axis=-1))
+        threshold = (0.5 * self.skin) ** 2
+
+        def per_member(n):
+            return jax.lax.cond(moved2 > threshold, lambda m: self._rebuild(position, m), lambda m: m, n)
+
+        if self.batch_axis is None:
+            return per_member(neighbors)
+        any_member = jax.lax.psum((moved2 > threshold).astype(jnp.int32), self.batch_axis) > 0
+        return jax.lax.cond(any_member, per_member, lambda m: m, neighbors)
+
+    def restore(self, position, saved: dict):
+        """The list `snapshot` saved: its pairs, reference positions and sizes."""
+        idx = jnp.asarray(saved["idx"])
+        if "window" not in saved:  # a file of the jax-md builder: a list built afresh
+            return self.allocate(position)
+        return CellNeighbors(idx, jnp.asarray(saved["reference_position"]), jnp.asarray(False), int(saved["window"]),
+                             int(saved["density_slots"]))
+
+    def inside_domain(self, position, xp=np):
+        """Whether each position is inside the box the cell list covers."""
+        o = self.origin.astype(position.dtype)
+        return xp.all((position > o) & (position < o + self.box.astype(position.dtype)), axis=-1)
+
+    @staticmethod
+    def snapshot(neighbors: CellNeighbors) -> dict:
+        return {"idx": np.asarray(neighbors.idx), "reference_position": np.asarray(neighbors.reference_position),
+                "window": int(neighbors.window), "density_slots": int(neighbors.density_slots)}
