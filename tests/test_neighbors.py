@@ -1,0 +1,102 @@
+"""The neighbour-list builders: the sorted cell-list build (the default) against brute force and
+against jax-md's, its row order, its rebuild rule and its overflow flag."""
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import scene as sc
+from jaxmps.cell_list import CellNeighbors
+from jaxmps.config import Fluid, Solver
+from jaxmps.neighbors import Neighbors, NeighborBuilder
+from jaxmps.simulate import Simulation
+from jaxmps.step import make_model
+
+
+def disordered(dimension, l0, seed=0):
+    """A tank's particles, the fluid shaken by 0.3 l0 (off any lattice: rows of every length)."""
+    s = sc.tank((0.3, 0.2) if dimension == 2 else (0.12, 0.1, 0.12), 0.1 if dimension == 2 else 0.06, l0)
+    r = np.array(s.position)
+    rng = np.random.default_rng(seed)
+    r[: s.n_fluid] += 0.3 * l0 * rng.uniform(-1, 1, size=(s.n_fluid, dimension))
+    return s, jnp.asarray(r, jnp.float32)
+
+
+def brute_force(r, radius):
+    r = np.asarray(r, np.float64)
+    d2 = ((r[:, None, :] - r[None, :, :]) ** 2).sum(-1)
+    np.fill_diagonal(d2, np.inf)
+    return [frozenset(np.flatnonzero(row < radius**2).tolist()) for row in d2]
+
+
+@pytest.mark.parametrize("dimension, l0", [(2, 0.01), (3, 0.02)])
+def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
+    """Every pair within the list radius (cutoff + skin) and no other, the pairs within the
+    density radius plus the skin first; the same pair sets as jax-md's list. The margin: pairs
+    within 1e-5 l0 of either radius may fall either side in float32."""
+    s, r = disordered(dimension, l0)
+    solver = Solver()
+    b = NeighborBuilder.for_scene(s, solver)
+    assert b.__class__.__name__ == "CellListBuilder"
+    nb = b.allocate(r)
+    assert isinstance(nb, CellNeighbors) and not bool(nb.did_buffer_overflow)
+    n = s.n_particles
+    idx = np.asarray(nb.idx)
+    rc, rd = b.cutoff + b.skin, b.density_cutoff + b.skin
+    rr = np.asarray(r, np.float64)
+    for i, row in enumerate(idx):
+        ids = row[row < n]
+        assert np.all(row[len(ids):] == n)  # padding at the end
+        d = np.linalg.norm(rr[ids] - rr[i], axis=1)
+        near = d < rd
+        # the near pairs first (the rows ordered), all within the density slots
+        k = int(near.sum())
+        assert near[:k].all() and k <= nb.density_slots
+    expected = brute_force(r, rc)
+    found = [frozenset(row[row < n].tolist()) for row in idx]
+    edge = [frozenset(j for j in (e ^ f) if abs(np.linalg.norm(rr[j] - rr[i]) - rc) > 1e-5 * l0)
+            for i, (e, f) in enumerate(zip(expected, found))]
+    assert not any(edge)
+    jm = NeighborBuilder.for_scene(s, dataclasses.replace(solver, neighbor_list="jax-md"))
+    other = jm.allocate(r)
+    assert isinstance(other, Neighbors)
+    assert [frozenset(row[row < n].tolist()) for row in np.asarray(other.idx)] == found
+
+
+def test_sorted_update_rebuilds_at_half_the_skin_and_flags_overflow():
+    """The list is kept while every particle moved less than half the skin and rebuilt past it
+    (as jax-md's); a rebuild whose rows or windows no longer fit sets the sticky overflow flag."""
+    s, r = disordered(2, 0.01)
+    b = NeighborBuilder.for_scene(s, Solver())
+    nb = b.allocate(r)
+    small = r.at[0].add(jnp.asarray([0.45 * b.skin, 0.0], r.dtype))
+    kept = b.update(small, nb)
+    assert np.array_equal(np.asarray(kept.reference_position), np.asarray(nb.reference_position))
+    large = r.at[0].add(jnp.asarray([0.55 * b.skin, 0.0], r.dtype))
+    rebuilt = b.update(large, nb)
+    assert np.array_equal(np.asarray(rebuilt.reference_position), np.asarray(large))
+    assert not bool(rebuilt.did_buffer_overflow)
+    cramped = nb.set(window=2)
+    assert bool(b.update(large, cramped).did_buffer_overflow)
+    few = nb.set(idx=nb.idx[:, :10])
+    assert bool(b.update(large, few).did_buffer_overflow)
+    # sticky: a later update that fits keeps the flag
+    flagged = b.update(large, cramped)
+    assert bool(b.update(large, flagged.set(window=nb.window)).did_buffer_overflow)
+
+
+def test_a_run_with_either_builder_is_the_same():
+    """A dam break's first 60 steps (rebuilds on the way), float64: the sorted build and jax-md's
+    list give the same run to round-off (their rows list the same pairs in another order:
+    1e-9 m bound on positions, measured below 1e-12 m)."""
+    s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
+    runs = {}
+    for name in ("sorted", "jax-md"):
+        m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11, neighbor_list=name), 5e-4)
+        r = Simulation(m, 20).run(n_steps=60)
+        assert r.ok
+        runs[name] = np.asarray(r.state.position)
+    moved = np.abs(runs["sorted"] - np.asarray(s.position)).max()
+    assert moved > 0.5 * 0.5 * 0.01  # the particles moved past half the skin: the lists rebuilt
+    np.testing.assert_allclose(runs["sorted"], runs["jax-md"], rtol=0, atol=1e-9)
