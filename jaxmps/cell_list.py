@@ -25,6 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .neighbors import ListGeometry
+
 QUANTUM = 1 << 16  # steps of the long axis in the sort key
 TIER = 20  # bit of the packed sort key above the candidate number (candidates < 2^20)
 
@@ -58,17 +60,10 @@ class CellNeighbors:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class CellListBuilder:
+class CellListBuilder(ListGeometry):
     """Allocation (host) and update (jit) of the sorted cell-list build of one scene; the same
     interface as `neighbors.NeighborBuilder`."""
 
-    cutoff: float
-    density_cutoff: float
-    skin: float
-    origin: np.ndarray
-    box: np.ndarray
-    capacity_multiplier: float
-    batch_axis: str | None = None
     split: int = 3  # cells per list radius: 3 reads fewer candidates than 2 in 3D (the benchmark)
 
     def _layout(self):
@@ -194,11 +189,6 @@ class CellListBuilder:
             return self.allocate(position)
         return CellNeighbors(idx, jnp.asarray(saved["reference_position"]), jnp.asarray(False), int(saved["window"]),
                              int(saved["density_slots"]))
-
-    def inside_domain(self, position, xp=np):
-        """Whether each position is inside the box the cell list covers."""
-        o = self.origin.astype(position.dtype)
-        return xp.all((position > o) & (position < o + self.box.astype(position.dtype)), axis=-1)
 
     @staticmethod
     def snapshot(neighbors: CellNeighbors) -> dict:

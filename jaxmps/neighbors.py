@@ -90,8 +90,9 @@ class Neighbors:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class NeighborBuilder:
-    """Allocation (host) and update (jit) of the neighbour list of one scene."""
+class ListGeometry:
+    """What every builder of the list is made of: radii (m), the box its cells cover (from
+    `origin`, size `box`) and the capacity over the count at allocation."""
 
     cutoff: float
     density_cutoff: float
@@ -100,8 +101,18 @@ class NeighborBuilder:
     box: np.ndarray
     capacity_multiplier: float
     # inside `jax.vmap(..., axis_name=batch_axis)`: the name of the batch axis, so that `update`
-    # takes the rebuild decision once for all members (see there); None for a single run
+    # takes the rebuild decision once for all members; None for a single run
     batch_axis: str | None = None
+
+    def inside_domain(self, position, xp=np):
+        """Whether each position is inside the box the cell list covers."""
+        o = self.origin.astype(position.dtype)
+        return xp.all((position > o) & (position < o + self.box.astype(position.dtype)), axis=-1)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class NeighborBuilder(ListGeometry):
+    """Allocation (host) and update (jit) of jax-md's neighbour list of one scene."""
 
     @classmethod
     def for_scene(cls, scene, solver):
@@ -213,12 +224,6 @@ class NeighborBuilder:
         if "density_slots" not in saved:  # a file from before the ordered rows: order them now
             return self._ordered(Neighbors(wide, jnp.asarray(False), nbrs.density_slots))
         return Neighbors(wide, jnp.asarray(False), int(saved["density_slots"]))
-
-    def inside_domain(self, position, xp=np):
-        """Whether each position is inside the box the cell list covers."""
-        o = self.origin.astype(position.dtype)
-        return xp.all((position > o) & (position < o + self.box.astype(position.dtype)), axis=-1)
-
 
 def snapshot(neighbors) -> dict:
     """What the builder's `restore` needs to rebuild this list exactly (host arrays and ints)."""
