@@ -10,11 +10,11 @@ Each run is read through a fixed window of `window` slots; distances are compute
 within the density radius plus the skin go first, the rest after, each in candidate order, by one
 sort of a packed key per row (what `NeighborBuilder` does with jax-md's list and an argsort).
 jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
-every distance twice and compacts by a scatter: about 2.5-6x more time at 7,000-11,500 3D
-particles (benchmarks/results/neighbor_build.md).
+every distance twice and compacts by a scatter, which takes several times longer
+(benchmarks/results/neighbor_build.md, docs/method-choices.md).
 
-The list's pair order depends only on the positions, not on the capacities, so a list
-allocated afresh equals a restored one.
+The pair order within a row depends only on the positions, not on the capacities: a list
+reallocated with more room lists the same pairs in the same order.
 """
 from __future__ import annotations
 
