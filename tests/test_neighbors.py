@@ -89,7 +89,7 @@ def test_sorted_update_rebuilds_at_half_the_skin_and_flags_overflow():
 def test_a_run_with_either_builder_is_the_same():
     """A dam break's first 60 steps (rebuilds on the way), float64: the sorted build and jax-md's
     list give the same run to round-off (their rows list the same pairs in another order:
-    1e-9 m bound on positions, measured below 1e-12 m)."""
+    1e-9 m bound on positions, measured 6e-16 m)."""
     s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
     runs = {}
     for name in ("sorted", "jax-md"):
