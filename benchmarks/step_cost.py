@@ -160,7 +160,7 @@ def main():
         f"{''.join(f' --set {x}' for x in args.set)}` on {platform.processor() or platform.machine()}, "
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
         "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
-        "call minus one run. `update` is the jax-md neighbour update without a rebuild, `rebuild` with one;",
+        "call minus one run. `update` is the neighbour update (the default sorted cell-list build) without a rebuild, `rebuild` with one;",
         "`operators` is the pair geometry at both radii, number density, surface detection, the corrective",
         "matrix, divergence, gradient and the viscous Laplacian; `K` is the neighbour capacity (pair slots per row)",
         "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
