@@ -125,7 +125,9 @@ class NeighborBuilder(ListGeometry):
         box = np.asarray(scene.domain_hi, float) + margin - origin
         if solver.neighbor_list == "sorted":
             from .cell_list import CellListBuilder
-            return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
+            builder = CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
+            builder._layout()  # a domain its sort key cannot hold is refused here, before any compile
+            return builder
         return cls(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):

@@ -100,3 +100,12 @@ def test_a_run_with_either_builder_is_the_same():
     moved = np.abs(runs["sorted"] - np.asarray(s.position)).max()
     assert moved > 0.5 * 0.5 * 0.01  # the particles moved past half the skin: the lists rebuilt
     np.testing.assert_allclose(runs["sorted"], runs["jax-md"], rtol=0, atol=1e-9)
+
+
+def test_a_domain_too_wide_for_the_sort_key_is_refused_with_the_way_out():
+    """The sort key is an int32 (row of cells x 2^16 + position along the long axis): a domain
+    of more rows than that holds is refused, naming the setting and its alternative."""
+    from jaxmps.cell_list import CellListBuilder
+    b = CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
+    with pytest.raises(ValueError, match="solver.neighbor_list: 'sorted' cannot key .* use solver.neighbor_list"):
+        b._layout()
