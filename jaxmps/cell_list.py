@@ -58,6 +58,11 @@ class CellNeighbors:
     def set(self, **kw):
         return dataclasses.replace(self, **kw)
 
+    def snapshot(self) -> dict:
+        """What `CellListBuilder.restore` needs to rebuild this list exactly."""
+        return {"idx": np.asarray(self.idx), "reference_position": np.asarray(self.reference_position),
+                "window": int(self.window), "density_slots": int(self.density_slots)}
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class CellListBuilder(ListGeometry):
@@ -65,6 +70,9 @@ class CellListBuilder(ListGeometry):
     interface as `neighbors.NeighborBuilder`."""
 
     split: int = 3  # cells per list radius: 3 reads fewer candidates than 2 in 3D (the benchmark)
+
+    def __post_init__(self):
+        self._layout()  # a domain the sort key cannot hold is refused when the builder is made
 
     def _layout(self):
         d = len(self.box)
@@ -191,8 +199,3 @@ class CellListBuilder(ListGeometry):
             return self.allocate(position)
         return CellNeighbors(idx, jnp.asarray(saved["reference_position"]), jnp.asarray(False), int(saved["window"]),
                              int(saved["density_slots"]))
-
-    @staticmethod
-    def snapshot(neighbors: CellNeighbors) -> dict:
-        return {"idx": np.asarray(neighbors.idx), "reference_position": np.asarray(neighbors.reference_position),
-                "window": int(neighbors.window), "density_slots": int(neighbors.density_slots)}

@@ -404,6 +404,11 @@ def cmd_sweep(args) -> int:
     path = final if processes.count == 1 else out / distributed.part_name(processes)
     values = {**changes, "kappa_v": kappas}
     b = len(kappas)
+
+    def new_writer(at, batch_size):
+        return SweepWriter(at, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
+                           n_steps=case.n_steps(), batch_size=batch_size)
+
     if args.resume:
         try:
             writer = SweepWriter.resume(path, case, values)
@@ -413,8 +418,7 @@ def cmd_sweep(args) -> int:
     else:
         out.mkdir(parents=True, exist_ok=True)
         batch_size = args.batch_size or sweep.default_batch_size(case.build_scene(), model.solver, b)
-        writer = SweepWriter(path, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
-                             n_steps=case.n_steps(), batch_size=batch_size)
+        writer = new_writer(path, batch_size)
     dt, total = case.time.dt, case.n_steps()
     bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)
 
@@ -425,8 +429,10 @@ def cmd_sweep(args) -> int:
 
     try:
         with _Interrupts() as interrupts:
-            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size, skip=writer.done,
-                               on_batch=writer.batch_done, processes=processes)
+            # a batch finished before, or another process's (batch k runs on process k mod P)
+            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size,
+                               skip=lambda part: writer.done(part) or not processes.owns(part.start // batch_size),
+                               on_batch=writer.batch_done)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         writer.f.attrs["status_code"] = INTERRUPTED
@@ -443,8 +449,7 @@ def cmd_sweep(args) -> int:
             print(f"process {processes.index} of {processes.count}: its batches are in {path}; process 0 "
                   f"gathers them into {final}")
             return 0
-        writer = SweepWriter(final, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
-                             n_steps=case.n_steps(), batch_size=batch_size)
+        writer = new_writer(final, batch_size)
         parts = [out / distributed.part_name(distributed.Processes(processes.count, k)) for k in range(processes.count)]
         for part in parts:
             writer.gather(part)

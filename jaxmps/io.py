@@ -64,6 +64,20 @@ def _closed_on_error(f):
         raise
 
 
+def _reopen(path, missing: str):
+    """The file at `path` opened for appending; ValueError saying `missing` when there is none."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--resume: {str(path)!r} does not exist; {missing}")
+    return h5py.File(path, "r+")
+
+
+def _same_members(group, values: dict) -> bool:
+    """Whether a sweep file's /members group holds exactly `values` ({field: values})."""
+    return set(values) == set(group) and all(np.array_equal(np.asarray(v, float), group[k][:])
+                                             for k, v in values.items())
+
+
 class RunWriter:
     """Writes one run. `frame` appends a saved frame, `chunk` the per-step series, `checkpoint`
     the state to resume from; each flushes. `RunWriter.resume(path)` reopens a stopped run."""
@@ -150,9 +164,7 @@ class RunWriter:
         """Reopen a stopped run: (writer, case, restart) with the series and frames cut back to
         the last checkpoint. Raises ValueError when there is nothing to resume."""
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"--resume: {str(path)!r} does not exist; run without --resume first")
-        f = h5py.File(path, "r+")
+        f = _reopen(path, "run without --resume first")
         with _closed_on_error(f):
             case = read_case(f)
             if "restart" not in f:
@@ -300,17 +312,13 @@ class SweepWriter:
         """Reopen a stopped sweep of the same case and members (its batch size is the writer's
         `batch_size`); ValueError when the file holds another case or other members."""
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"--resume: {str(path)!r} does not exist; run the sweep without --resume first")
-        f = h5py.File(path, "r+")
+        f = _reopen(path, "run the sweep without --resume first")
         with _closed_on_error(f):
             stored = read_case(f)
             if case_text(stored) != case_text(case):
                 raise ValueError(f"--resume: {str(path)!r} holds another case or other settings; resume with the "
                                  "same case, --set options and members")
-            same = set(values) == set(f["members"]) and all(
-                np.array_equal(np.asarray(v, float), f["members"][k][:]) for k, v in values.items())
-            if not same:
+            if not _same_members(f["members"], values):
                 raise ValueError(f"--resume: {str(path)!r} holds other members; resume with the same --omega, "
                                  "--amplitude or --kappa")
         writer = cls(path, None, values, (), (), n_steps=0, batch_size=0, _file=f)
@@ -366,9 +374,7 @@ class SweepWriter:
         """Copy the finished members of another file of this sweep (a process's part) into this
         one."""
         with h5py.File(path, "r") as g:
-            same = set(g["members"]) == set(self.f["members"]) and all(
-                np.array_equal(g["members"][k][:], self.f["members"][k][:]) for k in g["members"])
-            if not same:
+            if not _same_members(g["members"], {k: v[:] for k, v in self.f["members"].items()}):
                 raise ValueError(f"{str(path)!r} is a part of another sweep (other members)")
             rows = np.flatnonzero(g["status"][:] != RUNNING)
             if not len(rows):

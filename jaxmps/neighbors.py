@@ -80,6 +80,13 @@ class Neighbors:
     def did_buffer_overflow(self):
         return self.wide.did_buffer_overflow | self.density_overflow
 
+    def snapshot(self) -> dict:
+        """What `NeighborBuilder.restore` needs to rebuild this list exactly."""
+        wide = self.wide
+        return {"idx": np.asarray(wide.idx), "reference_position": np.asarray(wide.reference_position),
+                "cell_list_capacity": int(wide.cell_list_capacity or 0), "max_occupancy": int(wide.max_occupancy),
+                "density_slots": int(self.density_slots)}
+
     def set(self, **kw):
         """As jax-md's `NeighborList.set`, plus `density_slots`; a new `idx` sets the row
         capacity (`max_occupancy`) to its width."""
@@ -125,9 +132,7 @@ class NeighborBuilder(ListGeometry):
         box = np.asarray(scene.domain_hi, float) + margin - origin
         if solver.neighbor_list == "sorted":
             from .cell_list import CellListBuilder
-            builder = CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
-            builder._layout()  # a domain its sort key cannot hold is refused here, before any compile
-            return builder
+            return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
         return cls(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):
@@ -229,13 +234,7 @@ class NeighborBuilder(ListGeometry):
 
 def snapshot(neighbors) -> dict:
     """What the builder's `restore` needs to rebuild this list exactly (host arrays and ints)."""
-    if not isinstance(neighbors, Neighbors):
-        from .cell_list import CellListBuilder
-        return CellListBuilder.snapshot(neighbors)
-    wide = neighbors.wide
-    return {"idx": np.asarray(wide.idx), "reference_position": np.asarray(wide.reference_position),
-            "cell_list_capacity": int(wide.cell_list_capacity or 0), "max_occupancy": int(wide.max_occupancy),
-            "density_slots": int(neighbors.density_slots)}
+    return neighbors.snapshot()
 
 
 def capacity(neighbors) -> int:

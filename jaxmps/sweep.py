@@ -198,7 +198,7 @@ def batches(size: int, batch_size: int) -> list:
 
 def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto",
         on_chunk: Callable | None = None, response: str | None = None, batch_size: int | None = None,
-        skip: Callable | None = None, on_batch: Callable | None = None, processes=None) -> SweepResult:
+        skip: Callable | None = None, on_batch: Callable | None = None) -> SweepResult:
     """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case.
 
     The members run as vmapped batches of `batch_size` (default: as many as fit in half the free
@@ -206,9 +206,8 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     each batch's chunks with `Chunk.members` saying which members they are. `skip(members)`
     (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
-    as each batch ends, with its BatchResult (the sweep file records it). `processes`
-    (`distributed.Processes`) runs only this process's share of the batches (round-robin); the
-    others' members are then absent here too."""
+    as each batch ends, with its BatchResult (the sweep file records it). A process of a sweep
+    spread over several (`jaxmps.distributed`) skips the batches of the others."""
     from .simulate import Simulation
     from .theory import omega_n
     scene, model, probes, _ = case.build()
@@ -221,8 +220,8 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     state = case.initial_state(sim, scene)
     t_end = case.time.t_end if t_end is None else t_end
     parts = []
-    for k, part in enumerate(batches(b, batch_size)):
-        if (processes is not None and not processes.owns(k)) or (skip is not None and skip(part)):
+    for part in batches(b, batch_size):
+        if skip is not None and skip(part):
             continue
         size = part.stop - part.start
         shard = default_sharding(size) if sharding == "auto" else sharding

@@ -106,6 +106,5 @@ def test_a_domain_too_wide_for_the_sort_key_is_refused_with_the_way_out():
     """The sort key is an int32 (row of cells x 2^16 + position along the long axis): a domain
     of more rows than that holds is refused, naming the setting and its alternative."""
     from jaxmps.cell_list import CellListBuilder
-    b = CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
     with pytest.raises(ValueError, match="solver.neighbor_list: 'sorted' cannot key .* use solver.neighbor_list"):
-        b._layout()
+        CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
