@@ -49,7 +49,8 @@ def _parser():
     w.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.add_argument("--batch-size", type=int, default=None, metavar="N",
-                   help="members per vmapped batch (default: as many as fit in half the free memory)")
+                   help="members per vmapped batch (default: 1 on a CPU, where a batch is slower than its "
+                        "members one after another; on an accelerator as many as fit in half its free memory)")
     w.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep in the output folder (same case and members)")
     w.add_argument("--processes", type=int, default=1, metavar="P",

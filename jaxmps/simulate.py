@@ -129,6 +129,7 @@ class Simulation:
         self._ynn = model.solver.cpu_ynn_fusions
         self.chunk = jit(self._chunk, ynn_fusions=self._ynn)
         self._batch_chunk = None
+        self._one_member_chunk = None
         self._start = None  # the initial state, made once
         self._rollout_neighbors = None  # a neighbour list with head-room for rollouts, made once
         if self.case is not None:  # now, not inside a later trace: settling runs a host loop
@@ -255,7 +256,10 @@ class Simulation:
         def allocate(st, extra):
             return put(self._allocate_batch(np.asarray(st.position), extra))
 
-        out = self._advance(self.batch_chunk, put(state), allocate(state, 0), physics, excitation, total,
+        # a batch of one runs the single-member program: the same arithmetic as a separate run,
+        # without the batch dimension that vmap gives every gather (benchmarks/results/batch_gather.md)
+        chunk_fn = self.one_member_chunk if b == 1 else self.batch_chunk
+        out = self._advance(chunk_fn, put(state), allocate(state, 0), physics, excitation, total,
                             allocate, on_chunk, batch=b)
         return BatchResult(out["state"], out["diagnostics"], out["time"], np.asarray(out["status"]),
                            list(out["message"]), out["reallocations"], out["wall"], out["probes"], out["steps"])
@@ -268,6 +272,18 @@ class Simulation:
             self._batch_chunk = jit(jax.vmap(chunk, in_axes=(0, 0, 0, 0, 0), axis_name=BATCH_AXIS),
                                     ynn_fusions=self._ynn)
         return self._batch_chunk
+
+    @property
+    def one_member_chunk(self):
+        """`batch_chunk`'s interface (leading axes of 1) on the single-member chunk."""
+        if self._one_member_chunk is None:
+            def chunk(state, nbrs, physics, excitation, stop):
+                first = lambda tree: jax.tree_util.tree_map(lambda a: a[0], tree)
+                out = self._chunk(first(state), first(nbrs), first(physics), first(excitation), stop[0],
+                                  step_fn=self.step_fn)
+                return jax.tree_util.tree_map(lambda a: a[None], out)
+            self._one_member_chunk = jit(chunk, ynn_fusions=self._ynn)
+        return self._one_member_chunk
 
     def _allocate_batch(self, positions, extra):
         return self.builder.allocate_batch(positions, extra)

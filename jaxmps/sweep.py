@@ -187,7 +187,13 @@ def available_bytes() -> int:
 
 
 def default_batch_size(scene, solver, size: int) -> int:
-    """As many members as fit in `available_bytes()` by `member_bytes`, at most all `size`."""
+    """On a CPU, 1: members one after another ran faster there than any vmapped batch measured
+    (0.6-0.9 of their throughput at 1-16 members: a batch's gathers carry a batch dimension and
+    its working set leaves the cache; benchmarks/results/sweep_cost.md, batch_gather.md). On an
+    accelerator, as many members as fit in `available_bytes()` by `member_bytes`, at most all."""
+    import jax
+    if jax.devices()[0].platform == "cpu":
+        return 1
     return int(max(1, min(size, available_bytes() // max(member_bytes(scene, solver), 1))))
 
 
@@ -201,8 +207,9 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
         skip: Callable | None = None, on_batch: Callable | None = None) -> SweepResult:
     """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case.
 
-    The members run as vmapped batches of `batch_size` (default: as many as fit in half the free
-    memory by `member_bytes`, all of them when they fit), one after another; `on_chunk` gets
+    The members run as vmapped batches of `batch_size` (default `default_batch_size`: one member
+    at a time on a CPU; on an accelerator as many as fit in half the free memory by
+    `member_bytes`, all of them when they fit), one after another; `on_chunk` gets
     each batch's chunks with `Chunk.members` saying which members they are. `skip(members)`
     (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called

@@ -43,7 +43,7 @@ def assert_same_probes(case, probes_a, probes_b):
 @pytest.fixture(scope="module")
 def batch():
     c = tiny_case()
-    return c, sweep.run(c, {"motion.heave_omega": OMEGAS}, t_end=T_END, sharding=None)
+    return c, sweep.run(c, {"motion.heave_omega": OMEGAS}, t_end=T_END, sharding=None, batch_size=4)
 
 
 def test_a_batch_of_four_equals_four_separate_runs(batch):
@@ -57,12 +57,26 @@ def test_a_batch_of_four_equals_four_separate_runs(batch):
     assert np.ptp([r.batch.probes["side"][m][-1] for m in range(4)]) > 1e-4
 
 
+def test_on_a_cpu_the_default_runs_members_one_at_a_time_and_equals_the_batch(batch):
+    """The default batch size on a CPU is 1 (measured faster there, benchmarks/results/
+    sweep_cost.md): each member then runs the single-member program, equal to the vmapped batch."""
+    c, r = batch
+    scene, model, _, _ = c.build()
+    assert sweep.default_batch_size(scene, model.solver, 4) == 1
+    one = sweep.run(c, {"motion.heave_omega": OMEGAS[:2]}, t_end=T_END, sharding=None)
+    assert list(one.status) == [OK] * 2
+    for m in range(2):
+        assert_same_probes(c, {k: v[m] for k, v in r.batch.probes.items()},
+                           {k: v[m] for k, v in one.batch.probes.items()})
+
+
 def test_a_member_with_an_absurd_amplitude_fails_alone(batch):
     c, r = batch
     # kappa_v = 5 at 10 rad/s: the tank accelerates at 5 g and throws the water out
     absurd = 5 * 9.81 / OMEGAS[3] ** 2
     amps = [c.motion.heave_amplitude] * 3 + [absurd]
-    bad = sweep.run(c, {"motion.heave_omega": OMEGAS, "motion.heave_amplitude": amps}, t_end=T_END, sharding=None)
+    bad = sweep.run(c, {"motion.heave_omega": OMEGAS, "motion.heave_amplitude": amps}, t_end=T_END, sharding=None,
+                    batch_size=4)
     assert list(bad.status[:3]) == [OK] * 3
     assert bad.status[3] in (COURANT, ESCAPED, NONFINITE)
     assert "stopped at step" in bad.message[3] and "the last good state is t =" in bad.message[3]
@@ -98,9 +112,9 @@ def test_sharded_over_two_host_devices_equals_unsharded(tmp_path):
         changes = {{"motion.heave_omega": {OMEGAS!r}}}
         sharding = sweep.default_sharding(4)
         assert sharding is not None
-        a = sweep.run(c, changes, t_end=0.5, sharding=sharding)
+        a = sweep.run(c, changes, t_end=0.5, sharding=sharding, batch_size=4)
         assert len(a.batch.state.position.sharding.device_set) == 2  # it was spread over both
-        b = sweep.run(c, changes, t_end=0.5, sharding=None)
+        b = sweep.run(c, changes, t_end=0.5, sharding=None, batch_size=4)
         worst = max(float(np.max(np.abs(np.asarray(a.batch.probes[k][m]) - np.asarray(b.batch.probes[k][m]))))
                     for k in a.batch.probes if k != "wall-pressure" for m in range(4))
         print("WORST", worst, a.status.tolist(), b.status.tolist())
