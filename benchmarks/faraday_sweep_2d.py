@@ -2,20 +2,25 @@
 the tank pick at each forcing frequency? (The paper found the n-th mode near 2 omega_n.)
 
     .venv/bin/python benchmarks/faraday_sweep_2d.py [--l0 0.02] [--count 16] [--kappa 0.5]
-                                                    [--t-end 15] [--group 4]
+                                                    [--t-end 15] [--group 1] [--redraw]
 
 The paper's tank (B = 1 m, h = 0.2 m) as a 2D slice, heave at kappa_v fixed, after the paper's
 sway perturbation (0.2 mm at omega_1 for 2 s) and a 2 s settling. Eleven smooth (column-height)
 wave probes across the tank give the surface eta(x, t); its projection on cos(n pi x / B),
 n = 1..6, gives modal amplitudes, and the mode with the largest rms over the last third of the
 run (its standard deviation: the time mean is a static shape, not a wave) is the one the tank
-picked. Members run through `jaxmps.sweep` in vmapped groups of
-`--group`. Writes benchmarks/results/faraday_sweep_2d.md (table) and .png (figure).
+picked. Members run through `jaxmps.sweep` in groups of `--group` (batches of that size; 1 runs
+them one after another, the faster on a CPU). Each l0's rows are kept in
+benchmarks/results/faraday_sweep_2d/l0_<l0>.json; the table (benchmarks/results/faraday_sweep_2d.md)
+and the figure (.png: modal amplitudes, and the picked mode beside the first Mathieu tongue of
+each mode from linear theory, undamped, at this kappa_v) are drawn from every l0 kept, one column
+each. `--redraw` only redraws them from the kept rows.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
 from pathlib import Path
 
@@ -36,14 +41,12 @@ def modal_amplitudes(t, eta):
     return coef[1:]  # (N_MODES, T)
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--l0", type=float, default=0.02)
-    ap.add_argument("--count", type=int, default=16)
-    ap.add_argument("--kappa", type=float, default=0.5)
-    ap.add_argument("--t-end", type=float, default=15.0)
-    ap.add_argument("--group", type=int, default=4)
-    args = ap.parse_args()
+RESULTS = Path(__file__).parent / "results"
+KEPT = RESULTS / "faraday_sweep_2d"
+
+
+def run(args) -> dict:
+    """Run the sweep at args.l0; its rows as plain data."""
     w = [theory.omega_n(n, B, H) for n in range(1, N_MODES + 1)]
     omegas = np.linspace(1.6 * w[0], 2.2 * w[4], args.count)
     base = cases.get("faraday-validation-probe-2d").at_resolution(args.l0)
@@ -55,7 +58,7 @@ def main():
     for start in range(0, len(omegas), args.group):
         ws = omegas[start:start + args.group]
         amps = [theory.amplitude_from_kappa(args.kappa, om) for om in ws]
-        r = sweep.run(case, {"motion.heave_omega": list(ws), "motion.heave_amplitude": amps})
+        r = sweep.run(case, {"motion.heave_omega": list(ws), "motion.heave_amplitude": amps}, batch_size=args.group)
         for m, om in enumerate(ws):
             t = r.batch.time[m]
             eta = np.stack([r.batch.probes[p.name][m] for p in probes[:-1]])
@@ -65,48 +68,85 @@ def main():
             # few mm of meniscus-like offset that projects on the even modes): not a wave
             rms = np.std(a[:, late], axis=1) if len(t) else np.full(N_MODES, np.nan)
             n = int(np.nanargmax(rms)) + 1 if np.all(np.isfinite(rms)) else 0
-            rows.append((om, amps[m], n, rms, r.summary["max_wall_elevation"][m], r.message[m]))
+            rows.append(dict(omega=float(om), a_v=float(amps[m]), mode=n, rms=[float(v) for v in rms],
+                             wall_max=float(r.summary["max_wall_elevation"][m]), status=r.message[m]))
         print(f"{min(start + args.group, len(omegas))}/{len(omegas)} members, {time.perf_counter() - t0:.0f} s",
               flush=True)
-    wall = time.perf_counter() - t0
-    out = Path(__file__).parent / "results"
-    out.mkdir(exist_ok=True)
+    command = (f".venv/bin/python benchmarks/faraday_sweep_2d.py --l0 {args.l0} --count {args.count} "
+               f"--kappa {args.kappa} --t-end {args.t_end} --group {args.group}")
+    return dict(l0=args.l0, kappa=args.kappa, t_end=args.t_end, command=command,
+                seconds=time.perf_counter() - t0, rows=rows)
+
+
+def draw(kept: list):
+    """The table and the figure from every kept l0 (finest last)."""
+    w = [theory.omega_n(n, B, H) for n in range(1, N_MODES + 1)]
     lines = ["# 2D heave-frequency sweep: which mode does the tank pick?", "",
-             f"Command: `.venv/bin/python benchmarks/faraday_sweep_2d.py --l0 {args.l0} --count {args.count} "
-             f"--kappa {args.kappa} --t-end {args.t_end} --group {args.group}` ({wall:.0f} s on this machine)", "",
-             f"Tank B = {B} m, h = {H} m, l0 = {args.l0} m, kappa_v = {args.kappa}, {args.t_end} s after settling; "
-             "modal rms amplitudes (standard deviation about the time mean) over the last third of each run, "
-             "from 11 column-height probes.",
-             "Linear theory: " + ", ".join(f"2 omega_{n}/omega_1 = {2 * w[n - 1] / w[0]:.2f}" for n in range(1, 6)), "",
-             "| omega_v / omega_1 | a_v [mm] | picked mode n | 2 omega_n / omega_1 | rms a_1..a_6 [mm] | "
-             "max wall elevation [mm] | status |",
-             "|---|---|---|---|---|---|---|"]
-    for om, a_v, n, rms, wall_max, msg in rows:
-        ref = f"{2 * w[n - 1] / w[0]:.2f}" if n else "-"
-        lines.append(f"| {om / w[0]:.2f} | {1e3 * a_v:.2f} | {n or '-'} | {ref} | "
-                     f"{' '.join(f'{1e3 * v:.2f}' for v in rms)} | {1e3 * wall_max:.1f} | {msg} |")
-    (out / "faraday_sweep_2d.md").write_text("\n".join(lines) + "\n")
+             f"Tank B = {B} m, h = {H} m; modal rms amplitudes (standard deviation about the time mean) over the "
+             "last third of each run, from 11 column-height probes. `tongue` is the first Mathieu tongue of the "
+             "picked mode from linear theory (undamped, at this kappa_v), in omega_v / omega_1.",
+             "Linear theory: " + ", ".join(f"2 omega_{n}/omega_1 = {2 * w[n - 1] / w[0]:.2f}" for n in range(1, 6)), ""]
+    for k in kept:
+        lines += [f"## l0 = {k['l0']} m, kappa_v = {k['kappa']}, {k['t_end']} s after settling", "",
+                  f"Command: `{k['command']}` ({k['seconds']:.0f} s on this machine)", "",
+                  "| omega_v / omega_1 | a_v [mm] | picked mode n | 2 omega_n / omega_1 | tongue | rms a_1..a_6 [mm] | "
+                  "max wall elevation [mm] | status |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in k["rows"]:
+            n = r["mode"]
+            tongue = theory.first_tongue(w[n - 1], k["kappa"]) if n else None
+            lines.append(f"| {r['omega'] / w[0]:.2f} | {1e3 * r['a_v']:.2f} | {n or '-'} | "
+                         f"{f'{2 * w[n - 1] / w[0]:.2f}' if n else '-'} | "
+                         f"{f'{tongue[0] / w[0]:.2f}-{tongue[1] / w[0]:.2f}' if tongue else '-'} | "
+                         f"{' '.join(f'{1e3 * v:.2f}' for v in r['rms'])} | {1e3 * r['wall_max']:.1f} | {r['status']} |")
+        lines.append("")
+    (RESULTS / "faraday_sweep_2d.md").write_text("\n".join(lines))
 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-    x = np.array([r[0] for r in rows]) / w[0]
-    rms = np.array([r[3] for r in rows])
-    for n in range(N_MODES):
-        axes[0].plot(x, 1e3 * rms[:, n], "o-", label=f"mode {n + 1}")
-    axes[0].set_ylabel("modal rms amplitude [mm]")
-    axes[0].legend(fontsize=8, ncol=3)
-    axes[1].plot(x, [r[2] for r in rows], "ks", label="picked mode")
-    for n in range(1, 6):
-        for ax in axes:
-            ax.axvline(2 * w[n - 1] / w[0], color="0.7", lw=0.8, ls="--")
-    axes[1].set_ylabel("picked mode n")
-    axes[1].set_xlabel("omega_v / omega_1 (dashed: 2 omega_n / omega_1, linear theory)")
-    axes[0].set_title(f"2D heave sweep, kappa_v = {args.kappa}, l0 = {args.l0} m")
+    cols = len(kept)
+    fig, axes = plt.subplots(2, cols, figsize=(7 * cols, 6.5), sharex=True, squeeze=False)
+    for c, k in enumerate(kept):
+        top, bottom = axes[0, c], axes[1, c]
+        x = np.array([r["omega"] for r in k["rows"]]) / w[0]
+        rms = np.array([r["rms"] for r in k["rows"]])
+        for n in range(N_MODES):
+            top.plot(x, 1e3 * rms[:, n], "o-", ms=3, label=f"mode {n + 1}")
+        top.set_yscale("log")
+        top.set_ylabel("modal rms amplitude [mm]")
+        top.legend(fontsize=7, ncol=3)
+        top.set_title(f"2D heave sweep, kappa_v = {k['kappa']}, l0 = {k['l0']} m")
+        for n in range(1, N_MODES + 1):
+            tongue = theory.first_tongue(w[n - 1], k["kappa"])
+            if tongue:
+                bottom.fill_betweenx([n - 0.3, n + 0.3], tongue[0] / w[0], tongue[1] / w[0], color="C0", alpha=0.2,
+                                     lw=0, label="first Mathieu tongue (linear, undamped)" if n == 1 else None)
+            bottom.plot([2 * w[n - 1] / w[0]] * 2, [n - 0.3, n + 0.3], color="C0", lw=1)
+        bottom.plot(x, [r["mode"] for r in k["rows"]], "ks", label="picked mode (largest late rms)")
+        bottom.set_ylabel("mode n")
+        bottom.set_xlabel("omega_v / omega_1 (bars: 2 omega_n / omega_1)")
+        bottom.set_yticks(range(1, N_MODES + 1))
+        bottom.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(out / "faraday_sweep_2d.png", dpi=110)
-    print(f"wrote {out / 'faraday_sweep_2d.md'} and .png")
+    fig.savefig(RESULTS / "faraday_sweep_2d.png", dpi=100)
+    print(f"wrote {RESULTS / 'faraday_sweep_2d.md'} and .png")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--l0", type=float, default=0.02)
+    ap.add_argument("--count", type=int, default=16)
+    ap.add_argument("--kappa", type=float, default=0.5)
+    ap.add_argument("--t-end", type=float, default=15.0)
+    ap.add_argument("--group", type=int, default=1)
+    ap.add_argument("--redraw", action="store_true", help="only redraw the table and figure from the kept rows")
+    args = ap.parse_args()
+    KEPT.mkdir(parents=True, exist_ok=True)
+    if not args.redraw:
+        (KEPT / f"l0_{args.l0}.json").write_text(json.dumps(run(args), indent=1))
+    kept = sorted((json.loads(p.read_text()) for p in KEPT.glob("l0_*.json")), key=lambda k: -k["l0"])
+    draw(kept)
 
 
 if __name__ == "__main__":
