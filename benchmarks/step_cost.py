@@ -68,10 +68,12 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     # radius too (the layout before the ordered rows of neighbors.py), and the same step compiled
     # by plain jax.jit with XLA's default options (before jaxmps/compile.py)
     every = nbrs.set(density_slots=int(nbrs.idx.shape[1]))
+    # and the same step solving the pressure equation on all K slots (before the Laplacian slots)
+    whole = nbrs.set(laplacian_slots=int(nbrs.idx.shape[1])) if hasattr(nbrs, "window") else nbrs
     plain = jax.jit(one_step)
     medians = timing.paired({"step": lambda: step(state, nbrs), "every": lambda: step(state, every),
-                             "xla": lambda: plain(state, nbrs)}, repeats)
-    step_ms, every_ms, xla_ms = (medians[k] * 1e3 for k in ("step", "every", "xla"))
+                             "whole": lambda: step(state, whole), "xla": lambda: plain(state, nbrs)}, repeats)
+    step_ms, every_ms, whole_ms, xla_ms = (medians[k] * 1e3 for k in ("step", "every", "whole", "xla"))
 
     update = jit(lambda r, nb: b.update(r, nb).idx, ynn_fusions=ynn)
     update_ms, _ = timed(update, state.position, nbrs, repeats=repeats)
@@ -100,7 +102,8 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs, repeats=repeats)
 
     n, surf, div, _, _, pr, n_lap = jit(operators, ynn_fusions=ynn)(state.position, state.velocity, nbrs)
-    system = ppe.assemble(pr.index, pr.w_laplacian, surf, n_lap, lref.n0)
+    pl = ops.columns(pr, nbrs.laplacian_slots)  # the slots the step solves on (they hold every coupling here)
+    system = ppe.assemble(pl.index, pl.w_laplacian, surf, n_lap, lref.n0)
     rho, gamma = model.fluid.density, solver.gamma
     p_ref = rho * l0**2 / dt**2
     src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
@@ -114,7 +117,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
     _, info = solve(rhs, x0)
     return dict(label=label, N=scene.n_particles, fluid=nf, rows=m, K=int(nbrs.idx.shape[1]),
-                slots=int(nbrs.density_slots), every=every_ms, xla=xla_ms, step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
+                slots=int(nbrs.density_slots), lap_slots=int(nbrs.laplacian_slots), whole=whole_ms, every=every_ms, xla=xla_ms, step=step_ms, compile=step_compile, update=update_ms, rebuild=rebuild_ms, ops=ops_ms,
                 solve=solve_ms, iters=int(info.iterations), residual=float(info.residual), memory=mem_mb,
                 coarse=n_agg, note=settle_note)
 
@@ -167,19 +170,21 @@ def main():
         "rebuild); `all slots ms` is the same step reading all K slots at the density radius too (the layout",
         "before that change), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
         "fusions on, which jaxmps turns off unless `solver.cpu_ynn_fusions`), both timed in turn with the step",
-        "(one call of each per round, medians);",
+        "(one call of each per round, medians); `lap slots` are the leading slots the pressure equation is",
+        "solved on while they hold every coupling (cell_list.py orders rows by distance), and `all-slot solve ms`",
+        "the same step solving on all K (the step before that change), timed in turn with it too;",
         "`solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",
         "",
-        "| scene | particles (fluid / rows) | K | slots | step ms | all slots ms | XLA defaults ms | us/particle-step | "
+        "| scene | particles (fluid / rows) | K | slots | lap slots | step ms | all-slot solve ms | all slots ms | XLA defaults ms | us/particle-step | "
         "compile s | update ms | rebuild ms | operators ms | solve ms | CG iters | residual | coarse | memory MB |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(f"| {r['label']} | {r['N']} ({r['fluid']} / {r['rows']}) | {r['K']} | {r['slots']} | "
-                     f"{r['step']:.1f} | {r['every']:.1f} | {r['xla']:.1f} | "
+                     f"{r['lap_slots']} | {r['step']:.1f} | {r['whole']:.1f} | {r['every']:.1f} | {r['xla']:.1f} | "
                      f"{1e3 * r['step'] / r['N']:.2f} | {r['compile']:.1f} | {r['update']:.2f} | {r['rebuild']:.1f} | "
                      f"{r['ops']:.1f} | {r['solve']:.1f} | {r['iters']} | {r['residual']:.1e} | {r['coarse']} | "
                      f"{r['memory']:.0f} |")

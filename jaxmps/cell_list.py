@@ -7,8 +7,11 @@ axis are then contiguous and ordered along it. A particle's candidates are, for 
 (2 s + 1)^(D-1) rows of cells around it (cells of side (cutoff + skin) / s, s = `split`), the
 contiguous run of that row within (cutoff + skin) of it along the long axis: two binary searches.
 Each run is read through a fixed window of `window` slots; distances are computed once; the pairs
-within the density radius plus the skin go first, the rest after, each in candidate order, by one
-sort of a packed key per row (what `NeighborBuilder` does with jax-md's list and an argsort).
+within the density radius plus the skin go first, the rest after, each by distance, by one sort
+of a packed key per row. So the first `laplacian_slots` columns hold the pairs within the
+Laplacian radius plus half the skin at the build: until particles have moved a quarter of the
+skin relative to each other they hold every coupling of the pressure equation, and the step
+solves on those columns alone while that holds (step.py checks it every step).
 jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
 every distance twice and compacts by a scatter, which takes several times longer
 (benchmarks/results/neighbor_build.md, docs/method-choices.md).
@@ -28,24 +31,29 @@ import numpy as np
 from .neighbors import ListGeometry
 
 QUANTUM = 1 << 16  # steps of the long axis in the sort key
-TIER = 20  # bit of the packed sort key above the candidate number (candidates < 2^20)
+# the packed sort key of a row's candidates: bit 30 "not within the density radius plus the skin",
+# bits 19-29 the distance quantised over the list radius (2047: not a pair), bits 0-18 the candidate
+CANDIDATE_BITS, DISTANCE_LEVELS = 19, 2047
 
 
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
 class CellNeighbors:
-    """A Dense list (N x K) whose rows put the density-radius pairs first. `window` and
-    `density_slots` are static; `overflow` is a sticky flag (a row, a window or the density
-    slots were too small at a rebuild: the host reallocates)."""
+    """A Dense list (N x K) whose rows put the density-radius pairs first, then the rest by
+    distance. `window`, `density_slots` and `laplacian_slots` are static; `overflow` is a sticky
+    flag (a row, a window or the density slots were too small at a rebuild: the host
+    reallocates)."""
 
     idx: jnp.ndarray
     reference_position: jnp.ndarray
     overflow: jnp.ndarray
     window: int
     density_slots: int
+    laplacian_slots: int
 
     def tree_flatten(self):
-        return (self.idx, self.reference_position, self.overflow), (self.window, self.density_slots)
+        return (self.idx, self.reference_position, self.overflow), (self.window, self.density_slots,
+                                                                      self.laplacian_slots)
 
     @classmethod
     def tree_unflatten(cls, static, children):
@@ -61,7 +69,8 @@ class CellNeighbors:
     def snapshot(self) -> dict:
         """What `CellListBuilder.restore` needs to rebuild this list exactly."""
         return {"idx": np.asarray(self.idx), "reference_position": np.asarray(self.reference_position),
-                "window": int(self.window), "density_slots": int(self.density_slots)}
+                "window": int(self.window), "density_slots": int(self.density_slots),
+                "laplacian_slots": int(self.laplacian_slots)}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -107,8 +116,8 @@ class CellListBuilder(ListGeometry):
         return order, start.astype(jnp.int32), jnp.where(inside, stop, start).astype(jnp.int32)
 
     def _candidates(self, x, window):
-        """(N, C) candidate ids, and whether each lies within the list radius / the density
-        radius (plus the skin); the longest run."""
+        """(N, C) candidate ids, their squared distances, and whether each lies within the list
+        radius / the density radius (plus the skin); the longest run."""
         n = x.shape[0]
         order, start, stop = self._runs(x)
         slot = start[..., None] + jnp.arange(window, dtype=jnp.int32)
@@ -118,18 +127,22 @@ class CellListBuilder(ListGeometry):
         other = valid & (j != jnp.arange(n, dtype=jnp.int32)[:, None])
         within = other & (d2 < (self.cutoff + self.skin) ** 2)
         near = within & (d2 < (self.density_cutoff + self.skin) ** 2)
-        return j, within, near, jnp.max(stop - start)
+        return j, d2, within, near, jnp.max(stop - start)
 
     def _build(self, x, window: int, capacity: int, density_slots: int):
         """(idx (N, capacity), overflow) at positions x (shifted into the box)."""
         n = x.shape[0]
-        j, within, near, longest = self._candidates(x, window)
+        j, d2, within, near, longest = self._candidates(x, window)
         c = j.shape[1]
-        tier = jnp.where(near, 0, jnp.where(within, 1, 2)).astype(jnp.int32)
-        packed = jnp.sort((tier << TIER) | jnp.arange(c, dtype=jnp.int32)[None, :], axis=1)[:, :capacity]
+        level = jnp.floor(jnp.sqrt(d2) / (self.cutoff + self.skin) * DISTANCE_LEVELS).astype(jnp.int32)
+        level = jnp.where(within, jnp.clip(level, 0, DISTANCE_LEVELS - 1), DISTANCE_LEVELS)
+        key = ((~near).astype(jnp.int32) << 30) | (level << CANDIDATE_BITS) | jnp.arange(c, dtype=jnp.int32)[None, :]
+        packed = jnp.sort(key, axis=1)[:, :capacity]
+        unused = (1 << 30) | (DISTANCE_LEVELS << CANDIDATE_BITS)
         if packed.shape[1] < capacity:  # fewer candidates than slots: pad
-            packed = jnp.pad(packed, ((0, 0), (0, capacity - packed.shape[1])), constant_values=2 << TIER)
-        idx = jnp.where((packed >> TIER) < 2, jnp.take_along_axis(j, packed & ((1 << TIER) - 1), axis=1), n)
+            packed = jnp.pad(packed, ((0, 0), (0, capacity - packed.shape[1])), constant_values=unused)
+        pair = ((packed >> CANDIDATE_BITS) & DISTANCE_LEVELS) < DISTANCE_LEVELS
+        idx = jnp.where(pair, jnp.take_along_axis(j, packed & ((1 << CANDIDATE_BITS) - 1), axis=1), n)
         count, count_near = jnp.sum(within, axis=1), jnp.sum(near, axis=1)
         overflow = (longest > window) | jnp.any(count > capacity) | jnp.any(count_near > density_slots)
         return idx.astype(jnp.int32), overflow
@@ -146,25 +159,34 @@ class CellListBuilder(ListGeometry):
         return position - self.origin.astype(position.dtype)
 
     def sizes(self, position, extra_capacity: int = 0):
-        """(window, capacity, density slots) for these positions: the counts times the capacity
-        multiplier, plus `extra_capacity` (host)."""
+        """(window, capacity, density slots, Laplacian slots) for these positions: the counts
+        times the capacity multiplier, plus `extra_capacity` (host); the Laplacian slots are the
+        most pairs a row has within the Laplacian radius plus half the skin, plus 2."""
         x = self._shifted(jnp.asarray(position))
         _, start, stop = self._jit("_runs")(x)
         longest = int(np.max(np.asarray(stop - start), initial=1))
         window = int(math.ceil(longest * self.capacity_multiplier)) + int(extra_capacity)
-        _, within, near, _ = self._jit("_candidates", (1,))(x, longest)
+        _, d2, within, near, _ = self._jit("_candidates", (1,))(x, longest)
         m = self.capacity_multiplier
-        capacity = int(math.ceil(int(np.max(np.asarray(jnp.sum(within, 1)), initial=1)) * m)) + int(extra_capacity)
-        slots = int(math.ceil(int(np.max(np.asarray(jnp.sum(near, 1)), initial=1)) * m)) + int(extra_capacity)
-        return max(window, 1), max(capacity, 1), max(min(slots, capacity), 1)
+
+        def most(mask):
+            return int(math.ceil(int(np.max(np.asarray(jnp.sum(mask, 1)), initial=1)) * m)) + int(extra_capacity)
+
+        capacity = most(within)
+        slots = most(near)
+        # no head-room here: a row that outgrows them only sends the solve to all slots (step.py)
+        laplacian = int(np.max(np.asarray(jnp.sum(within & (d2 < (self.cutoff + 0.5 * self.skin) ** 2), 1)),
+                               initial=1)) + 2 + int(extra_capacity)
+        return (max(window, 1), max(capacity, 1), max(min(slots, capacity), 1),
+                max(min(max(laplacian, slots), capacity), 1))
 
     def allocate(self, position, extra_capacity: int = 0, sizes=None):
-        """Allocate on the host (not jittable); `sizes` (window, capacity, density slots)
-        overrides the counted ones (a batch shares the worst member's)."""
+        """Allocate on the host (not jittable); `sizes` (window, capacity, density slots,
+        Laplacian slots) overrides the counted ones (a batch shares the worst member's)."""
         position = jnp.asarray(position)
-        window, capacity, slots = self.sizes(position, extra_capacity) if sizes is None else sizes
+        window, capacity, slots, laplacian = self.sizes(position, extra_capacity) if sizes is None else sizes
         idx, overflow = self._jit("_build", (1, 2, 3))(self._shifted(position), window, capacity, slots)
-        return CellNeighbors(idx, position, overflow, window, slots)
+        return CellNeighbors(idx, position, overflow, window, slots, laplacian)
 
     def allocate_batch(self, positions, extra_capacity: int = 0):
         """One list per member with the worst member's sizes, stacked along a leading axis."""
@@ -174,7 +196,7 @@ class CellListBuilder(ListGeometry):
 
     def _rebuild(self, position, n: CellNeighbors):
         idx, overflow = self._build(self._shifted(position), n.window, n.idx.shape[1], n.density_slots)
-        return CellNeighbors(idx, position, n.overflow | overflow, n.window, n.density_slots)
+        return CellNeighbors(idx, position, n.overflow | overflow, n.window, n.density_slots, n.laplacian_slots)
 
     def update(self, position, neighbors: CellNeighbors):
         """Inside jit: rebuild once a particle moved half the skin since the last build (as
@@ -197,5 +219,6 @@ class CellListBuilder(ListGeometry):
         idx = jnp.asarray(saved["idx"])
         if "window" not in saved:  # a file of the jax-md builder: a list built afresh
             return self.allocate(position)
+        # a file from before the Laplacian slots: all slots (no compacted solve)
         return CellNeighbors(idx, jnp.asarray(saved["reference_position"]), jnp.asarray(False), int(saved["window"]),
-                             int(saved["density_slots"]))
+                             int(saved["density_slots"]), int(saved.get("laplacian_slots", idx.shape[1])))

@@ -80,6 +80,12 @@ class Neighbors:
     def did_buffer_overflow(self):
         return self.wide.did_buffer_overflow | self.density_overflow
 
+    @property
+    def laplacian_slots(self):
+        """The leading slots the pressure equation is solved on while they hold every coupling:
+        all of them here (jax-md's rows are not ordered by distance; cell_list.py's are)."""
+        return int(self.wide.idx.shape[-1])
+
     def snapshot(self) -> dict:
         """What `NeighborBuilder.restore` needs to rebuild this list exactly."""
         wide = self.wide

@@ -33,7 +33,7 @@ def brute_force(r, radius):
 @pytest.mark.parametrize("dimension, l0", [(2, 0.01), (3, 0.02)])
 def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
     """Every pair within the list radius (cutoff + skin) and no other, the pairs within the
-    density radius plus the skin first; the same pair sets as jax-md's list. The margin: pairs
+    density radius plus the skin first, each part by distance; the same pair sets as jax-md's list. The margin: pairs
     within 1e-5 l0 of either radius may fall either side in float32."""
     s, r = disordered(dimension, l0)
     solver = Solver()
@@ -50,9 +50,13 @@ def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
         assert np.all(row[len(ids):] == n)  # padding at the end
         d = np.linalg.norm(rr[ids] - rr[i], axis=1)
         near = d < rd
-        # the near pairs first (the rows ordered), all within the density slots
+        # the near pairs first (the rows ordered), all within the density slots, then the rest
+        # by distance (to the key's 1/2047 of the list radius), so that the Laplacian slots hold
+        # every pair within the Laplacian radius plus half the skin
         k = int(near.sum())
         assert near[:k].all() and k <= nb.density_slots
+        assert np.all(np.diff(d[k:]) > -rc / 2047) and np.all(np.diff(d[:k]) > -rc / 2047)
+        assert np.all(d[nb.laplacian_slots:] > b.cutoff + 0.5 * b.skin - 1e-5 * l0)
     expected = brute_force(r, rc)
     found = [frozenset(row[row < n].tolist()) for row in idx]
     edge = [frozenset(j for j in (e ^ f) if abs(np.linalg.norm(rr[j] - rr[i]) - rc) > 1e-5 * l0)
@@ -108,3 +112,33 @@ def test_a_domain_too_wide_for_the_sort_key_is_refused_with_the_way_out():
     from jaxmps.cell_list import CellListBuilder
     with pytest.raises(ValueError, match="solver.neighbor_list: 'sorted' cannot key .* use solver.neighbor_list"):
         CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
+
+
+def test_the_solve_on_the_laplacian_slots_is_the_solve_on_all_and_falls_back():
+    """A dam break (rebuilds on the way), float64, 120 steps: the step that solves on the leading
+    Laplacian slots while they hold every coupling (the default) equals the step on all K slots
+    (the same sums over fewer zero terms: measured 0 m); with the slots cut to 20, where couplings
+    lie beyond them every step, the fallback to all slots gives the same run as well."""
+    import jax
+    s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
+    m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11), 5e-4)
+    sim = Simulation(m, 20)
+    state = sim.init_fn()
+    nb = sim.builder.allocate(state.position)
+    k = int(nb.idx.shape[1])
+    assert nb.density_slots < nb.laplacian_slots < k  # 25 / 62 / 85 slots at this spacing
+    physics = m.physics()
+    step = jax.jit(lambda st, n: sim.step_fn(st, n, physics)[:2])
+    runs = {}
+    for name, slots in (("leading", nb.laplacian_slots), ("all", k), ("fallback", 20)):
+        st, n = state, nb.set(laplacian_slots=slots)
+        for _ in range(120):
+            st, n = step(st, n)
+        runs[name] = np.asarray(st.position)
+        if name == "leading":  # and the leading slots did hold every coupling there
+            from jaxmps import operators as ops
+            pr = ops.pairs(st.position, n.idx[:s.n_rows], 0.01, 0.021, 0.0401, m.solver.kernel)
+            assert not bool(jnp.any(pr.w_laplacian[:, n.laplacian_slots:] > 0))
+    assert np.abs(runs["all"] - np.asarray(s.position)).max() > 0.25 * 0.01  # it flowed past rebuilds
+    np.testing.assert_allclose(runs["leading"], runs["all"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(runs["fallback"], runs["all"], rtol=0, atol=1e-12)
