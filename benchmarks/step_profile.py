@@ -94,13 +94,15 @@ def coarse_apply_ms(nc: int, repeats: int = 20):
     a = jnp.asarray(b @ b.T + nc * np.eye(nc, dtype=np.float32))
     r = jnp.asarray(rng.random(nc).astype(np.float32))
     chol = jnp.linalg.cholesky(a)
-    by_solves = jax.jit(lambda c, r: jax.lax.fori_loop(0, 32, lambda i, y: cho_solve((c, True), y) * 1e-3 + r, r))
+    by_solves = jit(lambda c, r: jax.lax.fori_loop(0, 32, lambda i, y: cho_solve((c, True), y) * 1e-3 + r, r))
 
-    def by_inverse(c, r):
-        inv = cho_solve((c, True), jnp.eye(nc, dtype=c.dtype))
+    def by_inverse(c, r):  # formed as pressure.py forms it: L^-T L^-1 from one triangular solve
+        from jax.scipy.linalg import solve_triangular
+        l_inverse = solve_triangular(c, jnp.eye(nc, dtype=c.dtype), lower=True)
+        inv = l_inverse.T @ l_inverse
         return jax.lax.fori_loop(0, 32, lambda i, y: (inv @ y) * 1e-3 + r, r)
 
-    by_inverse = jax.jit(by_inverse)
+    by_inverse = jit(by_inverse)  # compiled as the step is (jaxmps.compile.jit)
     medians = timing.paired({"solves": lambda: by_solves(chol, r), "inverse": lambda: by_inverse(chol, r)}, repeats)
     return medians["solves"] * 1e3, medians["inverse"] * 1e3
 
