@@ -32,6 +32,9 @@ from jaxmps.cases import ProbeSpec
 B, H = 1.0, 0.2
 N_MODES = 6
 XS = np.linspace(0.05, 0.95, 11)
+# a member whose largest modal rms stays below this grew no mode: the particle-scale jitter reads
+# 0.1-0.7 mm at l0 = 0.01-0.02 m (the quiet members of both runs), a resonant mode 5-60 mm
+GREW_M = 2e-3
 
 
 def modal_amplitudes(t, eta):
@@ -84,7 +87,8 @@ def draw(kept: list):
     lines = ["# 2D heave-frequency sweep: which mode does the tank pick?", "",
              f"Tank B = {B} m, h = {H} m; modal rms amplitudes (standard deviation about the time mean) over the "
              "last third of each run, from 11 column-height probes. `tongue` is the first Mathieu tongue of the "
-             "picked mode from linear theory (undamped, at this kappa_v), in omega_v / omega_1.",
+             "picked mode from linear theory (undamped, at this kappa_v), in omega_v / omega_1; `-`: no mode's rms reached "
+             f"{1e3 * GREW_M:.0f} mm (the particle-scale jitter reads 0.1-0.7 mm).",
              "Linear theory: " + ", ".join(f"2 omega_{n}/omega_1 = {2 * w[n - 1] / w[0]:.2f}" for n in range(1, 6)), ""]
     for k in kept:
         lines += [f"## l0 = {k['l0']} m, kappa_v = {k['kappa']}, {k['t_end']} s after settling", "",
@@ -95,6 +99,8 @@ def draw(kept: list):
         for r in k["rows"]:
             n = r["mode"]
             tongue = theory.first_tongue(w[n - 1], k["kappa"]) if n else None
+            if max(r["rms"]) < GREW_M:
+                n, tongue = 0, None  # no mode grew: the largest rms is the jitter's
             lines.append(f"| {r['omega'] / w[0]:.2f} | {1e3 * r['a_v']:.2f} | {n or '-'} | "
                          f"{f'{2 * w[n - 1] / w[0]:.2f}' if n else '-'} | "
                          f"{f'{tongue[0] / w[0]:.2f}-{tongue[1] / w[0]:.2f}' if tongue else '-'} | "
@@ -123,7 +129,11 @@ def draw(kept: list):
                 bottom.fill_betweenx([n - 0.3, n + 0.3], tongue[0] / w[0], tongue[1] / w[0], color="C0", alpha=0.2,
                                      lw=0, label="first Mathieu tongue (linear, undamped)" if n == 1 else None)
             bottom.plot([2 * w[n - 1] / w[0]] * 2, [n - 0.3, n + 0.3], color="C0", lw=1)
-        bottom.plot(x, [r["mode"] for r in k["rows"]], "ks", label="picked mode (largest late rms)")
+        grew = np.array([max(r["rms"]) >= GREW_M for r in k["rows"]])
+        picked = np.array([r["mode"] for r in k["rows"]])
+        bottom.plot(x[grew], picked[grew], "ks", label="picked mode (largest late rms)")
+        bottom.plot(x[~grew], picked[~grew], "s", mfc="none", mec="0.5",
+                    label=f"largest rms under {1e3 * GREW_M:.0f} mm: no mode grew")
         bottom.set_ylabel("mode n")
         bottom.set_xlabel("omega_v / omega_1 (bars: 2 omega_n / omega_1)")
         bottom.set_yticks(range(1, N_MODES + 1))
