@@ -97,10 +97,8 @@ def draw(kept: list):
                   "max wall elevation [mm] | status |",
                   "|---|---|---|---|---|---|---|---|"]
         for r in k["rows"]:
-            n = r["mode"]
+            n = r["mode"] if max(r["rms"]) >= GREW_M else 0  # 0: no mode grew, the largest rms is the jitter's
             tongue = theory.first_tongue(w[n - 1], k["kappa"]) if n else None
-            if max(r["rms"]) < GREW_M:
-                n, tongue = 0, None  # no mode grew: the largest rms is the jitter's
             lines.append(f"| {r['omega'] / w[0]:.2f} | {1e3 * r['a_v']:.2f} | {n or '-'} | "
                          f"{f'{2 * w[n - 1] / w[0]:.2f}' if n else '-'} | "
                          f"{f'{tongue[0] / w[0]:.2f}-{tongue[1] / w[0]:.2f}' if tongue else '-'} | "

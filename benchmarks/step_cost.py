@@ -7,15 +7,19 @@ Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at l0 = 0.02, 0.01, 
 at l0 = 0.02, 0.0125, 0.01 m (and 1/120 m with --large), each advanced 40 steps from the lattice
 first (so the pressure solve sees a settling state, not the trivial first step). Every figure is
 a median over repeats after warm-up, with block_until_ready; compile time is the first call minus
-one run; memory is XLA's analysis of the compiled step (arguments, outputs and temporaries),
+one run, with the persistent compilation cache off; memory is XLA's analysis of the compiled step (arguments, outputs and temporaries),
 which says how far N can grow on this machine. Writes benchmarks/results/step_cost.md (or --out).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 from pathlib import Path
+
+# compile times here are compiles, not reads of jaxmps's persistent compilation cache
+os.environ["JAXMPS_CACHE_DIR"] = "off"
 
 import jax
 import jax.numpy as jnp
@@ -64,12 +68,13 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     mem_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes +
                                                 mem.temp_size_in_bytes) / 2**20
 
-    # A/Bs timed in turn with the step itself: the same step reading every slot at the density
-    # radius too (the layout before the ordered rows of neighbors.py), and the same step compiled
-    # by plain jax.jit with XLA's default options (before jaxmps/compile.py)
-    every = nbrs.set(density_slots=int(nbrs.idx.shape[1]))
-    # and the same step solving the pressure equation on all K slots (before the Laplacian slots)
-    whole = nbrs.set(laplacian_slots=int(nbrs.idx.shape[1])) if hasattr(nbrs, "window") else nbrs
+    # A/Bs timed in turn with the step itself: the same step solving the pressure equation on all
+    # K slots (before the Laplacian slots), the same step reading every slot at both radii (the
+    # layout before the ordered rows of neighbors.py), and the same step compiled by plain jax.jit
+    # with XLA's default options (before jaxmps/compile.py)
+    k = int(nbrs.idx.shape[1])
+    whole = nbrs.set(laplacian_slots=k) if hasattr(nbrs, "window") else nbrs  # only the sorted build's list has them
+    every = whole.set(density_slots=k)
     plain = jax.jit(one_step)
     medians = timing.paired({"step": lambda: step(state, nbrs), "every": lambda: step(state, every),
                              "whole": lambda: step(state, whole), "xla": lambda: plain(state, nbrs)}, repeats)
@@ -163,12 +168,12 @@ def main():
         f"{''.join(f' --set {x}' for x in args.set)}` on {platform.processor() or platform.machine()}, "
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
         "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
-        "call minus one run. `update` is the neighbour update (the default sorted cell-list build) without a rebuild, `rebuild` with one;",
+        "call minus one run (the persistent compilation cache off). `update` is the neighbour update (the default sorted cell-list build) without a rebuild, `rebuild` with one;",
         "`operators` is the pair geometry at both radii, number density, surface detection, the corrective",
         "matrix, divergence, gradient and the viscous Laplacian; `K` is the neighbour capacity (pair slots per row)",
         "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
-        "rebuild); `all slots ms` is the same step reading all K slots at the density radius too (the layout",
-        "before that change), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
+        "rebuild); `all slots ms` is the same step reading all K slots at both radii (the layout",
+        "before the ordered rows), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
         "fusions on, which jaxmps turns off unless `solver.cpu_ynn_fusions`), both timed in turn with the step",
         "(one call of each per round, medians); `lap slots` are the leading slots the pressure equation is",
         "solved on while they hold every coupling (cell_list.py orders rows by distance), and `all-slot solve ms`",

@@ -9,8 +9,8 @@ contiguous run of that row within (cutoff + skin) of it along the long axis: two
 Each run is read through a fixed window of `window` slots; distances are computed once; the pairs
 within the density radius plus the skin go first, the rest after, each by distance, by one sort
 of a packed key per row. So the first `laplacian_slots` columns hold the pairs within the
-Laplacian radius plus half the skin at the build: until particles have moved a quarter of the
-skin relative to each other they hold every coupling of the pressure equation, and the step
+Laplacian radius plus half the skin at the build: until two particles have closed in by half the
+skin (each moved a quarter of it) they hold every coupling of the pressure equation, and the step
 solves on those columns alone while that holds (step.py checks it every step).
 jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
 every distance twice and compacts by a scatter, which takes several times longer
@@ -169,14 +169,13 @@ class CellListBuilder(ListGeometry):
         _, d2, within, near, _ = self._jit("_candidates", (1,))(x, longest)
         m = self.capacity_multiplier
 
-        def most(mask):
-            return int(math.ceil(int(np.max(np.asarray(jnp.sum(mask, 1)), initial=1)) * m)) + int(extra_capacity)
+        def most(mask):  # the most pairs a row has in `mask`
+            return int(np.max(np.asarray(jnp.sum(mask, 1)), initial=1))
 
-        capacity = most(within)
-        slots = most(near)
+        capacity = int(math.ceil(most(within) * m)) + int(extra_capacity)
+        slots = int(math.ceil(most(near) * m)) + int(extra_capacity)
         # no head-room here: a row that outgrows them only sends the solve to all slots (step.py)
-        laplacian = int(np.max(np.asarray(jnp.sum(within & (d2 < (self.cutoff + 0.5 * self.skin) ** 2), 1)),
-                               initial=1)) + 2 + int(extra_capacity)
+        laplacian = most(within & (d2 < (self.cutoff + 0.5 * self.skin) ** 2)) + 2 + int(extra_capacity)
         return (max(window, 1), max(capacity, 1), max(min(slots, capacity), 1),
                 max(min(max(laplacian, slots), capacity), 1))
 

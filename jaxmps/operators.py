@@ -36,13 +36,9 @@ def gather(values, index):
 def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active=None) -> Pairs:
     """Pair geometry from positions and a Dense jax-md index (padded with N). `active` (N,)
     bool, when given, drops every pair with an inactive end (escaped particles)."""
-    n = position.shape[0]
     rows = neighbor_index.shape[0]
-    row = jnp.arange(rows)[:, None]
-    valid = neighbor_index < n
-    if active is not None:
-        valid = valid & active[jnp.minimum(neighbor_index, n - 1)] & active[:rows, None]
-    j = jnp.where(valid, neighbor_index, row)
+    valid = listed(neighbor_index, position.shape[0], active)
+    j = jnp.where(valid, neighbor_index, jnp.arange(rows)[:, None])
     offset = gather(position, j) - position[:rows, None, :]
     # clamp before the root: sqrt(0) has an infinite derivative, and a NaN gradient would follow.
     d2 = jnp.maximum(jnp.sum(offset**2, axis=-1), (1e-6 * l0) ** 2)
@@ -50,6 +46,15 @@ def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel, active
     w_d = jnp.where(valid, weight(r, re_density, kernel, jnp), 0.0)
     w_l = jnp.where(valid, weight(r, re_laplacian, kernel, jnp), 0.0)
     return Pairs(j, offset, d2, r, w_d, w_l)
+
+
+def listed(neighbor_index, n: int, active=None):
+    """Which slots of a Dense index (padded with n) hold a pair, both ends active when `active`
+    (N,) bool is given."""
+    valid = neighbor_index < n
+    if active is not None:
+        valid = valid & active[jnp.minimum(neighbor_index, n - 1)] & active[: neighbor_index.shape[0], None]
+    return valid
 
 
 def _rows(phi, p: Pairs):

@@ -161,7 +161,7 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0):
     # the coarse inverse, formed once per solve: each application is then one small dense
     # product instead of two triangular solves, which XLA's CPU runs slowly
     # (benchmarks/results/step_profile.md); formed as L^-T L^-1 from one triangular solve and a
-    # product (symmetric by construction), a third of the time of cho_solve's two solves
+    # product (symmetric by construction), cheaper than cho_solve's two (docs/method-choices.md)
     l_inverse = solve_triangular(chol, eye, lower=True)
     inverse = jnp.where(usable, l_inverse.T @ l_inverse, 0.0)
 

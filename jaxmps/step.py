@@ -169,7 +169,7 @@ def stepper(model: Model, builder):
             if slots >= width:
                 return fn(lead)
             tail = index[:, slots:]
-            valid = (tail < n) & active[jnp.minimum(tail, n - 1)] & active[: index.shape[0], None]
+            valid = ops.listed(tail, n, active)
             reach = jnp.sum((ops.gather(x, jnp.where(valid, tail, 0)) - x[: index.shape[0], None, :]) ** 2, axis=-1)
             beyond = jnp.any(valid & (reach < re_l**2))
             if builder.batch_axis is not None:
