@@ -9,9 +9,11 @@ contiguous run of that row within (cutoff + skin) of it along the long axis: two
 Each run is read through a fixed window of `window` slots; distances are computed once; the pairs
 within the density radius plus the skin go first, the rest after, each by distance, by one sort
 of a packed key per row. So the first `laplacian_slots` columns hold the pairs within the
-Laplacian radius plus half the skin at the build: until two particles have closed in by half the
-skin (each moved a quarter of it) they hold every coupling of the pressure equation, and the step
-solves on those columns alone while that holds (step.py checks it every step).
+Laplacian radius at the build, and `update` keeps it so: it rebuilds when a particle has moved
+half the skin (as jax-md) or when a pair beyond them has come within the Laplacian radius (one
+gather of the tail's positions), so the viscous term and the pressure equation read those
+columns alone (about 52 of 85 in 2D). A rebuild whose rows have more such pairs than
+`laplacian_slots` sets the overflow flag, and the host reallocates.
 jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
 every distance twice and compacts by a scatter, which takes several times longer
 (benchmarks/results/neighbor_build.md, docs/method-choices.md).
@@ -30,6 +32,9 @@ import numpy as np
 
 from .neighbors import ListGeometry
 
+# the Laplacian slots' room at allocation, in skins: pairs within the Laplacian radius plus this
+# much are counted (docs/method-choices.md, "The Laplacian slots")
+LAPLACIAN_MARGIN = 0.5
 QUANTUM = 1 << 16  # steps of the long axis in the sort key
 # the packed sort key of a row's candidates: bit 30 "not within the density radius plus the skin",
 # bits 19-29 the distance quantised over the list radius (2047: not a pair), bits 0-18 the candidate
@@ -129,7 +134,7 @@ class CellListBuilder(ListGeometry):
         near = within & (d2 < (self.density_cutoff + self.skin) ** 2)
         return j, d2, within, near, jnp.max(stop - start)
 
-    def _build(self, x, window: int, capacity: int, density_slots: int):
+    def _build(self, x, window: int, capacity: int, density_slots: int, laplacian_slots: int):
         """(idx (N, capacity), overflow) at positions x (shifted into the box)."""
         n = x.shape[0]
         j, d2, within, near, longest = self._candidates(x, window)
@@ -144,7 +149,9 @@ class CellListBuilder(ListGeometry):
         pair = ((packed >> CANDIDATE_BITS) & DISTANCE_LEVELS) < DISTANCE_LEVELS
         idx = jnp.where(pair, jnp.take_along_axis(j, packed & ((1 << CANDIDATE_BITS) - 1), axis=1), n)
         count, count_near = jnp.sum(within, axis=1), jnp.sum(near, axis=1)
-        overflow = (longest > window) | jnp.any(count > capacity) | jnp.any(count_near > density_slots)
+        count_laplacian = jnp.sum(within & (d2 < self.cutoff**2), axis=1)[: self.laplacian_rows]
+        overflow = (longest > window) | jnp.any(count > capacity) | jnp.any(count_near > density_slots) | jnp.any(
+            count_laplacian > laplacian_slots)
         return idx.astype(jnp.int32), overflow
 
     def _jit(self, name, static=()):
@@ -161,7 +168,8 @@ class CellListBuilder(ListGeometry):
     def sizes(self, position, extra_capacity: int = 0):
         """(window, capacity, density slots, Laplacian slots) for these positions: the counts
         times the capacity multiplier, plus `extra_capacity` (host); the Laplacian slots are the
-        most pairs a row has within the Laplacian radius plus half the skin, plus 2."""
+        most pairs a row has within the Laplacian radius plus `LAPLACIAN_MARGIN` spacings of
+        room, plus 2."""
         x = self._shifted(jnp.asarray(position))
         _, start, stop = self._jit("_runs")(x)
         longest = int(np.max(np.asarray(stop - start), initial=1))
@@ -174,8 +182,10 @@ class CellListBuilder(ListGeometry):
 
         capacity = int(math.ceil(most(within) * m)) + int(extra_capacity)
         slots = int(math.ceil(most(near) * m)) + int(extra_capacity)
-        # no head-room here: a row that outgrows them only sends the solve to all slots (step.py)
-        laplacian = most(within & (d2 < (self.cutoff + 0.5 * self.skin) ** 2)) + 2 + int(extra_capacity)
+        # little head-room: a row that outgrows them costs a rebuild (`update`), not an overflow
+        room = LAPLACIAN_MARGIN * self.skin
+        laplacian = most(within[: self.laplacian_rows] & (d2[: self.laplacian_rows] < (self.cutoff + room) ** 2)) + 2 + int(
+            extra_capacity)
         return (max(window, 1), max(capacity, 1), max(min(slots, capacity), 1),
                 max(min(max(laplacian, slots), capacity), 1))
 
@@ -184,7 +194,7 @@ class CellListBuilder(ListGeometry):
         Laplacian slots) overrides the counted ones (a batch shares the worst member's)."""
         position = jnp.asarray(position)
         window, capacity, slots, laplacian = self.sizes(position, extra_capacity) if sizes is None else sizes
-        idx, overflow = self._jit("_build", (1, 2, 3))(self._shifted(position), window, capacity, slots)
+        idx, overflow = self._jit("_build", (1, 2, 3, 4))(self._shifted(position), window, capacity, slots, laplacian)
         return CellNeighbors(idx, position, overflow, window, slots, laplacian)
 
     def allocate_batch(self, positions, extra_capacity: int = 0):
@@ -194,23 +204,37 @@ class CellListBuilder(ListGeometry):
         return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *lists)
 
     def _rebuild(self, position, n: CellNeighbors):
-        idx, overflow = self._build(self._shifted(position), n.window, n.idx.shape[1], n.density_slots)
+        idx, overflow = self._build(self._shifted(position), n.window, n.idx.shape[1], n.density_slots,
+                                    n.laplacian_slots)
         return CellNeighbors(idx, position, n.overflow | overflow, n.window, n.density_slots, n.laplacian_slots)
+
+    def outgrown(self, position, neighbors: CellNeighbors):
+        """Whether a pair beyond some row's `laplacian_slots` lies within the Laplacian radius at
+        `position` (rows `laplacian_rows`): then those slots no longer hold all its pairs."""
+        idx = neighbors.idx[: self.laplacian_rows]
+        if neighbors.laplacian_slots >= idx.shape[1]:
+            return jnp.asarray(False)
+        n = position.shape[0]
+        tail = idx[:, neighbors.laplacian_slots:]
+        j = jnp.minimum(tail, n - 1)
+        reach = jnp.sum((position.at[j].get(mode="promise_in_bounds") - position[: idx.shape[0], None, :]) ** 2, axis=-1)
+        return jnp.any((tail < n) & (reach < self.cutoff**2))
 
     def update(self, position, neighbors: CellNeighbors):
         """Inside jit: rebuild once a particle moved half the skin since the last build (as
-        jax-md), shapes kept, an overflow sets the sticky flag. With `batch_axis` (inside
-        `jax.vmap`) the batch asks once, as a scalar, whether any member needs it, and only then
-        each member rebuilds or not (`neighbors.NeighborBuilder.update`)."""
+        jax-md) or a row's Laplacian slots no longer hold its pairs (`outgrown`), shapes kept, an
+        overflow sets the sticky flag. With `batch_axis` (inside `jax.vmap`) the batch asks once,
+        as a scalar, whether any member needs it, and only then each member rebuilds or not
+        (`neighbors.NeighborBuilder.update`)."""
         moved2 = jnp.max(jnp.sum((position - neighbors.reference_position) ** 2, axis=-1))
-        threshold = (0.5 * self.skin) ** 2
+        due = (moved2 > (0.5 * self.skin) ** 2) | self.outgrown(position, neighbors)
 
         def per_member(n):
-            return jax.lax.cond(moved2 > threshold, lambda m: self._rebuild(position, m), lambda m: m, n)
+            return jax.lax.cond(due, lambda m: self._rebuild(position, m), lambda m: m, n)
 
         if self.batch_axis is None:
             return per_member(neighbors)
-        any_member = jax.lax.psum((moved2 > threshold).astype(jnp.int32), self.batch_axis) > 0
+        any_member = jax.lax.psum(due.astype(jnp.int32), self.batch_axis) > 0
         return jax.lax.cond(any_member, per_member, lambda m: m, neighbors)
 
     def restore(self, position, saved: dict):
@@ -218,6 +242,6 @@ class CellListBuilder(ListGeometry):
         idx = jnp.asarray(saved["idx"])
         if "window" not in saved:  # a file of the jax-md builder: a list built afresh
             return self.allocate(position)
-        # a file from before the Laplacian slots: all slots (no compacted solve)
+        # a file from before the Laplacian slots: all of them (the operators read every slot)
         return CellNeighbors(idx, jnp.asarray(saved["reference_position"]), jnp.asarray(False), int(saved["window"]),
                              int(saved["density_slots"]), int(saved.get("laplacian_slots", idx.shape[1])))

@@ -82,8 +82,8 @@ class Neighbors:
 
     @property
     def laplacian_slots(self):
-        """The leading slots the pressure equation is solved on while they hold every coupling:
-        all of them here (jax-md's rows are not ordered by distance; cell_list.py's are)."""
+        """The leading slots that hold every pair within the Laplacian radius: all of them here
+        (jax-md's rows are not ordered by distance; cell_list.py's are)."""
         return int(self.wide.idx.shape[-1])
 
     def snapshot(self) -> dict:
@@ -113,6 +113,9 @@ class ListGeometry:
     origin: np.ndarray
     box: np.ndarray
     capacity_multiplier: float
+    # the rows whose leading `laplacian_slots` must hold every pair within the Laplacian radius
+    # (the pressure rows: fluid and wall); None: all rows
+    laplacian_rows: int | None = None
     # inside `jax.vmap(..., axis_name=batch_axis)`: the name of the batch axis, so that `update`
     # takes the rebuild decision once for all members; None for a single run
     batch_axis: str | None = None
@@ -138,7 +141,8 @@ class NeighborBuilder(ListGeometry):
         box = np.asarray(scene.domain_hi, float) + margin - origin
         if solver.neighbor_list == "sorted":
             from .cell_list import CellListBuilder
-            return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
+            return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier,
+                                   scene.n_rows)
         return cls(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
 
     def _fns(self, dtype):

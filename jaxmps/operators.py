@@ -57,6 +57,13 @@ def listed(neighbor_index, n: int, active=None):
     return valid
 
 
+def _apply(a, v):
+    """a @ v over stacks of D x D matrices and D-vectors (broadcast leading axes), as a product
+    and a sum: XLA's CPU runs einsum's batched dot of 2 x 2 or 3 x 3 blocks as a slow generic
+    dot, where the elementwise form fuses into the loop that reads the pairs."""
+    return jnp.sum(a * v[..., None, :], axis=-1)
+
+
 def _rows(phi, p: Pairs):
     return phi[: p.index.shape[0]]
 
@@ -90,9 +97,9 @@ def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
         s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * f
         return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
     rows = p.index.shape[0]
-    mapped = jnp.einsum("nkab,nkb->nka", gather(correction, p.index), p.offset)  # A_j r_ij
+    mapped = _apply(gather(correction, p.index), p.offset)  # A_j r_ij
     neighbours = jnp.sum((gather(phi, p.index) * f)[..., None] * mapped, axis=1)
-    own = jnp.einsum("nab,nb->na", correction[:rows], jnp.sum(f[..., None] * p.offset, axis=1))
+    own = _apply(correction[:rows], jnp.sum(f[..., None] * p.offset, axis=1))
     return dimension / ref.n0 * (neighbours + _rows(phi, p)[:, None] * own)
 
 
@@ -102,7 +109,8 @@ def correction_matrix(p: Pairs, ref: ReferenceValues, dimension: int):
     which eqs. 5-6 turn into an O(1) error in a wave's restoring force [choice:
     docs/method-choices.md, "The corrective matrix"]."""
     f = p.w_density / p.distance2
-    return dimension / ref.n0 * jnp.einsum("nk,nka,nkb->nab", f, p.offset, p.offset)
+    outer = p.offset[..., :, None] * p.offset[..., None, :]
+    return dimension / ref.n0 * jnp.sum(f[..., None, None] * outer, axis=1)
 
 
 def corrective_inverse(m, det_low: float, det_high: float):
@@ -149,7 +157,7 @@ def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
     """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W; with `correction` (A, see `gradient`)
     each row's pair vectors are mapped by A_i, exact for a linear field wherever A_i = M_i^-1."""
     du = gather(u, p.index) - _rows(u, p)[:, None, :]
-    e = p.offset if correction is None else jnp.einsum("nab,nkb->nka", correction[: p.index.shape[0]], p.offset)
+    e = p.offset if correction is None else _apply(correction[: p.index.shape[0], None], p.offset)
     s = jnp.sum(du * e, axis=-1) * p.w_density / p.distance2
     return dimension / ref.n0 * jnp.sum(s, axis=1)
 

@@ -159,24 +159,6 @@ def stepper(model: Model, builder):
         rho = physics.density
         g_eff = effective_gravity(t, physics, excitation)
 
-        def on_laplacian_slots(x, index, fn, leading=None):
-            """fn(pairs) on the leading `laplacian_slots` of each row of `index` at x while they
-            hold every pair within the Laplacian radius there (the rows list their pairs by
-            distance, cell_list.py), else on all slots: the same sums without the empty slots.
-            One decision for a batch (a cond, not a per-member select)."""
-            slots, width = neighbors.laplacian_slots, index.shape[1]
-            lead = ops.pairs(x, index[:, :slots], l0, re_d, re_l, solver.kernel, active) if leading is None else leading
-            if slots >= width:
-                return fn(lead)
-            tail = index[:, slots:]
-            valid = ops.listed(tail, n, active)
-            reach = jnp.sum((ops.gather(x, jnp.where(valid, tail, 0)) - x[: index.shape[0], None, :]) ** 2, axis=-1)
-            beyond = jnp.any(valid & (reach < re_l**2))
-            if builder.batch_axis is not None:
-                beyond = jax.lax.psum(beyond.astype(jnp.int32), builder.batch_axis) > 0
-            return jax.lax.cond(beyond, lambda: fn(ops.pairs(x, index, l0, re_d, re_l, solver.kernel, active)),
-                                lambda: fn(lead))
-
         # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only)
         def explicit(p_n):
             acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
@@ -184,14 +166,18 @@ def stepper(model: Model, builder):
                 acc = acc + force(r, u, p_n, state.surface, physics, model)
             return acc
 
-        acc = on_laplacian_slots(r, neighbors.idx[:n_fluid], explicit)
+        # the list's leading `laplacian_slots` hold every pair within the Laplacian radius at the
+        # positions it was last updated at (cell_list.py): updated here at r^n, and below at r*
+        neighbors = builder.update(r, neighbors)
+        laplacian_slots = neighbors.laplacian_slots
+        acc = explicit(ops.pairs(r, neighbors.idx[:n_fluid, :laplacian_slots], l0, re_d, re_l, solver.kernel, active))
         u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
         r_star = r + dt * u_star
 
         # 2. number density and free surface at r*, for fluid and wall rows
         neighbors = builder.update(r_star, neighbors)
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
-        pr = ops.pairs(r_star, neighbors.idx[:n_rows, :neighbors.laplacian_slots], l0, re_d, re_l, solver.kernel, active)
+        pr = ops.pairs(r_star, neighbors.idx[:n_rows, :laplacian_slots], l0, re_d, re_l, solver.kernel, active)
         # the operators at the density radius read only the slots that can hold its pairs
         pd = ops.columns(pr, neighbors.density_slots)
         n_star = ops.number_density(pd.w_density)
@@ -215,20 +201,15 @@ def stepper(model: Model, builder):
         rhs = -source / coefficient / p_ref
         start = state.pressure[:n_rows] / p_ref
 
-        def pressure(pl):
-            """The pressure equation on the pairs `pl` (eqs. 12-14)."""
-            # a wall row with no fluid particle within the Laplacian radius is dry: held at the
-            # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
-            # corner's lattice is not full) sources no suction that its wet neighbours would feel
-            dry = ppe.dry_wall_rows(pl.index, pl.w_laplacian, n_fluid) if n_rows > n_fluid else None
-            n_lap = ops.number_density(pl.w_laplacian)
-            system = ppe.assemble(pl.index, pl.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
-            b, x0 = (rhs, start) if dry is None else (jnp.where(dry, 0.0, rhs), jnp.where(dry, 0.0, start))
-            p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
-                                    0 if coarse is None else coarse.size, accumulate)
-            return p_hat, info, dry
-
-        p_hat, info, dry = on_laplacian_slots(r_star, neighbors.idx[:n_rows], pressure, leading=pr)
+        # a wall row with no fluid particle within the Laplacian radius is dry: held at the
+        # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
+        # corner's lattice is not full) sources no suction that its wet neighbours would feel
+        dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
+        n_lap = ops.number_density(pr.w_laplacian)
+        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
+        b, x0 = (rhs, start) if dry is None else (jnp.where(dry, 0.0, rhs), jnp.where(dry, 0.0, start))
+        p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, 0 if coarse is None else coarse.size,
+                                accumulate)
         if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
             p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref

@@ -88,6 +88,14 @@ def test_sorted_update_rebuilds_at_half_the_skin_and_flags_overflow():
     # sticky: a later update that fits keeps the flag
     flagged = b.update(large, cramped)
     assert bool(b.update(large, flagged.set(window=nb.window)).did_buffer_overflow)
+    # a row whose Laplacian slots no longer hold its pairs is rebuilt before half the skin, and a
+    # rebuild whose rows hold more pairs within the Laplacian radius than the slots overflows
+    assert not bool(b.outgrown(small, nb))
+    tight = nb.set(laplacian_slots=nb.density_slots)
+    assert bool(b.outgrown(small, tight))
+    again = b.update(small, tight)
+    assert np.array_equal(np.asarray(again.reference_position), np.asarray(small))
+    assert bool(again.did_buffer_overflow)
 
 
 def test_a_run_with_either_builder_is_the_same():
@@ -114,11 +122,11 @@ def test_a_domain_too_wide_for_the_sort_key_is_refused_with_the_way_out():
         CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
 
 
-def test_the_solve_on_the_laplacian_slots_is_the_solve_on_all_and_falls_back():
-    """A dam break (rebuilds on the way), float64, 120 steps: the step that solves on the leading
-    Laplacian slots while they hold every coupling (the default) equals the step on all K slots
-    (the same sums over fewer zero terms: measured 0 m); with the slots cut to 20, where couplings
-    lie beyond them every step, the fallback to all slots gives the same run as well."""
+def test_the_step_on_the_laplacian_slots_is_the_step_on_all():
+    """A dam break (rebuilds on the way), float64, 120 steps: the step that reads only the
+    leading Laplacian slots (the default; the list rebuilds before a pair beyond them comes
+    within the Laplacian radius) equals the step on all K slots (the same sums over fewer zero
+    terms, 1e-12 m bound), and at the end the leading slots hold every coupling."""
     import jax
     s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
     m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11), 5e-4)
@@ -130,15 +138,15 @@ def test_the_solve_on_the_laplacian_slots_is_the_solve_on_all_and_falls_back():
     physics = m.physics()
     step = jax.jit(lambda st, n: sim.step_fn(st, n, physics)[:2])
     runs = {}
-    for name, slots in (("leading", nb.laplacian_slots), ("all", k), ("fallback", 20)):
+    for name, slots in (("leading", nb.laplacian_slots), ("all", k)):
         st, n = state, nb.set(laplacian_slots=slots)
         for _ in range(120):
             st, n = step(st, n)
+        assert not bool(n.did_buffer_overflow)
         runs[name] = np.asarray(st.position)
-        if name == "leading":  # and the leading slots did hold every coupling there
+        if name == "leading":
             from jaxmps import operators as ops
             pr = ops.pairs(st.position, n.idx[:s.n_rows], 0.01, 0.021, 0.0401, m.solver.kernel)
             assert not bool(jnp.any(pr.w_laplacian[:, n.laplacian_slots:] > 0))
     assert np.abs(runs["all"] - np.asarray(s.position)).max() > 0.25 * 0.01  # it flowed past rebuilds
     np.testing.assert_allclose(runs["leading"], runs["all"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(runs["fallback"], runs["all"], rtol=0, atol=1e-12)
