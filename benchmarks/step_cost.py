@@ -68,8 +68,8 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     mem_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes +
                                                 mem.temp_size_in_bytes) / 2**20
 
-    # A/Bs timed in turn with the step itself: the same step solving the pressure equation on all
-    # K slots (before the Laplacian slots), the same step reading every slot at both radii (the
+    # A/Bs timed in turn with the step itself: the same step reading all K slots at the Laplacian
+    # radius (before the Laplacian slots), the same step reading every slot at both radii (the
     # layout before the ordered rows of neighbors.py), and the same step compiled by plain jax.jit
     # with XLA's default options (before jaxmps/compile.py)
     k = int(nbrs.idx.shape[1])
@@ -107,7 +107,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     ops_ms, _ = timed(op_fn, state.position, state.velocity, nbrs, repeats=repeats)
 
     n, surf, div, _, _, pr, n_lap = jit(operators, ynn_fusions=ynn)(state.position, state.velocity, nbrs)
-    pl = ops.columns(pr, nbrs.laplacian_slots)  # the slots the step solves on (they hold every coupling here)
+    pl = ops.columns(pr, nbrs.laplacian_slots)  # the slots the step solves on (the list keeps every coupling there)
     system = ppe.assemble(pl.index, pl.w_laplacian, surf, n_lap, lref.n0)
     rho, gamma = model.fluid.density, solver.gamma
     p_ref = rho * l0**2 / dt**2
@@ -175,9 +175,10 @@ def main():
         "rebuild); `all slots ms` is the same step reading all K slots at both radii (the layout",
         "before the ordered rows), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
         "fusions on, which jaxmps turns off unless `solver.cpu_ynn_fusions`), both timed in turn with the step",
-        "(one call of each per round, medians); `lap slots` are the leading slots the pressure equation is",
-        "solved on while they hold every coupling (cell_list.py orders rows by distance), and `all-slot solve ms`",
-        "the same step solving on all K (the step before that change), timed in turn with it too;",
+        "(one call of each per round, medians); `lap slots` are the leading slots the viscous term and the",
+        "pressure equation read (cell_list.py orders rows by distance and rebuilds before a pair beyond them",
+        "comes within the Laplacian radius), and `all-slot solve ms` the same step on all K there (the step",
+        "before the Laplacian slots), timed in turn with it too;",
         "`solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",

@@ -1,0 +1,114 @@
+"""The step of this working tree against the step of earlier commits, timed in turn in one run.
+
+    .venv/bin/python benchmarks/step_against.py COMMIT [COMMIT ...] [--quick]
+
+Each commit's `jaxmps/` is taken by `git archive` into a temporary folder and imported under
+another name (the package imports itself relatively), so the versions run side by side in one
+process and see the same machine load: per scene, each version settles its own still-water tank
+40 steps from the lattice (as benchmarks/step_cost.py), compiles its step (the persistent
+compilation cache off), and then the steps are called in turn, one call of each per round
+(medians, block_until_ready). `ratio` is each step over the first commit's. Scenes: step_cost's
+2D tanks of 6,002 and 16,628 particles and its 3D tank of 11,548 (--quick: 6,002 only).
+Writes benchmarks/results/step_against.md (or --out).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times are compiles
+
+import jax
+
+sys.path.insert(0, str(Path(__file__).parent))
+import timing  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = [("2D l0=0.00625", (1.0, 0.4), 0.2, 0.00625, 6.25e-4),
+          ("2D l0=1/275", (1.0, 0.4), 0.2, 1 / 275, 1 / 2750),
+          ("3D l0=0.01", (0.2, 0.2, 0.2), 0.1, 0.01, 1e-3)]
+
+
+def package(commit: str, folder: Path) -> str:
+    """Import name of `commit`'s jaxmps, extracted under `folder` ("jaxmps" for the working tree)."""
+    if commit == "worktree":
+        return "jaxmps"
+    name = f"jaxmps_{commit[:10]}"
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "jaxmps"], check=True,
+                             capture_output=True).stdout
+    target = folder / name
+    target.mkdir()
+    subprocess.run(["tar", "-x", "--strip-components=1", "-C", str(target)], input=archive, check=True)
+    return name
+
+
+def version_step(name: str, extent, depth, l0, dt):
+    """(step call, particles, CG iterations, compile s) of package `name` on one tank."""
+    sc = importlib.import_module(f"{name}.scene")
+    config = importlib.import_module(f"{name}.config")
+    simulate = importlib.import_module(f"{name}.simulate")
+    step = importlib.import_module(f"{name}.step")
+    compile_ = importlib.import_module(f"{name}.compile")
+    scene = sc.tank(extent, depth, l0)
+    model = step.make_model(scene, config.Fluid(), config.Solver(), dt)
+    sim = simulate.Simulation(model, 40)
+    settled = sim.run(n_steps=40)
+    nbrs = sim.builder.allocate(settled.state.position)
+    physics = model.physics()
+    fn = compile_.jit(lambda st, nb: sim.step_fn(st, nb, physics))
+    _, compile_s = timing.timed(lambda: fn(settled.state, nbrs)[0].position, 1)
+    diag = fn(settled.state, nbrs)[2]
+    return (lambda: fn(settled.state, nbrs)), scene.n_particles, int(diag.cg_iterations), compile_s
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("commits", nargs="+", help="commits to time against the working tree (the first is the baseline)")
+    ap.add_argument("--quick", action="store_true", help="the 6,002-particle tank only")
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "step_against.md"))
+    args = ap.parse_args()
+    versions = [*args.commits, "worktree"]
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True).stdout.strip()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="jaxmps-versions-") as tmp:
+        sys.path.insert(0, tmp)
+        names = {v: package(v, Path(tmp)) for v in versions}
+        for label, extent, depth, l0, dt in SCENES[:1] if args.quick else SCENES:
+            built = {v: version_step(names[v], extent, depth, l0, dt) for v in versions}
+            medians = timing.paired({v: built[v][0] for v in versions}, args.repeats)
+            base = medians[versions[0]]
+            for v in versions:
+                _, n, iters, compile_s = built[v]
+                rows.append(dict(scene=label, version=v, particles=n, ms=medians[v] * 1e3, ratio=medians[v] / base,
+                                 iters=iters, compile=compile_s))
+                print(rows[-1], flush=True)
+    lines = [
+        "# The step against earlier commits (still-water tank, float32, CPU, solver defaults)",
+        "",
+        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)}` on "
+        f"{platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, jax {jax.__version__}, "
+        f"Python {sys.version.split()[0]}; `worktree` is the working tree (HEAD {head}).",
+        f"Each version settles its own tank 40 steps and times its own step; the versions are called in turn, "
+        f"one call each per round, {args.repeats} rounds, medians after warm-up (block_until_ready). `ratio`: over "
+        f"{versions[0]}. `compile s`: the first call minus one run, persistent cache off.",
+        "",
+        "| scene | version | particles | step ms | ratio | CG iterations | compile s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['scene']} | {r['version']} | {r['particles']} | {r['ms']:.1f} | {r['ratio']:.2f} | "
+                     f"{r['iters']} | {r['compile']:.1f} |")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
