@@ -79,9 +79,9 @@ def profile(fn, args, steps: int) -> collections.Counter:
     per_op = collections.Counter()
     for e in events:
         # XLA's ops only: not the Python frames ($...), the executor, the thread pool, or the
-        # control-flow ops (while, conditional), whose spans hold the ops of their bodies
+        # control-flow ops (while, conditional, cond.N), whose spans hold the ops of their bodies
         if e.get("ph") == "X" and not e["name"].startswith(("$", "Thunk", "Pjit", "Slinky", "Common", "while",
-                                                             "conditional")):
+                                                             "conditional", "cond.")):
             per_op[e["name"]] += e.get("dur", 0) / steps
     return per_op
 
@@ -192,10 +192,11 @@ def main():
     lines += [
         "",
         "A CG iteration is one matrix-free product (a gather of the pressure at every pair slot, then a",
-        "weighted row sum: the two largest ops below), the preconditioner (Jacobi and the coarse correction)",
-        "and three dot products; the product dominates, and it already reads only the pair slots jax-md",
-        "allocates (K per row, of which about 45 couple at the Laplacian radius; the others are pairs in",
-        "the skin, which may couple before the next rebuild, and the capacity's head-room).",
+        "weighted row sum), the preconditioner (Jacobi and the coarse correction) and three dot products;",
+        "the product dominates, and it reads only each row's leading Laplacian slots (62 of 85 in 2D, of",
+        "which about 48 couple on a lattice; the others lie up to half a skin beyond the radius, and",
+        "may couple before the next rebuild). Op sums leave out the control-flow thunks (while, cond),",
+        "whose spans hold their bodies' ops.",
         "",
         "## The largest ops of each row (ms per step, op_name)",
         "",
