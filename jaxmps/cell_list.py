@@ -12,7 +12,7 @@ of a packed key per row. So the first `laplacian_slots` columns hold the pairs w
 Laplacian radius at the build, and `update` keeps it so: it rebuilds when a particle has moved
 half the skin (as jax-md) or when a pair beyond them has come within the Laplacian radius (one
 gather of the tail's positions), so the viscous term and the pressure equation read those
-columns alone (about 52 of 85 in 2D). A rebuild whose rows have more such pairs than
+columns alone (62 of 85 in 2D). A rebuild whose rows have more such pairs than
 `laplacian_slots` sets the overflow flag, and the host reallocates.
 jax-md instead reads 3^D cells of side cutoff + skin, each through the cell capacity, computes
 every distance twice and compacts by a scatter, which takes several times longer
@@ -31,9 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .neighbors import ListGeometry
+from .operators import gather, listed
 
 # the Laplacian slots' room at allocation, in skins: pairs within the Laplacian radius plus this
-# much are counted (docs/method-choices.md, "The Laplacian slots")
+# much are counted (docs/method-choices.md, "The Laplacian-radius operators on the leading slots")
 LAPLACIAN_MARGIN = 0.5
 QUANTUM = 1 << 16  # steps of the long axis in the sort key
 # the packed sort key of a row's candidates: bit 30 "not within the density radius plus the skin",
@@ -46,8 +47,8 @@ CANDIDATE_BITS, DISTANCE_LEVELS = 19, 2047
 class CellNeighbors:
     """A Dense list (N x K) whose rows put the density-radius pairs first, then the rest by
     distance. `window`, `density_slots` and `laplacian_slots` are static; `overflow` is a sticky
-    flag (a row, a window or the density slots were too small at a rebuild: the host
-    reallocates)."""
+    flag (a row, a window, the density or the Laplacian slots were too small at a rebuild: the
+    host reallocates)."""
 
     idx: jnp.ndarray
     reference_position: jnp.ndarray
@@ -168,8 +169,8 @@ class CellListBuilder(ListGeometry):
     def sizes(self, position, extra_capacity: int = 0):
         """(window, capacity, density slots, Laplacian slots) for these positions: the counts
         times the capacity multiplier, plus `extra_capacity` (host); the Laplacian slots are the
-        most pairs a row has within the Laplacian radius plus `LAPLACIAN_MARGIN` spacings of
-        room, plus 2."""
+        most pairs a pressure row has within the Laplacian radius plus `LAPLACIAN_MARGIN` skins,
+        plus 2."""
         x = self._shifted(jnp.asarray(position))
         _, start, stop = self._jit("_runs")(x)
         longest = int(np.max(np.asarray(stop - start), initial=1))
@@ -182,7 +183,8 @@ class CellListBuilder(ListGeometry):
 
         capacity = int(math.ceil(most(within) * m)) + int(extra_capacity)
         slots = int(math.ceil(most(near) * m)) + int(extra_capacity)
-        # little head-room: a row that outgrows them costs a rebuild (`update`), not an overflow
+        # little head-room: between rebuilds a row that outgrows them makes `update` rebuild; only a
+        # rebuilt row with more pairs within the Laplacian radius overflows
         room = LAPLACIAN_MARGIN * self.skin
         laplacian = most(within[: self.laplacian_rows] & (d2[: self.laplacian_rows] < (self.cutoff + room) ** 2)) + 2 + int(
             extra_capacity)
@@ -216,9 +218,8 @@ class CellListBuilder(ListGeometry):
             return jnp.asarray(False)
         n = position.shape[0]
         tail = idx[:, neighbors.laplacian_slots:]
-        j = jnp.minimum(tail, n - 1)
-        reach = jnp.sum((position.at[j].get(mode="promise_in_bounds") - position[: idx.shape[0], None, :]) ** 2, axis=-1)
-        return jnp.any((tail < n) & (reach < self.cutoff**2))
+        reach = jnp.sum((gather(position, jnp.minimum(tail, n - 1)) - position[: idx.shape[0], None, :]) ** 2, axis=-1)
+        return jnp.any(listed(tail, n) & (reach < self.cutoff**2))
 
     def update(self, position, neighbors: CellNeighbors):
         """Inside jit: rebuild once a particle moved half the skin since the last build (as

@@ -159,18 +159,15 @@ def stepper(model: Model, builder):
         rho = physics.density
         g_eff = effective_gravity(t, physics, excitation)
 
-        # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only)
-        def explicit(p_n):
-            acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
-            for force in model.forces:
-                acc = acc + force(r, u, p_n, state.surface, physics, model)
-            return acc
-
-        # the list's leading `laplacian_slots` hold every pair within the Laplacian radius at the
-        # positions it was last updated at (cell_list.py): updated here at r^n, and below at r*
+        # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only). The list's
+        # leading `laplacian_slots` hold every pair within the Laplacian radius at the positions it
+        # was last updated at (cell_list.py): updated here at r^n, and below at r*
         neighbors = builder.update(r, neighbors)
         laplacian_slots = neighbors.laplacian_slots
-        acc = explicit(ops.pairs(r, neighbors.idx[:n_fluid, :laplacian_slots], l0, re_d, re_l, solver.kernel, active))
+        p_n = ops.pairs(r, neighbors.idx[:n_fluid, :laplacian_slots], l0, re_d, re_l, solver.kernel, active)
+        acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
+        for force in model.forces:
+            acc = acc + force(r, u, p_n, state.surface, physics, model)
         u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
         r_star = r + dt * u_star
 
@@ -198,18 +195,18 @@ def stepper(model: Model, builder):
         deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
-        rhs = -source / coefficient / p_ref
-        start = state.pressure[:n_rows] / p_ref
-
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
         # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
         dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
         n_lap = ops.number_density(pr.w_laplacian)
         system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
-        b, x0 = (rhs, start) if dry is None else (jnp.where(dry, 0.0, rhs), jnp.where(dry, 0.0, start))
-        p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, 0 if coarse is None else coarse.size,
-                                accumulate)
+        b = -source / coefficient / p_ref
+        x0 = state.pressure[:n_rows] / p_ref
+        if dry is not None:
+            b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
+        p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
+                                0 if coarse is None else coarse.size, accumulate)
         if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
             p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref
