@@ -38,13 +38,15 @@ from jaxmps.step import stepper
 
 HERE = pathlib.Path(__file__).parent
 VARIANTS = [  # (label, --set assignments, l0)
-    ("default (corrected, gamma 0.01)", [], 0.04),
-    ("default (corrected, gamma 0.01)", [], 0.02),
-    ("uncorrected (symmetric, eqs. 5-6)", ["solver.gradient=symmetric"], 0.04),
-    ("classic gradient (p_j - p_min)", ["solver.gradient=classic"], 0.04),
-    ("gamma 0.003", ["solver.gamma=0.003"], 0.04),
-    ("gamma 0.03", ["solver.gamma=0.03"], 0.04),
-    ("no clamp of negative pressure", ["solver.clamp_negative_pressure=false"], 0.04),
+    ("stable scheme (hexagonal packing, surface_virtual 6)", ['solver.scheme="stable"'], 0.04),
+    ("stable scheme (hexagonal packing, surface_virtual 6)", ['solver.scheme="stable"'], 0.02),
+    ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.04),
+    ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.02),
+    ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.scheme="paper"', "solver.gradient=symmetric"], 0.04),
+    ("classic gradient (p_j - p_min), paper", ['solver.scheme="paper"', "solver.gradient=classic"], 0.04),
+    ("gamma 0.003, paper", ['solver.scheme="paper"', "solver.gamma=0.003"], 0.04),
+    ("gamma 0.03, paper", ['solver.scheme="paper"', "solver.gamma=0.03"], 0.04),
+    ("no clamp of negative pressure, paper", ['solver.scheme="paper"', "solver.clamp_negative_pressure=false"], 0.04),
 ]
 
 
@@ -110,10 +112,13 @@ def fmt(z):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="the default at l0 = 0.04 m only")
+    ap.add_argument("--quick", action="store_true", help="the stable scheme at l0 = 0.04 m only")
+    ap.add_argument("--only", type=int, nargs="*", help="run these rows of VARIANTS (0-based) only")
     ap.add_argument("--out", default=str(HERE / "results" / "linear_stability.md"))
     args = ap.parse_args()
     variants = VARIANTS[:1] if args.quick else VARIANTS
+    if args.only:
+        variants = [VARIANTS[i] for i in args.only]
     jax.config.update("jax_enable_x64", True)
     rows, details = [], []
     for label, sets, l0 in variants:

@@ -161,10 +161,11 @@ class Case:
     def build_scene(self):
         from . import scene as sc
         s = self.scene
+        packing = self.solver.fluid_packing(s.dimension)
         if s.type == "tank":
-            return sc.tank(s.tank, s.depth, s.l0, name=self.name)
+            return sc.tank(s.tank, s.depth, s.l0, name=self.name, packing=packing)
         if s.type == "box":
-            return sc.box(s.tank, s.blocks, s.l0, name=self.name)
+            return sc.box(s.tank, s.blocks, s.l0, name=self.name, packing=packing)
         r = s.radius
         if not r > 0:
             raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
@@ -177,7 +178,8 @@ class Case:
         else:
             raise ValueError(f"scene.shape: {s.shape!r} is not one of ('circle', 'square')")
         reach = r * (1 + abs(s.deformation))
-        return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=self.name)
+        return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=self.name,
+                            packing=packing)
 
     def build_probes(self, scene):
         from . import probes as pb

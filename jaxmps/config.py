@@ -13,6 +13,8 @@ GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
 NEIGHBOR_LISTS = ("sorted", "jax-md")
 RESIDUAL_PRECISIONS = ("working", "float64")
+SCHEMES = ("stable", "paper")
+PACKINGS = ("auto", "square", "hexagonal")
 
 
 def _positive(name, value):
@@ -30,6 +32,13 @@ class Solver:
     unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
+    # "stable": a 2D fluid packed hexagonally and the surface rows' virtual particles (eq. 13)
+    # weighted by `surface_virtual` = 6, the step whose still water is linearly stable; "paper":
+    # the square lattice and eq. 13 as written [choice: docs/method-choices.md, "A step stable
+    # at rest"]. `packing` and `surface_virtual` left at their defaults follow the scheme.
+    scheme: str = "paper"
+    packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
+    surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
@@ -75,6 +84,13 @@ class Solver:
     cpu_ynn_fusions: bool = False
 
     def __post_init__(self):
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"solver.scheme: {self.scheme!r} is not one of {SCHEMES}")
+        if self.packing not in PACKINGS:
+            raise ValueError(f"solver.packing: {self.packing!r} is not one of {PACKINGS}")
+        if not (isinstance(self.surface_virtual, (int, float)) and (self.surface_virtual == 0 or self.surface_virtual >= 1)):
+            raise ValueError(f"solver.surface_virtual: {self.surface_virtual!r} must be a number >= 1 "
+                             "(1: eq. 13 as written) or 0 (the scheme's)")
         for f in ("cg_tol", "coarse_from", "coarse_unknowns", "re_density", "re_laplacian", "courant_max", "neighbor_skin", "capacity_multiplier"):
             _positive(f"solver.{f}", getattr(self, f))
         if not (isinstance(self.max_escaped, (int, float)) and 0.0 <= self.max_escaped <= 1.0):
@@ -100,6 +116,20 @@ class Solver:
                              f"{self.correction_det_high}")
         if not (0 < self.surface_low <= self.surface_high <= 1.0):
             raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
+
+    def fluid_packing(self, dimension: int) -> str:
+        """The fluid lattice of a scene of this dimension: the stable scheme packs 2D fluid
+        hexagonally; 3D (no hexagonal packing yet) and the paper's scheme use the square one."""
+        if self.packing != "auto":
+            return self.packing
+        return "hexagonal" if self.scheme == "stable" and dimension == 2 else "square"
+
+    @property
+    def virtual_weight(self) -> float:
+        """The weight of eq. 13's virtual particles in a surface row."""
+        if self.surface_virtual:
+            return float(self.surface_virtual)
+        return 6.0 if self.scheme == "stable" else 1.0
 
     def two_level(self, width_in_spacings: float) -> bool:
         """Whether a domain this many spacings wide (its largest extent / l0) gets the two-level

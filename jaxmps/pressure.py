@@ -99,14 +99,17 @@ def dry_wall_rows(index, w_laplacian, n_fluid: int):
     return (jnp.arange(index.shape[0]) >= n_fluid) & ~wet
 
 
-def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None, held=None) -> PressureSystem:
+def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None, held=None,
+             virtual_weight: float = 1.0) -> PressureSystem:
     """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
 
     `index` (M, K) holds neighbour ids of the full particle set; the unknowns are particles
     0..M-1 (fluid and wall). Ghost neighbours (ids >= M) are left out of the pressure equation
     (the caller closes those terms); they only complete number densities and stencils.
     A surface row gets the missing neighbours as virtual particles at p = 0:
-    diagonal += n0 - n_i (eq. 13).
+    diagonal += n0 - n_i (eq. 13), times `virtual_weight` (a static float): above 1 the surface
+    rows are held nearer the atmosphere, which keeps the projection loop's gain there under 2
+    (docs/method-choices.md, "A step stable at rest"); 1 is eq. 13 as written.
 
     `held` (M,) bool marks rows held at the atmosphere, p = 0 (dry wall rows): a held row keeps
     only a diagonal (n0, the scale of every other row's), and a neighbour of it sees it as a
@@ -117,7 +120,7 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     coupled = index < m
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
-    virtual = jnp.where(surface, jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
+    virtual = jnp.where(surface, virtual_weight * jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
     if held is not None:
         to_held = held[local] & coupled
         virtual = virtual + jnp.sum(jnp.where(to_held, weight, 0.0), axis=1)

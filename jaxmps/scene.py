@@ -4,6 +4,11 @@ All scenes live on one lattice of spacing l0 whose cells are centred at (i + 1/2
 fluid region [0, L] holds L/l0 particles per axis and a wall layer sits at -l0/2: the wall's
 effective surface is the plane midway between the wall layer and the first fluid layer,
 which keeps the fluid volume equal to the region's volume.
+In 2D the fluid may instead be packed hexagonally (`packing="hexagonal"`): rows along x half a
+row spacing above the floor, alternate rows offset by half a spacing, one particle per l0^2 (a
+tank's rows are fitted to its depth). Walls and ghosts stay on the square lattice. Why: a
+square lattice under pressure has a negative shear stiffness in the MPS pair forces, a
+hexagonal one does not (docs/method-choices.md, "The hexagonal packing").
 The last axis is vertical (y in 2D, z in 3D); gravity points along -e_last.
 """
 from __future__ import annotations
@@ -14,6 +19,10 @@ import itertools
 import numpy as np
 
 FLUID, WALL, GHOST = 0, 1, 2
+PACKINGS = ("square", "hexagonal")
+# row spacing of the hexagonal lattice with one particle per l0^2, in units of l0: its
+# nearest-neighbour distance is HEX_ROW * 2 / sqrt(3) = 1.0746 l0
+HEX_ROW = 0.75 ** 0.25
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", GHOST: "ghost"}
 
 
@@ -29,6 +38,9 @@ class Scene:
     ghost_source: np.ndarray  # (N,) index of the wall particle a ghost takes its pressure from; -1 else
     still_level: float | None = None  # height of the still free surface, when the scene has one
     name: str = "scene"
+    # the fluid's lattice: None for the square/cubic lattice of spacing l0, else the
+    # nearest-neighbour distance of its hexagonal lattice (the reference values use the same)
+    spacing: float | None = None
 
     @property
     def dimension(self) -> int:
@@ -133,28 +145,58 @@ def _nearest_wall(cells: np.ndarray, kind: np.ndarray, reach: int) -> np.ndarray
     return source
 
 
-def _assemble(fluid_cells, boundary_cells, boundary_kind, l0, domain_lo, domain_hi, still_level, name,
-              ghost_layers):
-    cells = np.concatenate([fluid_cells, boundary_cells]) if len(boundary_cells) else fluid_cells
-    kind = np.concatenate([np.full(len(fluid_cells), FLUID, np.int8), boundary_kind])
+def _check_packing(packing: str, dimension: int):
+    if packing not in PACKINGS:
+        raise ValueError(f"packing: {packing!r} is not one of {PACKINGS}")
+    if packing == "hexagonal" and dimension != 2:
+        raise ValueError(f"packing: 'hexagonal' is 2D only; a {dimension}D scene is packed 'square'")
+
+
+def _hexagonal(lo, hi, spacing: float, origin=(0.0, 0.0)) -> np.ndarray:
+    """Points of the hexagonal lattice anchored at `origin` (first row half a row spacing above
+    it, its first point a quarter spacing right of it, the next row offset by half a spacing)
+    that sit in the box [lo, hi] with a quarter spacing to its sides and half a row spacing to
+    its floor and top (a particle's share of the lattice inside the box, as a square cell is)."""
+    a, b = spacing, 0.5 * np.sqrt(3.0) * spacing
+    lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
+    rows = np.arange(np.floor((lo[1] - origin[1]) / b) - 1, np.ceil((hi[1] - origin[1]) / b) + 1)
+    cols = np.arange(np.floor((lo[0] - origin[0]) / a) - 1, np.ceil((hi[0] - origin[0]) / a) + 1)
+    k, i = np.meshgrid(rows, cols, indexing="ij")
+    x = origin[0] + (i + 0.25 + 0.5 * (k % 2)) * a
+    y = origin[1] + (k + 0.5) * b
+    p = np.stack([x.ravel(), y.ravel()], axis=1)
+    half = np.array([0.25 * a, 0.5 * b]) - 1e-9 * a
+    return p[np.all((p - half >= lo) & (p + half <= hi), axis=1)]
+
+
+def _assemble(fluid_position, boundary_cells, boundary_kind, l0, domain_lo, domain_hi, still_level, name,
+              ghost_layers, spacing=None):
     # fluid first, then wall, then ghost: the solver computes rows only for the prefix of
     # particles that needs them (ghosts need no neighbour rows of their own)
-    order = np.argsort(kind, kind="stable")
-    cells, kind = cells[order], kind[order]
+    order = np.argsort(boundary_kind, kind="stable")
+    cells, kind = boundary_cells[order], boundary_kind[order]
     source = _nearest_wall(cells, kind, reach=ghost_layers + 1)
-    position = (cells + 0.5) * l0
+    nf = len(fluid_position)
+    source = np.concatenate([np.full(nf, -1, np.int64), np.where(source >= 0, source + nf, -1)])
+    position = np.concatenate([np.asarray(fluid_position, float), (cells + 0.5) * l0])
+    kind = np.concatenate([np.full(nf, FLUID, np.int8), kind])
     return Scene(position, kind, float(l0), np.asarray(domain_lo, float), np.asarray(domain_hi, float),
-                 source, still_level, name)
+                 source, still_level, name, None if spacing is None else float(spacing))
 
 
 def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_layers: int = 1,
-         ghost_layers: int = 2, name: str = "tank") -> Scene:
+         ghost_layers: int = 2, name: str = "tank", packing: str = "square") -> Scene:
     """Open-top rectangular tank of inner `size` (width[, length], height), filled to `depth`.
 
     One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
     tank height) is the free space kept above the open top for splashes. (An initial wave is
     given as a velocity field, `Case.initial_velocity`, which keeps the spacing exact.)
+    A hexagonal packing is the lattice of one particle per l0^2 with round(depth / (HEX_ROW l0))
+    rows: its still level (the rows times their spacing) is within half a row of `depth`.
+    (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
+    the density radius and were measured unstable: docs/method-choices.md.)
     """
+    _check_packing(packing, len(size))
     size = tuple(float(s) for s in size)
     if len(size) not in (2, 3):
         raise ValueError(f"size: {size} must have 2 (2D) or 3 (3D) entries, the last the height")
@@ -162,20 +204,32 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
         raise ValueError(f"depth: {depth} m is above the tank height {size[-1]} m")
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
     nd = _check_multiple("depth", depth, l0)
-    fluid = _cells([0] * len(n), n[:-1] + [nd])
+    spacing = None
+    if packing == "hexagonal":
+        rows = max(1, int(round(depth / (HEX_ROW * l0))))
+        spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0)
+        depth = rows * HEX_ROW * l0
+        # centred: the rows mirror-symmetric about the tank's middle, as the square lattice's are
+        fluid = _hexagonal((0.0, 0.0), (size[0], depth), spacing, origin=(0.5 * size[0] - 0.25 * spacing, 0.0))
+    else:
+        fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
     headroom = size[-1] if headroom is None else float(headroom)
     lo = np.full(len(n), -thick)
     hi = np.array([s + thick for s in size])
     hi[-1] = size[-1] + headroom
-    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers)
+    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers, spacing)
 
 
-def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box") -> Scene:
-    """Closed box of inner `size` holding rectangular fluid `blocks` [(lo, hi), ...] (dam break)."""
+def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box",
+        packing: str = "square") -> Scene:
+    """Closed box of inner `size` holding rectangular fluid `blocks` [(lo, hi), ...] (dam break).
+    A hexagonal packing is one lattice (one particle per l0^2) anchored at the box's corner."""
+    _check_packing(packing, len(size))
     size = tuple(float(s) for s in size)
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
+    spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0) if packing == "hexagonal" else None
     fluid = []
     for b, (lo, hi) in enumerate(blocks):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -183,27 +237,38 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
             raise ValueError(f"blocks[{b}]: corners must have {len(n)} coordinates")
         if (lo < -1e-12).any() or (hi > np.asarray(size) + 1e-12).any() or (hi <= lo).any():
             raise ValueError(f"blocks[{b}]: {lo.tolist()}..{hi.tolist()} is not inside the box 0..{list(size)}")
-        ilo = [int(round(v / l0)) for v in lo]
-        ihi = [int(round(v / l0)) for v in hi]
-        fluid.append(_cells(ilo, ihi))
-    fluid = np.unique(np.concatenate(fluid), axis=0)
+        if packing == "hexagonal":
+            fluid.append(_hexagonal(lo, hi, spacing))
+        else:
+            fluid.append((_cells([int(round(v / l0)) for v in lo], [int(round(v / l0)) for v in hi]) + 0.5) * l0)
+    # blocks may overlap: each lattice point once
+    fluid = np.unique(np.round(np.concatenate(fluid) / (1e-9 * l0)), axis=0) * (1e-9 * l0)
     bc, bk = _boundary(n, closed_top=True, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
     lo = np.full(len(n), -thick)
     hi = np.array(size) + thick
-    return _assemble(fluid, bc, bk, l0, lo, hi, None, name, ghost_layers)
+    return _assemble(fluid, bc, bk, l0, lo, hi, None, name, ghost_layers, spacing)
 
 
-def free_body(inside, extent, l0: float, *, margin: float | None = None, name: str = "drop") -> Scene:
-    """Fluid particles of the lattice cells whose centres satisfy `inside(x) -> bool array`,
-    searched within `extent` = (lo, hi); no walls. `margin` is the free space kept around it."""
+def free_body(inside, extent, l0: float, *, margin: float | None = None, name: str = "drop",
+              packing: str = "square") -> Scene:
+    """Fluid particles of the lattice whose positions satisfy `inside(x) -> bool array`,
+    searched within `extent` = (lo, hi); no walls. `margin` is the free space kept around it.
+    The square lattice has cells centred at (i + 1/2) l0; the hexagonal one (one particle per
+    l0^2) has a particle at the origin and is symmetric about both axes through it."""
     lo, hi = np.asarray(extent[0], float), np.asarray(extent[1], float)
-    ilo = np.floor(lo / l0).astype(int)
-    ihi = np.ceil(hi / l0).astype(int)
-    cells = _cells(ilo, ihi)
-    keep = np.asarray(inside((cells + 0.5) * l0), bool)
+    _check_packing(packing, len(lo))
+    spacing = None
+    if packing == "hexagonal":
+        spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0)
+        b = 0.5 * np.sqrt(3.0) * spacing
+        # anchored so that the row k = 0 passes through the origin with a point on it
+        points = _hexagonal(lo - spacing, hi + spacing, spacing, origin=(-0.25 * spacing, -0.5 * b))
+    else:
+        points = (_cells(np.floor(lo / l0).astype(int), np.ceil(hi / l0).astype(int)) + 0.5) * l0
+    keep = np.asarray(inside(points), bool)
     if not keep.any():
-        raise ValueError("free_body: no lattice cell lies inside the shape")
+        raise ValueError("free_body: no lattice point lies inside the shape")
     margin = (hi - lo).max() if margin is None else margin
-    return _assemble(cells[keep], np.zeros((0, len(lo)), int), np.zeros(0, np.int8), l0,
-                     lo - margin, hi + margin, None, name, 2)
+    return _assemble(points[keep], np.zeros((0, len(lo)), int), np.zeros(0, np.int8), l0,
+                     lo - margin, hi + margin, None, name, 2, spacing)

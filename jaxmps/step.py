@@ -84,6 +84,9 @@ class Model:
                 "tank_motion": self.tank_acceleration is not None,
                 "ghost_layers": self.scene.n_particles > self.scene.n_rows,
                 "wall_particles": self.scene.n_rows > self.scene.n_fluid,
+                "scheme": self.solver.scheme,
+                "packing": "square" if self.scene.spacing is None else "hexagonal",
+                "surface_virtual": self.solver.virtual_weight,
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
@@ -107,8 +110,9 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     if "float64" in (solver.precision, solver.residual_precision):
         jax.config.update("jax_enable_x64", True)
     l0 = scene.l0
-    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel)
-    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel)
+    # on the scene's own fluid lattice (square of l0, or hexagonal of scene.spacing)
+    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel, scene.spacing)
+    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel, scene.spacing)
     forces = tuple(forces)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         from .surface_tension import make_force
@@ -200,7 +204,8 @@ def stepper(model: Model, builder):
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
         dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
         n_lap = ops.number_density(pr.w_laplacian)
-        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry)
+        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry,
+                              solver.virtual_weight)
         b = -source / coefficient / p_ref
         x0 = state.pressure[:n_rows] / p_ref
         if dry is not None:
