@@ -155,8 +155,9 @@ def _check_packing(packing: str, dimension: int):
 def _hexagonal(lo, hi, spacing: float, origin=(0.0, 0.0)) -> np.ndarray:
     """Points of the hexagonal lattice anchored at `origin` (first row half a row spacing above
     it, its first point a quarter spacing right of it, the next row offset by half a spacing)
-    that sit in the box [lo, hi] with a quarter spacing to its sides and half a row spacing to
-    its floor and top (a particle's share of the lattice inside the box, as a square cell is)."""
+    that sit in the box [lo, hi] with half a spacing to its sides and half a row spacing to its
+    floor and top. (A quarter spacing to a wall, 0.77 l0 from its particles, made wall modes of
+    period 2 at l0 = 0.02 m: docs/method-choices.md.)"""
     a, b = spacing, 0.5 * np.sqrt(3.0) * spacing
     lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
     rows = np.arange(np.floor((lo[1] - origin[1]) / b) - 1, np.ceil((hi[1] - origin[1]) / b) + 1)
@@ -165,7 +166,7 @@ def _hexagonal(lo, hi, spacing: float, origin=(0.0, 0.0)) -> np.ndarray:
     x = origin[0] + (i + 0.25 + 0.5 * (k % 2)) * a
     y = origin[1] + (k + 0.5) * b
     p = np.stack([x.ravel(), y.ravel()], axis=1)
-    half = np.array([0.25 * a, 0.5 * b]) - 1e-9 * a
+    half = np.array([0.5 * a, 0.5 * b]) - 1e-9 * a
     return p[np.all((p - half >= lo) & (p + half <= hi), axis=1)]
 
 

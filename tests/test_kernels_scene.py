@@ -67,3 +67,54 @@ def test_bad_scene_input_names_the_field():
         sc.tank((1.0, 0.41), 0.2, 0.02)
     with pytest.raises(ValueError, match=r"blocks\[0\]"):
         sc.box((0.4, 0.2), [((0, 0), (0.5, 0.1))], 0.02)
+
+
+def test_hexagonal_reference_values_by_hand():
+    # nearest-neighbour distance a = 1.0746 l0 (one particle per l0^2): within re = 2.1 l0 lie
+    # the shells of 6 at a and 6 at sqrt(3) a = 1.861 l0; the shell at 2a = 2.149 l0 is outside
+    l0, re = 0.01, 0.021
+    a = sc.HEX_ROW * l0 * 2 / np.sqrt(3)
+    assert a == pytest.approx(1.0746 * l0, rel=1e-4) and a * a * np.sqrt(3) / 2 == pytest.approx(l0 * l0)
+    ref = reference_values(2, l0, re, spacing=a)
+    w = lambda r: re / (0.85 * r + 0.15 * re) - 1
+    n0 = 6 * w(a) + 6 * w(np.sqrt(3) * a)
+    assert ref.n0 == pytest.approx(n0, rel=1e-12)
+    assert ref.lam == pytest.approx((6 * a * a * w(a) + 18 * a * a * w(np.sqrt(3) * a)) / n0, rel=1e-12)
+    with pytest.raises(ValueError, match="2D only"):
+        reference_values(3, l0, re, spacing=a)
+
+
+@pytest.mark.parametrize("l0", [0.04, 0.02, 0.01])
+def test_hexagonal_tank(l0):
+    s = sc.tank((1.0, 0.4), 0.2, l0, packing="hexagonal")
+    a = s.spacing
+    f = s.position[: s.n_fluid]
+    b = a * np.sqrt(3) / 2
+    # one particle per l0^2 of the filled region, rows half a row spacing above the floor
+    assert s.n_fluid == pytest.approx(1.0 * s.still_level / l0**2, rel=0.06)
+    assert abs(s.still_level - 0.2) <= b / 2 + 1e-12
+    assert f[:, 1].min() == pytest.approx(b / 2) and f[:, 1].max() == pytest.approx(s.still_level - b / 2)
+    # every neighbour at the lattice distance, none nearer; half a spacing clear of the side walls
+    d = np.linalg.norm(f[:, None] - f[None], axis=-1) + np.eye(len(f))
+    assert d.min() == pytest.approx(a)
+    assert f[:, 0].min() >= a / 2 - 1e-12 and f[:, 0].max() <= 1.0 - a / 2 + 1e-12
+    # mirror-symmetric about the tank's middle, as the square lattice is
+    mirrored = np.sort(np.round((1.0 - f[:, 0]) / l0, 6) + 1e3 * np.round(f[:, 1] / l0, 6))
+    assert np.array_equal(mirrored, np.sort(np.round(f[:, 0] / l0, 6) + 1e3 * np.round(f[:, 1] / l0, 6)))
+    assert (np.diff(s.kind) >= 0).all() and (s.kind[s.ghost_source[s.ghost_source >= 0]] == sc.WALL).all()
+
+
+def test_hexagonal_box_drop_and_errors():
+    s = sc.box((0.4, 0.2), [((0, 0), (0.1, 0.1)), ((0.05, 0), (0.15, 0.1))], 0.01, packing="hexagonal")
+    f = s.position[: s.n_fluid]
+    d = np.linalg.norm(f[:, None] - f[None], axis=-1) + np.eye(len(f))
+    assert d.min() == pytest.approx(s.spacing)  # overlapping blocks: each lattice point once
+    drop = sc.free_body(lambda x: np.linalg.norm(x, axis=1) < 0.05, ((-0.05,) * 2, (0.05,) * 2), 0.005,
+                        packing="hexagonal")
+    p = drop.position
+    assert np.abs(p.mean(axis=0)).max() < 1e-12  # symmetric about both axes through the centre
+    assert len(p) == pytest.approx(np.pi * 0.05**2 / 0.005**2, rel=0.05)
+    with pytest.raises(ValueError, match="2D only"):
+        sc.tank((0.2, 0.2, 0.2), 0.1, 0.02, packing="hexagonal")
+    with pytest.raises(ValueError, match="packing: 'cubic' is not one of"):
+        sc.tank((0.2, 0.2), 0.1, 0.02, packing="cubic")

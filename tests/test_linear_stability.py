@@ -1,0 +1,42 @@
+"""The still-water step's linear stability: the spectrum of one step's Jacobian.
+
+Reference: still water at rest is an equilibrium, so a perturbation must not grow: every
+eigenvalue of the step map (r, u) -> (r', u') inside the unit circle up to round-off and the
+slow drift the target allows (1.002 per step, e-folding in 1 s at dt 2 ms). Measured at
+l0 = 0.04 m (float64, pressure to 1e-12, benchmarks/linear_stability.py): the stable scheme
+1.0000 (no mode above 1 + 1e-6), the paper's 1.955 (period-2 modes at the surface rows, slow
+modes of 1.012). Bound for the paper's scheme 1.5: the test shows the difference is the scheme.
+"""
+import importlib.util
+import pathlib
+
+import jax
+import pytest
+
+from jaxmps.config import Solver
+
+_path = pathlib.Path(__file__).parents[1] / "benchmarks" / "linear_stability.py"
+_spec = importlib.util.spec_from_file_location("linear_stability", _path)
+linear_stability = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(linear_stability)
+
+
+@pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])
+def test_still_water_spectral_radius(scheme, low, high):
+    jax.config.update("jax_enable_x64", True)
+    s = linear_stability.spectrum([f'solver.scheme="{scheme}"'], 0.04, columns=500)
+    assert low < s["radius"] < high, s["modes"][:3]
+
+
+def test_scheme_settings():
+    assert Solver(scheme="stable").virtual_weight == 6.0 and Solver().virtual_weight == 1.0
+    assert Solver(scheme="stable", surface_virtual=3).virtual_weight == 3.0
+    assert Solver(scheme="stable").fluid_packing(2) == "hexagonal"
+    assert Solver(scheme="stable").fluid_packing(3) == "square"
+    assert Solver(scheme="stable", packing="square").fluid_packing(2) == "square"
+    with pytest.raises(ValueError, match="solver.scheme: 'exact' is not one of"):
+        Solver(scheme="exact")
+    with pytest.raises(ValueError, match="solver.surface_virtual: 0.5 must be a number >= 1"):
+        Solver(surface_virtual=0.5)
+    with pytest.raises(ValueError, match="solver.packing: 'hex' is not one of"):
+        Solver(packing="hex")
