@@ -14,8 +14,10 @@ the start: the still-water jitter (tests/test_still_water.py) regrows after any 
 For each mode of modulus above 1 the table says where it lives: the share of its weight on
 surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to
 its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
-positions). `--quick` runs the default only at l0 = 0.04 m (about 30 s); the full table (the
-solver variants at 0.04 m and the default at 0.02 m, the test's resolution) takes about 3 min.
+positions). Rows: the stable scheme (`solver.scheme = "stable"`: hexagonal packing, eq. 13's
+virtual particles weighted 6) and the paper's at 0.04 and 0.02 m (the test's resolution), then
+variants of the paper's scheme at 0.04 m. `--quick` runs the stable scheme at l0 = 0.04 m only
+(about 30 s); the full table about 3 min.
 dt is the case's 2 ms at both spacings.
 """
 from __future__ import annotations
@@ -61,13 +63,13 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     builder = NeighborBuilder.for_scene(scene, model.solver)
     init_fn, step_fn = stepper(model, builder)
     # linearise about the variant's own equilibrium; a variant that cannot settle (it blows up
-    # within the 2 s) is linearised about the default's, and says so
+    # within the 2 s) is linearised about the paper scheme's, and says so
     note = ""
     try:
         settled = settle(model, settle_s)
     except RunFailed as e:
-        note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the default's settled state)"
-        settled = settle(build([], l0).build()[1], settle_s)
+        note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the paper scheme's settled state)"
+        settled = settle(build(['solver.scheme="paper"'], l0).build()[1], settle_s)
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = model.physics()
