@@ -6,9 +6,9 @@ effective surface is the plane midway between the wall layer and the first fluid
 which keeps the fluid volume equal to the region's volume.
 In 2D the fluid may instead be packed hexagonally (`packing="hexagonal"`): rows along x half a
 row spacing above the floor, alternate rows offset by half a spacing, one particle per l0^2 (a
-tank's rows are fitted to its depth). Walls and ghosts stay on the square lattice. Why: a
+tank's rows are rounded to its depth). Walls and ghosts stay on the square lattice. Why: a
 square lattice under pressure has a negative shear stiffness in the MPS pair forces, a
-hexagonal one does not (docs/method-choices.md, "The hexagonal packing").
+hexagonal one does not (docs/method-choices.md, "A step stable at rest: the hexagonal packing").
 The last axis is vertical (y in 2D, z in 3D); gravity points along -e_last.
 """
 from __future__ import annotations
