@@ -6,6 +6,7 @@ import dataclasses
 from typing import NamedTuple
 
 from .kernels import KERNELS
+from .scene import PACKINGS as LATTICES
 
 GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
@@ -14,7 +15,7 @@ PRECONDITIONERS = ("auto", "two-level", "jacobi")
 NEIGHBOR_LISTS = ("sorted", "jax-md")
 RESIDUAL_PRECISIONS = ("working", "float64")
 SCHEMES = ("stable", "paper")
-PACKINGS = ("auto", "square", "hexagonal")
+PACKINGS = ("auto", *LATTICES)
 
 
 def _positive(name, value):

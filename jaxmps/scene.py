@@ -20,9 +20,10 @@ import numpy as np
 
 FLUID, WALL, GHOST = 0, 1, 2
 PACKINGS = ("square", "hexagonal")
-# row spacing of the hexagonal lattice with one particle per l0^2, in units of l0: its
-# nearest-neighbour distance is HEX_ROW * 2 / sqrt(3) = 1.0746 l0
+# the hexagonal lattice with one particle per l0^2, in units of l0: its row spacing and its
+# nearest-neighbour distance (HEX_ROW * 2 / sqrt(3) = 1.0746)
 HEX_ROW = 0.75 ** 0.25
+HEX_SPACING = HEX_ROW * 2.0 / np.sqrt(3.0)
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", GHOST: "ghost"}
 
 
@@ -207,11 +208,11 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     nd = _check_multiple("depth", depth, l0)
     spacing = None
     if packing == "hexagonal":
-        rows = max(1, int(round(depth / (HEX_ROW * l0))))
-        spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0)
-        depth = rows * HEX_ROW * l0
+        spacing = HEX_SPACING * l0
+        level = max(1, int(round(depth / (HEX_ROW * l0)))) * HEX_ROW * l0  # whole rows
         # centred: the rows mirror-symmetric about the tank's middle, as the square lattice's are
-        fluid = _hexagonal((0.0, 0.0), (size[0], depth), spacing, origin=(0.5 * size[0] - 0.25 * spacing, 0.0))
+        fluid = _hexagonal((0.0, 0.0), (size[0], level), spacing, origin=(0.5 * size[0] - 0.25 * spacing, 0.0))
+        depth = level
     else:
         fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
@@ -230,7 +231,7 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
     _check_packing(packing, len(size))
     size = tuple(float(s) for s in size)
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
-    spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0) if packing == "hexagonal" else None
+    spacing = HEX_SPACING * l0 if packing == "hexagonal" else None
     fluid = []
     for b, (lo, hi) in enumerate(blocks):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -242,8 +243,10 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
             fluid.append(_hexagonal(lo, hi, spacing))
         else:
             fluid.append((_cells([int(round(v / l0)) for v in lo], [int(round(v / l0)) for v in hi]) + 0.5) * l0)
-    # blocks may overlap: each lattice point once
-    fluid = np.unique(np.round(np.concatenate(fluid) / (1e-9 * l0)), axis=0) * (1e-9 * l0)
+    # blocks may overlap: each lattice point once (found on positions rounded to 1e-9 l0; kept
+    # as built, in sorted order)
+    fluid = np.concatenate(fluid)
+    fluid = fluid[np.unique(np.round(fluid / (1e-9 * l0)), axis=0, return_index=True)[1]]
     bc, bk = _boundary(n, closed_top=True, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
     lo = np.full(len(n), -thick)
@@ -261,10 +264,9 @@ def free_body(inside, extent, l0: float, *, margin: float | None = None, name: s
     _check_packing(packing, len(lo))
     spacing = None
     if packing == "hexagonal":
-        spacing = HEX_ROW * l0 * 2.0 / np.sqrt(3.0)
-        b = 0.5 * np.sqrt(3.0) * spacing
+        spacing = HEX_SPACING * l0
         # anchored so that the row k = 0 passes through the origin with a point on it
-        points = _hexagonal(lo - spacing, hi + spacing, spacing, origin=(-0.25 * spacing, -0.5 * b))
+        points = _hexagonal(lo - spacing, hi + spacing, spacing, origin=(-0.25 * spacing, -0.5 * HEX_ROW * l0))
     else:
         points = (_cells(np.floor(lo / l0).astype(int), np.ceil(hi / l0).astype(int)) + 0.5) * l0
     keep = np.asarray(inside(points), bool)

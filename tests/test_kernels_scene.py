@@ -73,7 +73,7 @@ def test_hexagonal_reference_values_by_hand():
     # nearest-neighbour distance a = 1.0746 l0 (one particle per l0^2): within re = 2.1 l0 lie
     # the shells of 6 at a and 6 at sqrt(3) a = 1.861 l0; the shell at 2a = 2.149 l0 is outside
     l0, re = 0.01, 0.021
-    a = sc.HEX_ROW * l0 * 2 / np.sqrt(3)
+    a = sc.HEX_SPACING * l0
     assert a == pytest.approx(1.0746 * l0, rel=1e-4) and a * a * np.sqrt(3) / 2 == pytest.approx(l0 * l0)
     ref = reference_values(2, l0, re, spacing=a)
     w = lambda r: re / (0.85 * r + 0.15 * re) - 1
@@ -86,12 +86,13 @@ def test_hexagonal_reference_values_by_hand():
 
 @pytest.mark.parametrize("l0", [0.04, 0.02, 0.01])
 def test_hexagonal_tank(l0):
-    s = sc.tank((1.0, 0.4), 0.2, l0, packing="hexagonal")
+    width = 1.0
+    s = sc.tank((width, 0.4), 0.2, l0, packing="hexagonal")
     a = s.spacing
     f = s.position[: s.n_fluid]
     b = a * np.sqrt(3) / 2
     # one particle per l0^2 of the filled region, rows half a row spacing above the floor
-    assert s.n_fluid == pytest.approx(1.0 * s.still_level / l0**2, rel=0.06)
+    assert s.n_fluid == pytest.approx(width * s.still_level / l0**2, rel=0.06)
     assert abs(s.still_level - 0.2) <= b / 2 + 1e-12
     assert f[:, 1].min() == pytest.approx(b / 2) and f[:, 1].max() == pytest.approx(s.still_level - b / 2)
     # every neighbour at the lattice distance, none nearer; half a spacing clear of the side walls
