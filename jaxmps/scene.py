@@ -194,7 +194,10 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     tank height) is the free space kept above the open top for splashes. (An initial wave is
     given as a velocity field, `Case.initial_velocity`, which keeps the spacing exact.)
     A hexagonal packing is the lattice of one particle per l0^2 with round(depth / (HEX_ROW l0))
-    rows: its still level (the rows times their spacing) is within half a row of `depth`.
+    rows, within half a row of `depth`. The still level (`Scene.still_level`, what wave probes
+    read elevations from) is the fluid's volume over the floor's area, the level it settles to
+    once it fills the tank's width: `depth` for the square lattice; for the hexagonal one within
+    a few per cent of it (its rows keep half a spacing clear of the side walls).
     (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
     the density radius and were measured unstable: docs/method-choices.md.)
     """
@@ -212,7 +215,6 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
         level = max(1, int(round(depth / (HEX_ROW * l0)))) * HEX_ROW * l0  # whole rows
         # centred: the rows mirror-symmetric about the tank's middle, as the square lattice's are
         fluid = _hexagonal((0.0, 0.0), (size[0], level), spacing, origin=(0.5 * size[0] - 0.25 * spacing, 0.0))
-        depth = level
     else:
         fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
@@ -221,7 +223,8 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     lo = np.full(len(n), -thick)
     hi = np.array([s + thick for s in size])
     hi[-1] = size[-1] + headroom
-    return _assemble(fluid, bc, bk, l0, lo, hi, float(depth), name, ghost_layers, spacing)
+    still_level = len(fluid) * l0 ** len(size) / float(np.prod(size[:-1]))
+    return _assemble(fluid, bc, bk, l0, lo, hi, still_level, name, ghost_layers, spacing)
 
 
 def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box",

@@ -8,6 +8,8 @@
   a = 4 omega_n^2 / omega_v^2 and q = a kappa_v / 2. For small q the first (subharmonic) tongue
   is |a - 1| < q and the growth rate is sigma = (omega_v / 4) sqrt(q^2 - (a - 1)^2) - delta
   (Benjamin & Ursell 1954; at omega_v = 2 omega_n it is kappa_v omega_n / 4 - delta).
+- Viscous damping delta of a 2D standing wave: the potential flow's dissipation in the bulk
+  plus the Stokes layers on the bottom and the side walls, over twice its energy.
 """
 from __future__ import annotations
 
@@ -28,6 +30,25 @@ def omega_mn(m: int, n: int, B: float, L: float, h: float, g: float = G) -> floa
     """Natural frequency of the (m, n) mode of a B x L rectangular tank."""
     k = math.pi * math.hypot(m / B, n / L)
     return math.sqrt(g * k * math.tanh(k * h))
+
+
+def viscous_damping(n: int, B: float, h: float, nu: float, g: float = G) -> float:
+    """Amplitude decay rate delta (1/s) of 2D mode n of a tank of width B and depth h with no-slip
+    bottom and side walls, fluid of kinematic viscosity nu: the dissipation of the potential flow
+    eta = A cos(k x) cos(omega t), bulk 2 nu k^2 (Lamb, art. 348), and of the Stokes layers where
+    it slides along a wall, rho sqrt(nu omega / 2) |U|^2 / 2 per unit area (U the slip velocity's
+    amplitude), bottom and both side walls, over twice the wave energy rho g A^2 B / 4. For
+    boundary layers thin against the depth (sqrt(2 nu / omega) << h): a lower bound to a
+    solver's damping where its wall layer is not resolved (at l0 >> sqrt(2 nu / omega))."""
+    k = n * math.pi / B
+    w = omega_n(n, B, h, g)
+    s2 = math.sinh(k * h) ** 2
+    # integrals of |U|^2 / (A omega)^2: bottom sin^2(kx) / sinh^2(kh) over B; each side wall
+    # sinh^2(kz) / sinh^2(kh) over the depth
+    bottom = 0.5 * B / s2
+    walls = 2.0 * (math.sinh(2 * k * h) / (4 * k) - 0.5 * h) / s2
+    layers = 0.5 * math.sqrt(0.5 * nu * w) * w**2 * (bottom + walls) / (0.5 * g * B)
+    return 2.0 * nu * k * k + layers
 
 
 def kappa_from_amplitude(a_v: float, omega_v: float, g: float = G) -> float:

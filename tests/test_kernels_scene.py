@@ -91,10 +91,15 @@ def test_hexagonal_tank(l0):
     a = s.spacing
     f = s.position[: s.n_fluid]
     b = a * np.sqrt(3) / 2
-    # one particle per l0^2 of the filled region, rows half a row spacing above the floor
-    assert s.n_fluid == pytest.approx(width * s.still_level / l0**2, rel=0.06)
-    assert abs(s.still_level - 0.2) <= b / 2 + 1e-12
-    assert f[:, 1].min() == pytest.approx(b / 2) and f[:, 1].max() == pytest.approx(s.still_level - b / 2)
+    # whole rows within half a row of the depth, half a row spacing above the floor; the still
+    # level is the fluid's volume (one particle per l0^2) over the floor, a few per cent below
+    # the rows' top (half a spacing clear of each side wall)
+    rows = round(0.2 / b)
+    assert f[:, 1].min() == pytest.approx(b / 2) and f[:, 1].max() == pytest.approx((rows - 0.5) * b)
+    assert abs(rows * b - 0.2) <= b / 2 + 1e-12
+    assert s.still_level == pytest.approx(s.n_fluid * l0**2 / width, rel=1e-12)
+    assert 0 < rows * b - s.still_level < 0.05 * s.still_level
+    assert sc.tank((width, 0.4), 0.2, l0).still_level == pytest.approx(0.2, rel=1e-14)
     # every neighbour at the lattice distance, none nearer; half a spacing clear of the side walls
     d = np.linalg.norm(f[:, None] - f[None], axis=-1) + np.eye(len(f))
     assert d.min() == pytest.approx(a)

@@ -56,3 +56,30 @@ def test_tongue_edges_are_where_floquet_growth_vanishes(kappa):
     assert th.mathieu_floquet_rate(hi - 0.15 * width, w, kappa, steps=1500) > 1e-3
     assert th.mathieu_floquet_rate(lo - 0.15 * width, w, kappa, steps=1500) < 1e-3
     assert th.mathieu_floquet_rate(hi + 0.15 * width, w, kappa, steps=1500) < 1e-3
+
+
+@pytest.mark.parametrize("n, h", [(1, 0.2), (2, 0.2), (1, 0.05), (3, 1.0)])
+def test_viscous_damping_against_the_dissipation_integrals(n, h):
+    # the closed form against the dissipation of the potential flow integrated on a grid from
+    # finite differences of phi (not from the closed-form integrals): bulk 2 mu e:e at the phase
+    # of largest speed, times 1/2 for its time average; the Stokes layers' time-averaged
+    # rho sqrt(nu w / 2) |U|^2 / 2 on the bottom and both side walls (U the slip amplitude);
+    # over twice the energy (the kinetic energy at the phase of largest speed).
+    # Tolerance 1e-3: second-order differences and trapezoid sums on a 801 x 801 grid.
+    import numpy as np
+    B, nu, g = 1.0, 1e-6, 9.81
+    k, w = n * math.pi / B, th.omega_n(n, B, h)
+    x, z = np.linspace(0, B, 801), np.linspace(0, h, 801)
+    X, Z = np.meshgrid(x, z, indexing="ij")
+    phi = w / k * np.cosh(k * Z) / np.sinh(k * h) * np.cos(k * X)  # A = 1, speeds at their peak
+    u, v = np.gradient(phi, x, axis=0), np.gradient(phi, z, axis=1)
+    uxx, uxz, vzz = np.gradient(u, x, axis=0), np.gradient(u, z, axis=1), np.gradient(v, z, axis=1)
+    area = lambda f: np.trapezoid(np.trapezoid(f, z, axis=1), x)
+    bulk = 0.5 * 2 * nu * area(uxx**2 + vzz**2 + 2 * uxz**2)
+    wall = 0.5 * math.sqrt(0.5 * nu * w) * (np.trapezoid(u[:, 0] ** 2, x) + np.trapezoid(v[0] ** 2, z)
+                                            + np.trapezoid(v[-1] ** 2, z))
+    energy = 0.5 * area(u**2 + v**2)  # per unit density
+    assert th.viscous_damping(n, B, h, nu) == pytest.approx((bulk + wall) / (2 * energy), rel=1e-3)
+    # water in the paper's tank: about 0.003 1/s, mostly the wall layers (bulk 2 nu k^2 = 2e-5)
+    if (n, h) == (1, 0.2):
+        assert th.viscous_damping(1, B, h, nu) == pytest.approx(0.00314, abs=1e-5)

@@ -1,0 +1,115 @@
+"""Quiet still water: the spurious flow and the pressure of a tank at rest, by scheme and spacing.
+
+    .venv/bin/python benchmarks/still_water.py [--quick] [--l0 0.02 0.01] [--set KEY=VALUE ...]
+
+still-water-2d (1 m x 0.2 m of water at rest, dt 2 ms at l0 = 0.02 m, scaled with l0), settled
+for `--settle` seconds (damped steps, simulate.settle), then run for `--duration` seconds (5).
+Over the late half of the run (the reference: water at rest, hydrostatic pressure):
+- max speed: the largest particle speed of any step, over sqrt(g h) (target: under 1%);
+- mean flow: the particles' rms speed averaged over the steps, over sqrt(g h) (target 0.3%);
+- bottom pressure: the time-averaged pressure of the bottom wall particles at the centre against
+  rho g (h + l0/2), h the scene's still level (scene.still_level: the hexagonal rows are
+  rounded to the depth, so h is within half a row of the case's 0.2 m) (target 2%);
+- step-to-step: the rms change of that pressure from one step to the next, over its mean (3%);
+- CG: the mean number of iterations of the pressure solve;
+- growth: the max speed's change from the first to the last quarter of the late half (a
+  drift that a 5 s run has not yet shown at its end).
+Where the fastest particle is at the end (height below the still level, distance from the
+nearest side wall, in l0) says which part of the tank moves.
+Rows: the stable scheme and the paper's at each `--l0`; `--set` adds assignments to every row
+(e.g. time.settle=3). `--quick`: l0 = 0.04 m, 2 s. Writes benchmarks/results/still_water.md.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import pathlib
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmps import casefile, cases
+from jaxmps import probes as pb
+from jaxmps.simulate import Simulation
+
+HERE = pathlib.Path(__file__).parent
+G = 9.81
+SCHEMES = [("stable", ['solver.scheme="stable"']), ("paper", ['solver.scheme="paper"'])]
+
+
+def rms_speed(scene):
+    nf = scene.n_fluid
+    return pb.Probe("rms-speed", lambda st: jnp.sqrt(jnp.mean(jnp.sum(st.velocity[:nf] ** 2, axis=1))), "m/s")
+
+
+def measure(assignments, l0, settle_s, duration):
+    base = cases.get("still-water-2d").at_resolution(l0)
+    case = casefile.apply_sets(base, [f"time.settle={settle_s}", *assignments])
+    scene, model, probes, excitation = case.build()
+    sim = Simulation(model, case.time.chunk_steps, [*probes, rms_speed(scene)])
+    t0 = time.perf_counter()
+    state = case.initial_state(sim, scene)
+    r = sim.run(t_end=duration, state=state, excitation=excitation)
+    seconds = time.perf_counter() - t0
+    h = scene.still_level
+    c = math.sqrt(G * h)
+    late = r.time > duration / 2
+    speed = r.diagnostics["max_speed"][late]
+    p = r.probes["bottom-centre"][late]
+    exact = case.fluid.density * G * (h + l0 / 2)
+    q = len(speed) // 4
+    nf = scene.n_fluid
+    x, u = np.asarray(r.state.position[:nf]), np.asarray(r.state.velocity[:nf])
+    k = int(np.argmax(np.linalg.norm(u, axis=1)))
+    width = case.scene.tank[0]
+    return {"ok": r.ok, "message": r.message, "fluid": nf, "steps": len(r.time), "seconds": seconds,
+            "max speed": speed.max() / c, "mean flow": r.probes["rms-speed"][late].mean() / c,
+            "bottom pressure": p.mean() / exact - 1,
+            "step-to-step": np.sqrt(np.mean(np.diff(p) ** 2)) / p.mean(),
+            "cg": float(np.mean(r.diagnostics["cg_iterations"][late])),
+            "growth": (speed[-q:].mean() - speed[:q].mean()) / c,
+            "fastest depth": (h - x[k, 1]) / l0, "fastest wall": min(x[k, 0], width - x[k, 0]) / l0}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--l0", type=float, nargs="+", default=[0.02, 0.01])
+    ap.add_argument("--settle", type=float, default=1.0)
+    ap.add_argument("--duration", type=float, default=5.0)
+    ap.add_argument("--set", action="append", default=[], dest="sets")
+    ap.add_argument("--schemes", nargs="+", default=[s for s, _ in SCHEMES])
+    ap.add_argument("--out", default=str(HERE / "results" / "still_water.md"))
+    a = ap.parse_args()
+    l0s, duration = ([0.04], 2.0) if a.quick else (a.l0, a.duration)
+    rows = []
+    for l0 in l0s:
+        for name, sets in SCHEMES:
+            if name not in a.schemes:
+                continue
+            m = measure([*sets, *a.sets], l0, a.settle, duration)
+            rows.append((name, l0, m))
+            print(name, l0, {k: (round(v, 5) if isinstance(v, float) else v) for k, v in m.items()}, flush=True)
+    lines = ["# Still water at rest: spurious flow and pressure (still-water-2d, float32)", "",
+             f"Made by `.venv/bin/python benchmarks/still_water.py {' '.join(a.sets and ['--set ' + s for s in a.sets])}"
+             f"` on {datetime.date.today()}, {platform.machine()}, jax {jax.__version__}; settled "
+             f"{a.settle} s, then {duration} s; figures over the late half. Targets: max speed 1%, mean flow "
+             "0.3% of sqrt(g h); bottom pressure within 2% of rho g (h + l0/2), step-to-step under 3%. "
+             "What each column is: the docstring of benchmarks/still_water.py.", "",
+             "| scheme | l0 m | fluid | max speed % | mean flow % | growth % | bottom p % | step-to-step % | CG | "
+             "fastest: depth / wall (l0) | s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, l0, m in rows:
+        fail = "" if m["ok"] else f" (stopped: {m['message']})"
+        lines.append(f"| {name}{fail} | {l0} | {m['fluid']} | {100 * m['max speed']:.2f} | {100 * m['mean flow']:.2f} | "
+                     f"{100 * m['growth']:+.2f} | {100 * m['bottom pressure']:+.2f} | {100 * m['step-to-step']:.2f} | "
+                     f"{m['cg']:.1f} | {m['fastest depth']:.1f} / {m['fastest wall']:.1f} | {m['seconds']:.0f} |")
+    pathlib.Path(a.out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
