@@ -1,6 +1,7 @@
 """The paper's validation-probe case in 2D and parametric resonance at two resolutions.
 
     .venv/bin/python benchmarks/faraday_2d.py [--t-end 30] [--probe-l0 0.02 0.01] [--parametric-l0 0.02 0.01]
+                                              [--set KEY=VALUE ... --tag NAME]
 
 1. faraday-validation-probe-2d (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, sway 0.0002 m
    for 2 s) at each --probe-l0: probe-1 (tank centre) and the side probe over --t-end seconds,
@@ -10,6 +11,8 @@
 2. parametric-2d (mode-1 start of 3 mm, omega_v = 2 omega_1, kappa_v = 0.4) at l0 = 0.02 and
    0.01 m: envelope growth rate of the side probe against linear theory kappa_v omega_1 / 4
    minus the damping measured in free decay at the same resolution.
+`--set` applies case-file assignments to every case (e.g. solver.scheme="stable"); `--tag NAME`
+writes results/faraday_2d_NAME.md and faraday_validation_probe_2d_NAME.png instead.
 """
 from __future__ import annotations
 
@@ -18,16 +21,20 @@ from pathlib import Path
 
 
 from jaxmps import analysis as an
-from jaxmps import cases
+from jaxmps import casefile, cases
 from jaxmps import theory as th
 
 OUT = Path(__file__).parent / "results"
 W1 = th.omega_n(1, 1.0, 0.2)
 
 
+SETS: list = []  # --set assignments, applied to every case
+
+
 def run(case, t_end, l0=None):
     if l0 is not None:
         case = case.at_resolution(l0)
+    case = casefile.apply_sets(case, SETS)
     r = case.run(t_end)
     print(f"{case.name} l0={case.scene.l0}: {r.message} ({r.wall_seconds:.0f} s)", flush=True)
     return r
@@ -50,10 +57,15 @@ def main():
     ap.add_argument("--t-end", type=float, default=30.0)
     ap.add_argument("--probe-l0", type=float, nargs="+", default=[0.02])
     ap.add_argument("--parametric-l0", type=float, nargs="*", default=[0.02, 0.01])
+    ap.add_argument("--set", action="append", default=[], dest="sets")
+    ap.add_argument("--tag", default="")
     args = ap.parse_args()
+    SETS[:] = args.sets
+    tag = f"_{args.tag}" if args.tag else ""
     OUT.mkdir(exist_ok=True)
     cmd = " ".join(["benchmarks/faraday_2d.py", "--t-end", str(args.t_end), "--probe-l0", *map(str, args.probe_l0),
-                    "--parametric-l0", *map(str, args.parametric_l0)])
+                    "--parametric-l0", *map(str, args.parametric_l0), *(f"--set '{s}'" for s in args.sets),
+                    *(["--tag", args.tag] if args.tag else [])])
     lines = ["# Faraday waves in 2D", "", f"Made by `.venv/bin/python {cmd}`.", ""]
     decays = {}
     import matplotlib
@@ -88,7 +100,7 @@ def main():
         if l0 == min(args.probe_l0):  # the figure shows the finest resolution run
             fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
             fig.tight_layout()
-            fig.savefig(OUT / "faraday_validation_probe_2d.png", dpi=100)
+            fig.savefig(OUT / f"faraday_validation_probe_2d{tag}.png", dpi=100)
         plt.close(fig)
 
     if args.parametric_l0:
@@ -103,7 +115,7 @@ def main():
         g = an.envelope_growth_rate(par.time, par.probes["side-column"], (0.0, 10.0))
         peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)
         lines.append(f"| {l0} | {d:.3f} | {g:.3f} | {th.growth_rate(2 * W1, W1, 0.4, d):.3f} | {peak:.3f} |")
-    (OUT / "faraday_2d.md").write_text("\n".join(lines) + "\n")
+    (OUT / f"faraday_2d{tag}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

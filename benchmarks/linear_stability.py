@@ -14,9 +14,10 @@ the start: the still-water jitter (tests/test_still_water.py) regrows after any 
 For each mode of modulus above 1 the table says where it lives: the share of its weight on
 surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to
 its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
-positions). Rows: the stable scheme (`solver.scheme = "stable"`: hexagonal packing, eq. 13's
-virtual particles weighted 6) and the paper's at 0.04 and 0.02 m (the test's resolution), then
-variants of the paper's scheme at 0.04 m. `--quick` runs the stable scheme at l0 = 0.04 m only
+positions). Rows: the stable scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp
+closure, eq. 13's virtual particles weighted 4) and the paper's at 0.04 and 0.02 m (the test's
+resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the
+stable scheme's variants beside its waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only
 (about 30 s); the full table about 3 min.
 dt is the case's 2 ms at both spacings.
 """
@@ -40,8 +41,8 @@ from jaxmps.step import stepper
 
 HERE = pathlib.Path(__file__).parent
 VARIANTS = [  # (label, --set assignments, l0)
-    ("stable scheme (hexagonal packing, surface_virtual 6)", ['solver.scheme="stable"'], 0.04),
-    ("stable scheme (hexagonal packing, surface_virtual 6)", ['solver.scheme="stable"'], 0.02),
+    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4)", ['solver.scheme="stable"'], 0.04),
+    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4)", ['solver.scheme="stable"'], 0.02),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.04),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.02),
     ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.scheme="paper"', "solver.gradient=symmetric"], 0.04),

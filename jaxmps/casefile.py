@@ -52,11 +52,13 @@ FIELDS = {
     "motion.sway_amplitude": ("m", "horizontal perturbation a_h: x_tank = a_h sin(omega_h t), tapered off; 0: off"),
     "motion.sway_omega": ("rad/s", "sway angular frequency omega_h"),
     "motion.sway_duration": ("s", "sway duration; the last part is a smooth taper to rest"),
-    "solver.scheme": ("", "stable (2D fluid packed hexagonally, eq. 13's virtual particles weighted 6: still water "
-                          "linearly stable) or paper (the square lattice and eq. 13 as written)"),
+    "solver.scheme": ("", "stable (2D fluid packed hexagonally, surface rows closed by a ramp, eq. 13's "
+                          "virtual particles weighted 4: still water linearly stable and quiet) or paper (the square lattice and eq. 13 as written)"),
     "solver.packing": ("", "fluid lattice: auto (the scheme's), square, or hexagonal (2D only)"),
     "solver.surface_virtual": ("", "weight of eq. 13's virtual particles in a surface row; 0: the scheme's "
-                                   "(stable 6, paper 1)"),
+                                   "(stable 4, paper 1)"),
+    "solver.surface_closure": ("", "how much of a row is closed as free surface: flag (eqs. 10-13), ramp "
+                                   "(continuous in n/n0), auto: the scheme's (stable ramp, paper flag)"),
     "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
     "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
     "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),

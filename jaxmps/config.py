@@ -16,6 +16,7 @@ NEIGHBOR_LISTS = ("sorted", "jax-md")
 RESIDUAL_PRECISIONS = ("working", "float64")
 SCHEMES = ("stable", "paper")
 PACKINGS = ("auto", *LATTICES)
+SURFACE_CLOSURES = ("auto", "flag", "ramp")
 
 
 def _positive(name, value):
@@ -33,13 +34,19 @@ class Solver:
     unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
-    # "stable": a 2D fluid packed hexagonally and the surface rows' virtual particles (eq. 13)
-    # weighted by `surface_virtual` = 6, the step whose still water is linearly stable; "paper":
-    # the square lattice and eq. 13 as written [choice: docs/method-choices.md, "A step stable
-    # at rest"]. `packing` and `surface_virtual` left at their defaults follow the scheme.
+    # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
+    # virtual particles weighted by `surface_virtual` = 4, the step whose still water is linearly
+    # stable and quiet; "paper": the square lattice and eqs. 10-13 as written [choice:
+    # docs/method-choices.md, "A step stable at rest"]. `packing`, `surface_closure` and
+    # `surface_virtual` left at their defaults follow the scheme.
     scheme: str = "paper"
     packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
+    # how much of a row is closed as free surface (eq. 13's virtual particles, no density source):
+    # "flag": all of a flagged row (eqs. 10-11), none of another; "ramp": the share
+    # (surface_high - n/n0) / (surface_high - surface_low) clipped to [0, 1], continuous in the
+    # positions (surface.closure_share); "auto": the scheme's (stable: ramp, paper: flag)
+    surface_closure: str = "auto"
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
@@ -87,6 +94,8 @@ class Solver:
     def __post_init__(self):
         if self.scheme not in SCHEMES:
             raise ValueError(f"solver.scheme: {self.scheme!r} is not one of {SCHEMES}")
+        if self.surface_closure not in SURFACE_CLOSURES:
+            raise ValueError(f"solver.surface_closure: {self.surface_closure!r} is not one of {SURFACE_CLOSURES}")
         if self.packing not in PACKINGS:
             raise ValueError(f"solver.packing: {self.packing!r} is not one of {PACKINGS}")
         if not (isinstance(self.surface_virtual, (int, float)) and (self.surface_virtual == 0 or self.surface_virtual >= 1)):
@@ -126,11 +135,18 @@ class Solver:
         return "hexagonal" if self.scheme == "stable" and dimension == 2 else "square"
 
     @property
+    def closure(self) -> str:
+        """How surface rows are closed: "flag" (eqs. 10-13 as written) or "ramp"."""
+        if self.surface_closure != "auto":
+            return self.surface_closure
+        return "ramp" if self.scheme == "stable" else "flag"
+
+    @property
     def virtual_weight(self) -> float:
         """The weight of eq. 13's virtual particles in a surface row."""
         if self.surface_virtual:
             return float(self.surface_virtual)
-        return 6.0 if self.scheme == "stable" else 1.0
+        return 4.0 if self.scheme == "stable" else 1.0
 
     def two_level(self, width_in_spacings: float) -> bool:
         """Whether a domain this many spacings wide (its largest extent / l0) gets the two-level

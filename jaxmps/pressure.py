@@ -107,7 +107,8 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     0..M-1 (fluid and wall). Ghost neighbours (ids >= M) are left out of the pressure equation
     (the caller closes those terms); they only complete number densities and stencils.
     A surface row gets the missing neighbours as virtual particles at p = 0:
-    diagonal += n0 - n_i (eq. 13), times `virtual_weight` (a static float): above 1 the surface
+    diagonal += n0 - n_i (eq. 13), times its share of surface `surface` (M,) (a flag as 0 / 1,
+    or a fraction: Solver.surface_closure) and `virtual_weight` (a static float): above 1 the surface
     rows are held nearer the atmosphere, which keeps the projection loop's gain there under 2
     (docs/method-choices.md, "A step stable at rest"); 1 is eq. 13 as written.
 
@@ -120,7 +121,7 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     coupled = index < m
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
-    virtual = jnp.where(surface, virtual_weight * jnp.maximum(n0_laplacian - n_laplacian, 0.0), 0.0)
+    virtual = surface * (virtual_weight * jnp.maximum(n0_laplacian - n_laplacian, 0.0))
     if held is not None:
         to_held = held[local] & coupled
         virtual = virtual + jnp.sum(jnp.where(to_held, weight, 0.0), axis=1)

@@ -17,7 +17,7 @@ from . import pressure as ppe
 from .config import Fluid, Physics, Solver
 from .kernels import ReferenceValues, reference_values
 from .scene import Scene
-from .surface import free_surface
+from .surface import closure_share, free_surface
 
 
 class State(NamedTuple):
@@ -87,6 +87,7 @@ class Model:
                 "scheme": self.solver.scheme,
                 "packing": "square" if self.scene.spacing is None else "hexagonal",
                 "surface_virtual": self.solver.virtual_weight,
+                "surface_closure": self.solver.closure,
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
@@ -196,7 +197,9 @@ def stepper(model: Model, builder):
             if has_ghosts:
                 correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
         div = ops.divergence(u_star, pd, dref, D, correction)
-        deviation = jnp.where(surface, 0.0, (n_star - dref.n0) / dref.n0)
+        # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
+        share = closure_share(n_star / dref.n0, surface, solver)
+        deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
@@ -204,7 +207,7 @@ def stepper(model: Model, builder):
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
         dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
         n_lap = ops.number_density(pr.w_laplacian)
-        system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, lref.n0, aggregate, dry,
+        system = ppe.assemble(pr.index, pr.w_laplacian, share, n_lap, lref.n0, aggregate, dry,
                               solver.virtual_weight)
         b = -source / coefficient / p_ref
         x0 = state.pressure[:n_rows] / p_ref

@@ -1,6 +1,8 @@
-"""Free-surface detection (eqs. 10-11)."""
+"""Free-surface detection (eqs. 10-11) and the share of each row the pressure equation closes as
+free surface."""
 from __future__ import annotations
 
+import jax.numpy as jnp
 
 
 def free_surface(density_ratio, asymmetry, candidate, solver, surface_asymmetry0):
@@ -10,3 +12,16 @@ def free_surface(density_ratio, asymmetry, candidate, solver, surface_asymmetry0
     lopsided = asymmetry > solver.surface_alpha * surface_asymmetry0
     surface = (density_ratio < solver.surface_low) | ((density_ratio <= solver.surface_high) & lopsided)
     return surface & candidate
+
+
+def closure_share(density_ratio, surface, solver):
+    """How much of each row the pressure equation closes as free surface (eq. 13's virtual
+    particles, no density source), in [0, 1]. "flag" (the paper): 1 on flagged rows, 0 elsewhere.
+    "ramp": (surface_high - n/n0) / (surface_high - surface_low) clipped to [0, 1], continuous in
+    the positions, so a particle crossing a threshold changes its row by nothing instead of by
+    the whole virtual term (docs/method-choices.md, "A step stable at rest")."""
+    dtype = density_ratio.dtype
+    span = solver.surface_high - solver.surface_low
+    if solver.closure == "flag" or span <= 0:
+        return surface.astype(dtype)
+    return jnp.clip((solver.surface_high - density_ratio) / span, 0.0, 1.0)

@@ -29,7 +29,7 @@ def test_still_water_spectral_radius(scheme, low, high):
 
 
 def test_scheme_settings():
-    assert Solver(scheme="stable").virtual_weight == 6.0 and Solver().virtual_weight == 1.0
+    assert Solver(scheme="stable").virtual_weight == 4.0 and Solver().virtual_weight == 1.0
     assert Solver(scheme="stable", surface_virtual=3).virtual_weight == 3.0
     assert Solver(scheme="stable").fluid_packing(2) == "hexagonal"
     assert Solver(scheme="stable").fluid_packing(3) == "square"
@@ -40,3 +40,19 @@ def test_scheme_settings():
         Solver(surface_virtual=0.5)
     with pytest.raises(ValueError, match="solver.packing: 'hex' is not one of"):
         Solver(packing="hex")
+    assert Solver(scheme="stable").closure == "ramp" and Solver().closure == "flag"
+    assert Solver(scheme="stable", surface_closure="flag").closure == "flag"
+    with pytest.raises(ValueError, match="solver.surface_closure: 'smooth' is not one of"):
+        Solver(surface_closure="smooth")
+
+
+def test_ramp_closure_share():
+    # the flag closure is the flag; the ramp is 1 below surface_low, 0 above surface_high and
+    # linear between, whatever the flag (0.8 and 0.97 by default)
+    import jax.numpy as jnp
+    from jaxmps.surface import closure_share
+    ratio = jnp.array([0.5, 0.8, 0.885, 0.97, 1.0, 1.1])
+    flag = jnp.array([True, True, False, True, False, False])
+    assert closure_share(ratio, flag, Solver()).tolist() == [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]
+    ramp = closure_share(ratio, flag, Solver(surface_closure="ramp"))
+    assert ramp.tolist() == pytest.approx([1.0, 1.0, 0.5, 0.0, 0.0, 0.0], abs=1e-6)
