@@ -76,7 +76,7 @@ def timed_run(case, t_end, extra_probes=()):
 
 def still_water(case):
     scene, r, ms, total = timed_run(case, 2.0)
-    h, l0 = case.scene.depth, case.scene.l0
+    h, l0 = scene.still_level, case.scene.l0  # the fluid's volume over the floor: the depth when square
     late = r.time > 1.0
     p = np.mean(r.probes["bottom-centre"][late])
     exact = case.fluid.density * G * (h + l0 / 2)

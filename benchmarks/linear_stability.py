@@ -14,11 +14,13 @@ the start: the still-water jitter (tests/test_still_water.py) regrows after any 
 For each mode of modulus above 1 the table says where it lives: the share of its weight on
 surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to
 its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
-positions). Rows: the stable scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp
-closure, eq. 13's virtual particles weighted 4) and the paper's at 0.04 and 0.02 m (the test's
-resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the
-stable scheme's variants beside its waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only
-(about 30 s); the full table about 3 min.
+positions). The flags are held (booleans: no derivative); the ramp closure's share of surface
+is a smooth function of the positions and is differentiated. Rows: the stable scheme
+(`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual particles
+weighted 4) and the paper's at 0.04 and 0.02 m (the test's resolution), then variants of the
+paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
+waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
+full table about 3 min.
 dt is the case's 2 ms at both spacings.
 """
 from __future__ import annotations

@@ -11,7 +11,7 @@ in one row:
 - free decay (free-decay-2d, a 5 mm mode-1 wave, l0 = 0.02 m, 6 s, float32): the period of the
   side column probe over 3 linear periods against linear theory, and its envelope decay rate
   beside the viscous estimate theory.viscous_damping (water, no-slip bottom and side walls:
-  0.0031 1/s; a lower bound where the wall layer, 0.7 mm thick, is not resolved);
+  0.0031 1/s, the physical damping; the 0.7 mm wall layer is not resolved at these spacings);
 - still water (benchmarks/still_water.py at l0 = 0.02 m, settled 1 s, 5 s): the late half's
   largest speed and rms speed over sqrt(g h), the bottom pressure against rho g (h + l0/2), its
   step-to-step change, CG iterations.

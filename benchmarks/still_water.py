@@ -8,8 +8,8 @@ Over the late half of the run (the reference: water at rest, hydrostatic pressur
 - max speed: the largest particle speed of any step, over sqrt(g h) (target: under 1%);
 - mean flow: the particles' rms speed averaged over the steps, over sqrt(g h) (target 0.3%);
 - bottom pressure: the time-averaged pressure of the bottom wall particles at the centre against
-  rho g (h + l0/2), h the scene's still level (scene.still_level: the hexagonal rows are
-  rounded to the depth, so h is within half a row of the case's 0.2 m) (target 2%);
+  rho g (h + l0/2), h the scene's still level (scene.still_level: the fluid's volume over the
+  floor; the case's 0.2 m for the square lattice) (target 2%);
 - step-to-step: the rms change of that pressure from one step to the next, over its mean (3%);
 - CG: the mean number of iterations of the pressure solve;
 - growth: the max speed's change from the first to the last quarter of the late half (a
@@ -26,15 +26,15 @@ import datetime
 import math
 import pathlib
 import platform
-import time
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+import accuracy  # benchmarks/accuracy.py: timed_run
 from jaxmps import casefile, cases
 from jaxmps import probes as pb
-from jaxmps.simulate import Simulation
 
 HERE = pathlib.Path(__file__).parent
 G = 9.81
@@ -49,12 +49,7 @@ def rms_speed(scene):
 def measure(assignments, l0, settle_s, duration):
     base = cases.get("still-water-2d").at_resolution(l0)
     case = casefile.apply_sets(base, [f"time.settle={settle_s}", *assignments])
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, [*probes, rms_speed(scene)])
-    t0 = time.perf_counter()
-    state = case.initial_state(sim, scene)
-    r = sim.run(t_end=duration, state=state, excitation=excitation)
-    seconds = time.perf_counter() - t0
+    scene, r, _, seconds = accuracy.timed_run(case, duration, [rms_speed])
     h = scene.still_level
     c = math.sqrt(G * h)
     late = r.time > duration / 2
@@ -95,8 +90,7 @@ def main():
             rows.append((name, l0, m))
             print(name, l0, {k: (round(v, 5) if isinstance(v, float) else v) for k, v in m.items()}, flush=True)
     lines = ["# Still water at rest: spurious flow and pressure (still-water-2d, float32)", "",
-             f"Made by `.venv/bin/python benchmarks/still_water.py {' '.join(a.sets and ['--set ' + s for s in a.sets])}"
-             f"` on {datetime.date.today()}, {platform.machine()}, jax {jax.__version__}; settled "
+             f"Made by `.venv/bin/python benchmarks/still_water.py {' '.join(sys.argv[1:])}` on {datetime.date.today()}, {platform.machine()}, jax {jax.__version__}; settled "
              f"{a.settle} s, then {duration} s; figures over the late half. Targets: max speed 1%, mean flow "
              "0.3% of sqrt(g h); bottom pressure within 2% of rho g (h + l0/2), step-to-step under 3%. "
              "What each column is: the docstring of benchmarks/still_water.py.", "",

@@ -36,9 +36,10 @@ class Solver:
 
     # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
     # virtual particles weighted by `surface_virtual` = 4, the step whose still water is linearly
-    # stable and quiet; "paper": the square lattice and eqs. 10-13 as written [choice:
-    # docs/method-choices.md, "A step stable at rest"]. `packing`, `surface_closure` and
-    # `surface_virtual` left at their defaults follow the scheme.
+    # stable and quiet (in 3D the square lattice with the same closure: not measured); "paper":
+    # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
+    # stable at rest"]. `packing`, `surface_closure` and `surface_virtual` left at their
+    # defaults follow the scheme.
     scheme: str = "paper"
     packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's

@@ -183,10 +183,12 @@ def stepper(model: Model, builder):
         # the operators at the density radius read only the slots that can hold its pairs
         pd = ops.columns(pr, neighbors.density_slots)
         n_star = ops.number_density(pd.w_density)
-        surface = free_surface(n_star / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver,
+        density_ratio = n_star / dref.n0
+        surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,
                                dref.surface_asymmetry)
 
-        # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero
+        # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero (by its
+        # share of surface, below)
         # the corrective matrix of every row (ghosts, which have no rows, take the identity); the
         # divergence and the gradient use the same one, so the gradient stays the divergence's
         # adjoint, as eq. 5 is eq. 6's
@@ -198,7 +200,7 @@ def stepper(model: Model, builder):
                 correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
         div = ops.divergence(u_star, pd, dref, D, correction)
         # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
-        share = closure_share(n_star / dref.n0, surface, solver)
+        share = closure_share(density_ratio, surface, solver)
         deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])

@@ -19,9 +19,9 @@ def closure_share(density_ratio, surface, solver):
     particles, no density source), in [0, 1]. "flag" (the paper): 1 on flagged rows, 0 elsewhere.
     "ramp": (surface_high - n/n0) / (surface_high - surface_low) clipped to [0, 1], continuous in
     the positions, so a particle crossing a threshold changes its row by nothing instead of by
-    the whole virtual term (docs/method-choices.md, "A step stable at rest")."""
-    dtype = density_ratio.dtype
+    the whole virtual term; it reads n/n0 only, not eq. 11's asymmetry (docs/method-choices.md,
+    "The stable scheme's surface closure")."""
     span = solver.surface_high - solver.surface_low
     if solver.closure == "flag" or span <= 0:
-        return surface.astype(dtype)
+        return surface.astype(density_ratio.dtype)
     return jnp.clip((solver.surface_high - density_ratio) / span, 0.0, 1.0)

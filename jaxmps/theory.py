@@ -38,8 +38,9 @@ def viscous_damping(n: int, B: float, h: float, nu: float, g: float = G) -> floa
     eta = A cos(k x) cos(omega t), bulk 2 nu k^2 (Lamb, art. 348), and of the Stokes layers where
     it slides along a wall, rho sqrt(nu omega / 2) |U|^2 / 2 per unit area (U the slip velocity's
     amplitude), bottom and both side walls, over twice the wave energy rho g A^2 B / 4. For
-    boundary layers thin against the depth (sqrt(2 nu / omega) << h): a lower bound to a
-    solver's damping where its wall layer is not resolved (at l0 >> sqrt(2 nu / omega))."""
+    boundary layers thin against the depth (sqrt(2 nu / omega) << h). It is the physical
+    damping: a particle spacing far above the layer's thickness does not resolve it, and a
+    solver's damping there is its own (more or less than this)."""
     k = n * math.pi / B
     w = omega_n(n, B, h, g)
     s2 = math.sinh(k * h) ** 2
