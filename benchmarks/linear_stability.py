@@ -76,16 +76,22 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = model.physics()
-    state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
     nf, dim = scene.n_fluid, scene.dimension
+    # a step that reads the last pressure (solver.surface_virtual_excess = "last_pressure") has
+    # the pressure rows in its state: they join the linearised state, which takes a few steps to
+    # settle them from the zero start
+    rows = scene.n_rows if model.solver.virtual_excess == "last_pressure" else 0
+    for _ in range(20 if rows else 1):
+        state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
 
     def step_map(x):
         r = state.position.at[:nf].set(x[: nf * dim].reshape(nf, dim))
-        u = state.velocity.at[:nf].set(x[nf * dim:].reshape(nf, dim))
-        new, _, _ = step_fn(state._replace(position=r, velocity=u), neighbors, physics)
-        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel()])
+        u = state.velocity.at[:nf].set(x[nf * dim: 2 * nf * dim].reshape(nf, dim))
+        p = state.pressure.at[:rows].set(x[2 * nf * dim:])
+        new, _, _ = step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, physics)
+        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel(), new.pressure[:rows]])
 
-    x0 = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel()])
+    x0 = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure[:rows]])
     tangent = jit(jax.vmap(lambda v: jax.jvp(step_map, (x0,), (v,))[1]))
     eye = np.eye(x0.size)
     t0 = time.perf_counter()
@@ -102,7 +108,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
             break
         v = vectors[:, i]
         dr = v[: nf * dim].reshape(nf, dim)
-        du = v[nf * dim:].reshape(nf, dim) * model.dt
+        du = v[nf * dim: 2 * nf * dim].reshape(nf, dim) * model.dt
         weight = (np.abs(dr) ** 2).sum(1) + (np.abs(du) ** 2).sum(1)
         weight /= weight.sum()
         modes.append(dict(value=values[i], surface=weight[surface].sum(), wall=weight[near_wall].sum(),

@@ -4,8 +4,9 @@
 
 A closure that quiets still water by damping the waves is no fix, so each variant of the 2D
 scheme (packing; surface closure `solver.surface_closure`, the flag of eqs. 10-11 or a ramp in
-n/n0; the weight of eq. 13's virtual particles `solver.surface_virtual`) is measured three ways
-in one row:
+n/n0; the weight of eq. 13's virtual particles `solver.surface_virtual`, and the pressure its
+excess over 1 holds, `solver.surface_virtual_excess`: the atmosphere or the row's last pressure;
+the density mixing gamma) is measured three ways in one row:
 - linear stability: the spectral radius of the settled still-water step at l0 = 0.04 and 0.02 m
   (benchmarks/linear_stability.py, float64; the largest mode, negative: period 2);
 - free decay (free-decay-2d, a 5 mm mode-1 wave, l0 = 0.02 m, 6 s, float32): the period of the
@@ -15,7 +16,7 @@ in one row:
 - still water (benchmarks/still_water.py at l0 = 0.02 m, settled 1 s, 5 s): the late half's
   largest speed and rms speed over sqrt(g h), the bottom pressure against rho g (h + l0/2), its
   step-to-step change, CG iterations.
-About 2 min per row on 2 cores, 20 min in all.
+About 2 min per row on 2 cores, 30 min in all.
 """
 from __future__ import annotations
 
@@ -39,16 +40,25 @@ HERE = pathlib.Path(__file__).parent
 HEX = 'solver.packing="hexagonal"'
 RAMP = 'solver.surface_closure="ramp"'
 FLAG = 'solver.surface_closure="flag"'
+# where the virtual particles beyond the first weight sit: the atmosphere (p = 0) or the row's last pressure
+ATM = 'solver.surface_virtual_excess="atmosphere"'
+LAST = 'solver.surface_virtual_excess="last_pressure"'
 VARIANTS = [  # (label, --set assignments)
     ("paper (square, flag, weight 1)", ['solver.scheme="paper"']),
-    ("stable (hexagonal, flag, weight 6)", [HEX, FLAG, "solver.surface_virtual=6"]),
-    ("hexagonal, flag, weight 1", [HEX, FLAG, "solver.surface_virtual=1"]),
-    ("hexagonal, flag, weight 4", [HEX, FLAG, "solver.surface_virtual=4"]),
-    ("hexagonal, ramp, weight 6", [HEX, RAMP, "solver.surface_virtual=6"]),
-    ("hexagonal, ramp, weight 4", [HEX, RAMP, "solver.surface_virtual=4"]),
-    ("hexagonal, ramp, weight 3", [HEX, RAMP, "solver.surface_virtual=3"]),
-    ("hexagonal, ramp, weight 2", [HEX, RAMP, "solver.surface_virtual=2"]),
+    ("first stable (hexagonal, flag, weight 6) at the atmosphere", [HEX, FLAG, "solver.surface_virtual=6", ATM]),
+    ("hexagonal, flag, weight 1 at the atmosphere", [HEX, FLAG, "solver.surface_virtual=1", ATM]),
+    ("hexagonal, flag, weight 4 at the atmosphere", [HEX, FLAG, "solver.surface_virtual=4", ATM]),
+    ("hexagonal, ramp, weight 6 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=6", ATM]),
+    ("hexagonal, ramp, weight 4 at the atmosphere (stable before)", [HEX, RAMP, "solver.surface_virtual=4", ATM]),
+    ("hexagonal, ramp, weight 3 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=3", ATM]),
+    ("hexagonal, ramp, weight 2 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=2", ATM]),
     ("square, ramp, weight 4", ['solver.scheme="paper"', RAMP, "solver.surface_virtual=4"]),
+    ("stable (hexagonal, ramp, weight 4 at the last pressure)", ['solver.scheme="stable"']),
+    ("hexagonal, flag, weight 4 at the last pressure", [HEX, FLAG, "solver.surface_virtual=4", LAST]),
+    ("hexagonal, ramp, weight 2 at the last pressure", [HEX, RAMP, "solver.surface_virtual=2", LAST]),
+    ("stable, gamma 0.005", ['solver.scheme="stable"', "solver.gamma=0.005"]),
+    ("stable, gamma 0.003", ['solver.scheme="stable"', "solver.gamma=0.003"]),
+    ("square, flag, weight 4 at the last pressure", ['solver.scheme="paper"', "solver.surface_virtual=4", LAST]),
 ]
 W1 = theory.omega_n(1, 1.0, 0.2)
 

@@ -59,6 +59,10 @@ FIELDS = {
                                    "(stable 4, paper 1)"),
     "solver.surface_closure": ("", "how much of a row is closed as free surface: flag (eqs. 10-13), ramp "
                                    "(continuous in n/n0), auto: the scheme's (stable ramp, paper flag)"),
+    "solver.surface_virtual_excess": ("", "the pressure the virtual particles beyond the first weight hold: "
+                                          "atmosphere (p = 0), last_pressure (the row's pressure of the last step: "
+                                          "the excess resists only a change of pressure), auto: the scheme's (stable "
+                                          "last_pressure, paper atmosphere)"),
     "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
     "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
     "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),

@@ -17,6 +17,7 @@ RESIDUAL_PRECISIONS = ("working", "float64")
 SCHEMES = ("stable", "paper")
 PACKINGS = ("auto", *LATTICES)
 SURFACE_CLOSURES = ("auto", "flag", "ramp")
+SURFACE_VIRTUAL_EXCESS = ("auto", "atmosphere", "last_pressure")
 
 
 def _positive(name, value):
@@ -35,11 +36,12 @@ class Solver:
     """
 
     # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
-    # virtual particles weighted by `surface_virtual` = 4, the step whose still water is linearly
+    # virtual particles weighted by `surface_virtual` = 4, the excess over 1 holding the row's
+    # last pressure (`surface_virtual_excess`), the step whose still water is linearly
     # stable and quiet (in 3D the square lattice with the same closure: not measured); "paper":
     # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
-    # stable at rest"]. `packing`, `surface_closure` and `surface_virtual` left at their
-    # defaults follow the scheme.
+    # stable at rest"]. `packing`, `surface_closure`, `surface_virtual` and
+    # `surface_virtual_excess` left at their defaults follow the scheme.
     scheme: str = "paper"
     packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
@@ -48,6 +50,12 @@ class Solver:
     # (surface_high - n/n0) / (surface_high - surface_low) clipped to [0, 1], continuous in the
     # positions (surface.closure_share); "auto": the scheme's (stable: ramp, paper: flag)
     surface_closure: str = "auto"
+    # the pressure held by the virtual particles of eq. 13 beyond the first weight: "atmosphere"
+    # (p = 0: a weight above 1 pulls a surface row toward the atmosphere, which damps waves);
+    # "last_pressure" (the row's pressure of the last step: the excess weight resists only a
+    # change of the row's pressure, the period-2 loop, and a steady pressure is eq. 13's with
+    # weight 1); "auto": the scheme's (stable: last_pressure, paper: atmosphere)
+    surface_virtual_excess: str = "auto"
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
@@ -97,6 +105,9 @@ class Solver:
             raise ValueError(f"solver.scheme: {self.scheme!r} is not one of {SCHEMES}")
         if self.surface_closure not in SURFACE_CLOSURES:
             raise ValueError(f"solver.surface_closure: {self.surface_closure!r} is not one of {SURFACE_CLOSURES}")
+        if self.surface_virtual_excess not in SURFACE_VIRTUAL_EXCESS:
+            raise ValueError(f"solver.surface_virtual_excess: {self.surface_virtual_excess!r} is not one of "
+                             f"{SURFACE_VIRTUAL_EXCESS}")
         if self.packing not in PACKINGS:
             raise ValueError(f"solver.packing: {self.packing!r} is not one of {PACKINGS}")
         if not (isinstance(self.surface_virtual, (int, float)) and (self.surface_virtual == 0 or self.surface_virtual >= 1)):
@@ -148,6 +159,13 @@ class Solver:
         if self.surface_virtual:
             return float(self.surface_virtual)
         return 4.0 if self.scheme == "stable" else 1.0
+
+    @property
+    def virtual_excess(self) -> str:
+        """What the virtual particles beyond the first weight hold: "atmosphere" or "last_pressure"."""
+        if self.surface_virtual_excess != "auto":
+            return self.surface_virtual_excess
+        return "last_pressure" if self.scheme == "stable" else "atmosphere"
 
     def two_level(self, width_in_spacings: float) -> bool:
         """Whether a domain this many spacings wide (its largest extent / l0) gets the two-level

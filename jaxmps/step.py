@@ -88,6 +88,7 @@ class Model:
                 "packing": "square" if self.scene.spacing is None else "hexagonal",
                 "surface_virtual": self.solver.virtual_weight,
                 "surface_closure": self.solver.closure,
+                "surface_virtual_excess": self.solver.virtual_excess,
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
@@ -213,6 +214,11 @@ def stepper(model: Model, builder):
                               solver.virtual_weight)
         b = -source / coefficient / p_ref
         x0 = state.pressure[:n_rows] / p_ref
+        if solver.virtual_excess == "last_pressure" and solver.virtual_weight > 1:
+            # the virtual particles beyond the first weight hold the row's last pressure, not the
+            # atmosphere: (w - 1) v_i (p_i - p_i^n) on the left, so their part of the diagonal
+            # moves p_i^n to the right side; a steady pressure is eq. 13's with weight 1
+            b = b + (solver.virtual_weight - 1.0) * share * jnp.maximum(lref.n0 - n_lap, 0.0) * x0
         if dry is not None:
             b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
         p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,

@@ -46,6 +46,42 @@ def test_scheme_settings():
     assert Solver(scheme="stable", surface_closure="flag").closure == "flag"
     with pytest.raises(ValueError, match="solver.surface_closure: 'smooth' is not one of"):
         Solver(surface_closure="smooth")
+    assert Solver(scheme="stable").virtual_excess == "last_pressure" and Solver().virtual_excess == "atmosphere"
+    assert Solver(scheme="stable", surface_virtual_excess="atmosphere").virtual_excess == "atmosphere"
+    with pytest.raises(ValueError, match="solver.surface_virtual_excess: 'zero' is not one of"):
+        Solver(surface_virtual_excess="zero")
+
+
+def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
+    # Reference: with the excess weight's virtual particles at the row's last pressure p^n, the
+    # surface row reads (w - 1) v (p - p^n) more than eq. 13 with weight 1, so when p^n is that
+    # weight-1 solution it is the solution again, whatever w (float64, cg_tol 1e-12: equal to
+    # 1e-9 of the largest pressure). The same weight at the atmosphere moves it (the check can fail).
+    from jaxmps import casefile, cases
+    from jaxmps.neighbors import NeighborBuilder
+    from jaxmps.step import stepper
+    jax.config.update("jax_enable_x64", True)
+    base = cases.get("still-water-2d").override({"scene.l0": 0.04})
+    common = ['solver.scheme="stable"', 'solver.precision="float64"', "solver.cg_tol=1e-12",
+              "solver.clamp_negative_pressure=false"]
+
+    def pressure(sets, previous=None):
+        scene, model, _, _ = casefile.apply_sets(base, [*common, *sets]).build()
+        builder = NeighborBuilder.for_scene(scene, model.solver)
+        init_fn, step_fn = stepper(model, builder)
+        state = init_fn()
+        if previous is not None:
+            state = state._replace(pressure=previous)
+        new, _, _ = jax.jit(step_fn)(state, builder.allocate(state.position), model.physics())
+        return new.pressure[:scene.n_rows], new.pressure, model.solver.virtual_weight
+
+    p1, full, _ = pressure(["solver.surface_virtual=1"])
+    p4, _, w = pressure(["solver.surface_virtual=4"], previous=full)
+    assert w == 4.0
+    scale = float(abs(p1).max())
+    assert float(abs(p4 - p1).max()) < 1e-9 * scale
+    atmosphere, _, _ = pressure(["solver.surface_virtual=4", 'solver.surface_virtual_excess="atmosphere"'], previous=full)
+    assert float(abs(atmosphere - p1).max()) > 1e-3 * scale
 
 
 def test_ramp_closure_share():
