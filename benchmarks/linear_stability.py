@@ -15,9 +15,12 @@ For each mode of modulus above 1 the table says where it lives: the share of its
 surface-flagged particles and within 2 l0 of a side wall, and the ratio of its position part to
 its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
 positions). The flags are held (booleans: no derivative); the ramp closure's share of surface
-is a smooth function of the positions and is differentiated. Rows: the stable scheme
-(`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual particles
-weighted 4) and the paper's at 0.04 and 0.02 m (the test's resolution), then variants of the
+is a smooth function of the positions and is differentiated. A step that reads the last
+pressure (the stable scheme's virtual particles beyond the first weight,
+`solver.surface_virtual_excess = "last_pressure"`) has the pressure rows in its state: they
+join the linearised state (r, u, p) after 20 steps from the settled positions. Rows: the stable
+scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
+particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the test's resolution), then variants of the
 paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
 waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
 full table about 3 min.
@@ -43,8 +46,8 @@ from jaxmps.step import stepper
 
 HERE = pathlib.Path(__file__).parent
 VARIANTS = [  # (label, --set assignments, l0)
-    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4)", ['solver.scheme="stable"'], 0.04),
-    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4)", ['solver.scheme="stable"'], 0.02),
+    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)", ['solver.scheme="stable"'], 0.04),
+    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)", ['solver.scheme="stable"'], 0.02),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.04),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.02),
     ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.scheme="paper"', "solver.gradient=symmetric"], 0.04),
@@ -80,7 +83,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     # a step that reads the last pressure (solver.surface_virtual_excess = "last_pressure") has
     # the pressure rows in its state: they join the linearised state, which takes a few steps to
     # settle them from the zero start
-    rows = scene.n_rows if model.solver.virtual_excess == "last_pressure" else 0
+    rows = scene.n_rows if model.solver.reads_last_pressure else 0
     for _ in range(20 if rows else 1):
         state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
 

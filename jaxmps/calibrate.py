@@ -339,19 +339,23 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
     physics = model.physics()
     l0, dt = scene.l0, case.time.dt
 
+    # a step that reads the last pressure (Solver.reads_last_pressure) carries the pressure's
+    # tangent as well; the norm stays that of the particles
     def advance(state, neighbors, tangent):
-        def f(r, u):
-            new, _, _ = sim.step_fn(state._replace(position=r, velocity=u), neighbors, physics, excitation)
-            return new.position, new.velocity
+        def f(r, u, p):
+            new, _, _ = sim.step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, physics, excitation)
+            return new.position, new.velocity, new.pressure
         new, nb, _ = sim.step_fn(state, neighbors, physics, excitation)
-        _, t = jax.jvp(f, (state.position, state.velocity), tangent)
+        _, t = jax.jvp(f, (state.position, state.velocity, state.pressure), tangent)
+        if not model.solver.reads_last_pressure:
+            t = (t[0], t[1], jnp.zeros_like(t[2]))
         norm = jnp.sqrt(jnp.sum(t[0] ** 2) / l0**2 + jnp.sum(t[1] ** 2) * (dt / l0) ** 2)
-        return new, nb, (t[0] / norm, t[1] / norm), jnp.log(norm)
+        return new, nb, tuple(x / norm for x in t), jnp.log(norm)
 
     advance = jit(advance, ynn_fusions=model.solver.cpu_ynn_fusions)
     r = jax.random.normal(jax.random.PRNGKey(seed), state.position.shape, state.position.dtype)
     r = r.at[scene.n_fluid:].set(0.0)
-    tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity))
+    tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity), jnp.zeros_like(state.pressure))
     logs = []
     for _ in range(n_steps):
         state, neighbors, tangent, g = advance(state, neighbors, tangent)

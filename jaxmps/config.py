@@ -167,6 +167,12 @@ class Solver:
             return self.surface_virtual_excess
         return "last_pressure" if self.scheme == "stable" else "atmosphere"
 
+    @property
+    def reads_last_pressure(self) -> bool:
+        """Whether a step reads the pressure of the last one beyond the solve's start (the excess
+        virtual particles at the last pressure): that pressure is then part of the dynamical state."""
+        return self.virtual_excess == "last_pressure" and self.virtual_weight > 1
+
     def two_level(self, width_in_spacings: float) -> bool:
         """Whether a domain this many spacings wide (its largest extent / l0) gets the two-level
         preconditioner."""

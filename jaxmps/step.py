@@ -214,7 +214,7 @@ def stepper(model: Model, builder):
                               solver.virtual_weight)
         b = -source / coefficient / p_ref
         x0 = state.pressure[:n_rows] / p_ref
-        if solver.virtual_excess == "last_pressure" and solver.virtual_weight > 1:
+        if solver.reads_last_pressure:
             # the virtual particles beyond the first weight hold the row's last pressure, not the
             # atmosphere: (w - 1) v_i (p_i - p_i^n) on the left, so their part of the diagonal
             # moves p_i^n to the right side; a steady pressure is eq. 13's with weight 1

@@ -4,7 +4,7 @@ Reference: still water at rest is an equilibrium, so a perturbation must not gro
 eigenvalue of the step map (r, u) -> (r', u') inside the unit circle up to round-off and the
 slow drift the target allows (1.002 per step, e-folding in 1 s at dt 2 ms). Measured at
 l0 = 0.04 m (float64, pressure to 1e-12, benchmarks/linear_stability.py): the stable scheme
-0.9998 (no mode above 1 + 1e-6; 1.0000 with its first closure, the flag and weight 6), the
+1.0000 (0.99997, no mode above 1 + 1e-6; 0.9998 with the excess weight at the atmosphere), the
 paper's 1.998 (period-2 modes at the surface rows, slow modes up to 1.014; 1.955 in an earlier
 table: the settled state is chaotic at the particle scale). Bound for the paper's scheme 1.5:
 the test shows the difference is the scheme.
