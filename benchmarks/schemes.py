@@ -16,7 +16,9 @@ the density mixing gamma) is measured three ways in one row:
 - still water (benchmarks/still_water.py at l0 = 0.02 m, settled 1 s, 5 s): the late half's
   largest speed and rms speed over sqrt(g h), the bottom pressure against rho g (h + l0/2), its
   step-to-step change, CG iterations.
-About 2 min per row on 2 cores, 30 min in all.
+About 2 min per row on 2 cores, 30 min in all. `results/schemes.md` holds rows 0-8 (the
+excess weight at the atmosphere), `results/schemes_last_pressure.md` rows 9-14
+(`--only 9 10 11 12 13 14 --out ...`).
 """
 from __future__ import annotations
 
