@@ -18,6 +18,11 @@ SCHEMES = ("stable", "paper")
 PACKINGS = ("auto", *LATTICES)
 SURFACE_CLOSURES = ("auto", "flag", "ramp")
 SURFACE_VIRTUAL_EXCESS = ("auto", "atmosphere", "last_pressure")
+# what each scheme's fields left at "auto" (surface_virtual: 0) resolve to
+SCHEME_DEFAULTS = {
+    "stable": {"surface_closure": "ramp", "surface_virtual": 4.0, "surface_virtual_excess": "last_pressure"},
+    "paper": {"surface_closure": "flag", "surface_virtual": 1.0, "surface_virtual_excess": "atmosphere"},
+}
 
 
 def _positive(name, value):
@@ -146,26 +151,25 @@ class Solver:
             return self.packing
         return "hexagonal" if self.scheme == "stable" and dimension == 2 else "square"
 
+    def _scheme_default(self, field: str, auto):
+        """A field's own value, or the scheme's where it is left at `auto` (SCHEME_DEFAULTS)."""
+        value = getattr(self, field)
+        return SCHEME_DEFAULTS[self.scheme][field] if value == auto else value
+
     @property
     def closure(self) -> str:
         """How surface rows are closed: "flag" (eqs. 10-13 as written) or "ramp"."""
-        if self.surface_closure != "auto":
-            return self.surface_closure
-        return "ramp" if self.scheme == "stable" else "flag"
+        return self._scheme_default("surface_closure", "auto")
 
     @property
     def virtual_weight(self) -> float:
         """The weight of eq. 13's virtual particles in a surface row."""
-        if self.surface_virtual:
-            return float(self.surface_virtual)
-        return 4.0 if self.scheme == "stable" else 1.0
+        return float(self._scheme_default("surface_virtual", 0))
 
     @property
     def virtual_excess(self) -> str:
         """What the virtual particles beyond the first weight hold: "atmosphere" or "last_pressure"."""
-        if self.surface_virtual_excess != "auto":
-            return self.surface_virtual_excess
-        return "last_pressure" if self.scheme == "stable" else "atmosphere"
+        return self._scheme_default("surface_virtual_excess", "auto")
 
     @property
     def reads_last_pressure(self) -> bool:
