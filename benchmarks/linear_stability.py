@@ -16,12 +16,12 @@ surface-flagged particles and within 2 l0 of a side wall, and the ratio of its p
 its velocity part times dt (about 1: a velocity-pressure loop; much above 1: a slow drift of
 positions). The flags are held (booleans: no derivative); the ramp closure's share of surface
 is a smooth function of the positions and is differentiated. A step that reads the last
-pressure (the stable scheme's virtual particles beyond the first weight,
-`solver.surface_virtual_excess = "last_pressure"`) has the pressure rows in its state: they
-join the linearised state (r, u, p) after 20 steps from the settled positions. Rows: the stable
-scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
-particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the test's resolution), then variants of the
-paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
+pressure (`Solver.reads_last_pressure`: the stable scheme's virtual particles beyond the first
+weight) has the pressure rows in its state: they join the linearised state (r, u, p), taken
+after 20 steps from the settled positions so that the pressure has settled too. Rows: the
+stable scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
+particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the
+test's resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
 waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
 full table about 3 min.
 dt is the case's 2 ms at both spacings.
@@ -80,9 +80,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     neighbors = builder.allocate(state.position)
     physics = model.physics()
     nf, dim = scene.n_fluid, scene.dimension
-    # a step that reads the last pressure (solver.surface_virtual_excess = "last_pressure") has
-    # the pressure rows in its state: they join the linearised state, which takes a few steps to
-    # settle them from the zero start
+    # a step that reads the last pressure has the pressure rows in its state (docstring)
     rows = scene.n_rows if model.solver.reads_last_pressure else 0
     for _ in range(20 if rows else 1):
         state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list

@@ -54,7 +54,7 @@ VARIANTS = [  # (label, --set assignments)
     ("hexagonal, ramp, weight 4 at the atmosphere (stable before)", [HEX, RAMP, "solver.surface_virtual=4", ATM]),
     ("hexagonal, ramp, weight 3 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=3", ATM]),
     ("hexagonal, ramp, weight 2 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=2", ATM]),
-    ("square, ramp, weight 4", ['solver.scheme="paper"', RAMP, "solver.surface_virtual=4"]),
+    ("square, ramp, weight 4 at the atmosphere", ['solver.scheme="paper"', RAMP, "solver.surface_virtual=4"]),
     ("stable (hexagonal, ramp, weight 4 at the last pressure)", ['solver.scheme="stable"']),
     ("hexagonal, flag, weight 4 at the last pressure", [HEX, FLAG, "solver.surface_virtual=4", LAST]),
     ("hexagonal, ramp, weight 2 at the last pressure", [HEX, RAMP, "solver.surface_virtual=2", LAST]),

@@ -99,6 +99,12 @@ def dry_wall_rows(index, w_laplacian, n_fluid: int):
     return (jnp.arange(index.shape[0]) >= n_fluid) & ~wet
 
 
+def missing_neighbours(n_laplacian, n0_laplacian):
+    """A row's missing neighbours n0 - n_i (0 where it has its full share): what eq. 13 puts on
+    a surface row's diagonal as virtual particles, times its share of surface and the weight."""
+    return jnp.maximum(n0_laplacian - n_laplacian, 0.0)
+
+
 def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=None, held=None,
              virtual_weight: float = 1.0) -> PressureSystem:
     """-<lap p> rows of eqs. 12-14 (without the constant 2D/(n0 lambda)) for the M unknowns.
@@ -109,8 +115,10 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     A surface row gets the missing neighbours as virtual particles at p = 0:
     diagonal += n0 - n_i (eq. 13), times its share of surface `surface` (M,) (a flag as 0 / 1,
     or a fraction: Solver.surface_closure) and `virtual_weight` (a static float): above 1 the surface
-    rows are held nearer the atmosphere, which keeps the projection loop's gain there under 2
-    (docs/method-choices.md, "A step stable at rest"); 1 is eq. 13 as written.
+    rows are held nearer the atmosphere (or, with Solver.surface_virtual_excess = "last_pressure",
+    nearer their last pressure: the caller adds that to the right side), which keeps the
+    projection loop's gain there under 2 (docs/method-choices.md, "A step stable at rest"); 1 is
+    eq. 13 as written.
 
     `held` (M,) bool marks rows held at the atmosphere, p = 0 (dry wall rows): a held row keeps
     only a diagonal (n0, the scale of every other row's), and a neighbour of it sees it as a
@@ -121,7 +129,7 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     coupled = index < m
     local = jnp.where(coupled, index, jnp.arange(m)[:, None])
     weight = jnp.where(coupled, w_laplacian, 0.0)
-    virtual = surface * (virtual_weight * jnp.maximum(n0_laplacian - n_laplacian, 0.0))
+    virtual = surface * (virtual_weight * missing_neighbours(n_laplacian, n0_laplacian))
     if held is not None:
         to_held = held[local] & coupled
         virtual = virtual + jnp.sum(jnp.where(to_held, weight, 0.0), axis=1)

@@ -218,7 +218,7 @@ def stepper(model: Model, builder):
             # the virtual particles beyond the first weight hold the row's last pressure, not the
             # atmosphere: (w - 1) v_i (p_i - p_i^n) on the left, so their part of the diagonal
             # moves p_i^n to the right side; a steady pressure is eq. 13's with weight 1
-            b = b + (solver.virtual_weight - 1.0) * share * jnp.maximum(lref.n0 - n_lap, 0.0) * x0
+            b = b + (solver.virtual_weight - 1.0) * share * ppe.missing_neighbours(n_lap, lref.n0) * x0
         if dry is not None:
             b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
         p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
