@@ -9,8 +9,11 @@
    against linear theory kappa_v omega_1 / 4 less the free-decay damping at that l0 ->
    results/faraday_validation_probe_2d.png (the finest l0) and a summary in results/faraday_2d.md.
 2. parametric-2d (mode-1 start of 3 mm, omega_v = 2 omega_1, kappa_v = 0.4) at l0 = 0.02 and
-   0.01 m: envelope growth rate of the side probe against linear theory kappa_v omega_1 / 4
-   minus the damping measured in free decay at the same resolution.
+   0.01 m: growth rate of the side probe against linear theory kappa_v omega_1 / 4 minus the
+   damping measured in free decay at the same resolution, read two ways: the envelope's
+   least-squares slope over 10 s, and analysis.floquet_fit (the growing exponent of the averaged
+   equation fitted to the demodulated probe: the start from rest is half the decaying solution,
+   which lowers the envelope's slope).
 `--set` applies case-file assignments to every case (e.g. solver.scheme="stable"); `--tag NAME`
 writes results/faraday_2d_NAME.md and faraday_validation_probe_2d_NAME.png instead.
 """
@@ -105,16 +108,17 @@ def main():
 
     if args.parametric_l0:
         lines += ["## parametric-2d: growth against linear theory", "",
-                  "| l0 [m] | free-decay rate [1/s] | measured growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
-                  "|---|---|---|---|---|"]
+                  "| l0 [m] | free-decay rate [1/s] | envelope growth [1/s] | Floquet-fit growth [1/s] | theory kappa omega_1/4 - damping [1/s] | peak / omega_1 |",
+                  "|---|---|---|---|---|---|"]
     for l0 in args.parametric_l0:
         if l0 not in decays:
             decays[l0] = damping(l0)
         d = decays[l0]
         par = run(cases.get("parametric-2d"), 10.0, l0)
         g = an.envelope_growth_rate(par.time, par.probes["side-column"], (0.0, 10.0))
+        fit = an.floquet_fit(par.time, par.probes["side-column"], 2 * W1, (0.0, 10.0))
         peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)
-        lines.append(f"| {l0} | {d:.3f} | {g:.3f} | {th.growth_rate(2 * W1, W1, 0.4, d):.3f} | {peak:.3f} |")
+        lines.append(f"| {l0} | {d:.3f} | {g:.3f} | {fit.growth:.3f} | {th.growth_rate(2 * W1, W1, 0.4, d):.3f} | {peak:.3f} |")
     (OUT / f"faraday_2d{tag}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

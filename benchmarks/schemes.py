@@ -61,6 +61,8 @@ VARIANTS = [  # (label, --set assignments)
     ("stable, gamma 0.005", ['solver.scheme="stable"', "solver.gamma=0.005"]),
     ("stable, gamma 0.003", ['solver.scheme="stable"', "solver.gamma=0.003"]),
     ("square, flag, weight 4 at the last pressure", ['solver.scheme="paper"', "solver.surface_virtual=4", LAST]),
+    ("stable, compression-only density source", ['solver.scheme="stable"', 'solver.density_deviation="compression"']),
+    ("paper, compression-only density source", ['solver.scheme="paper"', 'solver.density_deviation="compression"']),
 ]
 W1 = theory.omega_n(1, 1.0, 0.2)
 

@@ -1,5 +1,8 @@
-"""Analysis of probe signals: spectrum, dominant frequency, fitted frequency, period, envelope growth rate."""
+"""Analysis of probe signals: spectrum, dominant frequency, fitted frequency, period, envelope growth rate,
+the averaged dynamics of a parametrically driven mode."""
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -95,3 +98,57 @@ def envelope_growth_rate(t, signal, window=None) -> float:
         raise ValueError("envelope_growth_rate: fewer than three extrema in the window")
     slope, _ = np.polyfit(t[peaks], np.log(a[peaks]), 1)
     return float(slope)
+
+
+class FloquetFit(NamedTuple):
+    """The averaged dynamics of a mode near half the heave frequency, fitted to a probe signal
+    (see `floquet_fit`); rates in 1/s, detuning in rad/s."""
+
+    drive: float  # |c|: the parametric coupling, kappa_v omega / 4 for linear sloshing
+    damping: float  # -Re a: the amplitude decay rate without the drive
+    detuning: float  # Im a: the mode's frequency above the carrier omega_v / 2
+    growth: float  # the growing exponent, -damping + sqrt(drive^2 - detuning^2) (or -damping)
+
+
+def demodulate(t, signal, omega_c: float, periods: int = 2):
+    """Complex amplitude Z(t) of a signal x ~ Re(Z e^{i omega_c t}): x e^{-i omega_c t} averaged
+    over `periods` whole carrier periods (which cancels the conjugate image at -2 omega_c and any
+    response at the heave frequency 2 omega_c), times 2. Returns (t, Z) where the average is full."""
+    t = np.asarray(t, float)
+    x = np.asarray(signal, float)
+    x = x - x.mean()
+    dt = float(np.median(np.diff(t)))
+    k = max(int(round(periods * 2 * np.pi / omega_c / dt)), 1)
+    z = np.convolve(x * np.exp(-1j * omega_c * t), np.ones(k) / k, mode="valid") * 2.0
+    return t[(k - 1) // 2: (k - 1) // 2 + len(z)], z
+
+
+def floquet_fit(t, signal, omega_v: float, window=None, periods: int = 2) -> FloquetFit:
+    """Fit the averaged (first-tongue) equation of a parametrically driven mode,
+    dZ/dt = a Z + c conj(Z), to the complex amplitude Z of `signal` at omega_v / 2
+    (`demodulate`), by least squares on its integrated form inside `window` = (t0, t1), each
+    sample weighted by 1 / |Z|. `growth` is the fitted system's growing exponent, free of what
+    biases an envelope fit: a start from rest at a displacement is half the decaying solution,
+    which the envelope reads as a slower growth. a = -damping + i detuning and |c| = drive
+    separate only where the record shows both solutions or the mode rotates (detuned): once Z
+    is locked on the growing solution they trade against each other, and with no drive at
+    exactly omega_v = 2 omega they are not determined (growth still is). First order in the
+    drive: drive and detuning small against omega_v / 2."""
+    tz, z = demodulate(t, signal, 0.5 * omega_v, periods)
+    if window is not None:
+        keep = (tz >= window[0]) & (tz <= window[1])
+        tz, z = tz[keep], z[keep]
+    if len(z) < 5:
+        raise ValueError("floquet_fit: fewer than five demodulated samples in the window")
+    # the integrated form z(t) = z(t0) + a int z + c int conj(z): a derivative would magnify the
+    # ripple the average leaves (at 2 omega_c, where the amplitude grows) by omega_v / rate
+    pair = np.stack([z, np.conj(z)], axis=1)
+    steps = np.diff(tz)[:, None] * 0.5 * (pair[1:] + pair[:-1])
+    integral = np.concatenate([np.zeros((1, 2), complex), np.cumsum(steps, axis=0)])
+    w = 1.0 / np.abs(z)  # relative: the early samples, where the decaying solution still shows, count
+    basis = np.concatenate([np.ones((len(z), 1)), integral], axis=1) * w[:, None]
+    (_, a, c), *_ = np.linalg.lstsq(basis, z * w, rcond=None)
+    drive, damping, detuning = float(abs(c)), float(-a.real), float(a.imag)
+    disc = drive**2 - detuning**2
+    growth = -damping + (np.sqrt(disc) if disc > 0 else 0.0)
+    return FloquetFit(drive, damping, detuning, float(growth))

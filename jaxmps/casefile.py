@@ -64,6 +64,9 @@ FIELDS = {
                                           "the excess resists only a change of pressure), auto: the scheme's (stable "
                                           "last_pressure, paper atmosphere)"),
     "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
+    "solver.density_deviation": ("", "which density deviation sources pressure: signed (eq. 8), compression "
+                                     "(only n* > n0: no suction from a thinned surface layer), auto: the "
+                                     "scheme's (signed)"),
     "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
     "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),
     "solver.residual_precision": ("", "working (the run's precision) | float64 (float32 CG, float64 residual and "

@@ -18,10 +18,13 @@ SCHEMES = ("stable", "paper")
 PACKINGS = ("auto", *LATTICES)
 SURFACE_CLOSURES = ("auto", "flag", "ramp")
 SURFACE_VIRTUAL_EXCESS = ("auto", "atmosphere", "last_pressure")
+DENSITY_DEVIATIONS = ("auto", "signed", "compression")
 # what each scheme's fields left at "auto" (surface_virtual: 0) resolve to
 SCHEME_DEFAULTS = {
-    "stable": {"surface_closure": "ramp", "surface_virtual": 4.0, "surface_virtual_excess": "last_pressure"},
-    "paper": {"surface_closure": "flag", "surface_virtual": 1.0, "surface_virtual_excess": "atmosphere"},
+    "stable": {"surface_closure": "ramp", "surface_virtual": 4.0, "surface_virtual_excess": "last_pressure",
+               "density_deviation": "signed"},
+    "paper": {"surface_closure": "flag", "surface_virtual": 1.0, "surface_virtual_excess": "atmosphere",
+              "density_deviation": "signed"},
 }
 
 
@@ -62,6 +65,11 @@ class Solver:
     # weight 1); "auto": the scheme's (stable: last_pressure, paper: atmosphere)
     surface_virtual_excess: str = "auto"
     gamma: float = 0.01  # eq. 8 mixing of the density-deviation source
+    # which density deviation (n* - n0) / n0 sources pressure (eq. 8's second term): "signed" (as
+    # written: a compression pushes particles apart, an expansion pulls them together);
+    # "compression" (only n* > n0: a row below a thinning surface layer, whose neighbourhood
+    # lacks particles by the surface's geometry, sources no suction); "auto": the scheme's
+    density_deviation: str = "auto"
     cg_tol: float = 1e-5
     cg_maxiter: int = 1000
     # "float64" in a float32 run: mixed-precision iterative refinement, the CG iterations stay
@@ -113,6 +121,8 @@ class Solver:
         if self.surface_virtual_excess not in SURFACE_VIRTUAL_EXCESS:
             raise ValueError(f"solver.surface_virtual_excess: {self.surface_virtual_excess!r} is not one of "
                              f"{SURFACE_VIRTUAL_EXCESS}")
+        if self.density_deviation not in DENSITY_DEVIATIONS:
+            raise ValueError(f"solver.density_deviation: {self.density_deviation!r} is not one of {DENSITY_DEVIATIONS}")
         if self.packing not in PACKINGS:
             raise ValueError(f"solver.packing: {self.packing!r} is not one of {PACKINGS}")
         if not (isinstance(self.surface_virtual, (int, float)) and (self.surface_virtual == 0 or self.surface_virtual >= 1)):
@@ -170,6 +180,11 @@ class Solver:
     def virtual_excess(self) -> str:
         """What the virtual particles beyond the first weight hold: "atmosphere" or "last_pressure"."""
         return self._scheme_default("surface_virtual_excess", "auto")
+
+    @property
+    def deviation(self) -> str:
+        """Which density deviation sources pressure: "signed" (eq. 8) or "compression"."""
+        return self._scheme_default("density_deviation", "auto")
 
     @property
     def reads_last_pressure(self) -> bool:

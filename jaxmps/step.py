@@ -89,6 +89,7 @@ class Model:
                 "surface_virtual": self.solver.virtual_weight,
                 "surface_closure": self.solver.closure,
                 "surface_virtual_excess": self.solver.virtual_excess,
+                "density_deviation": self.solver.deviation,
                 "gradient": self.solver.gradient,
                 "kernel": self.solver.kernel,
                 "precision": self.solver.precision,
@@ -203,6 +204,8 @@ def stepper(model: Model, builder):
         # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
         share = closure_share(density_ratio, surface, solver)
         deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
+        if solver.deviation == "compression":
+            deviation = jnp.maximum(deviation, 0.0)
         source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
         aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the

@@ -13,6 +13,7 @@ import importlib.util
 import pathlib
 
 import jax
+import numpy as np
 import pytest
 
 from jaxmps.config import Solver
@@ -50,6 +51,34 @@ def test_scheme_settings():
     assert Solver(scheme="stable", surface_virtual_excess="atmosphere").virtual_excess == "atmosphere"
     with pytest.raises(ValueError, match="solver.surface_virtual_excess: 'zero' is not one of"):
         Solver(surface_virtual_excess="zero")
+    assert Solver(scheme="stable").deviation == "signed" and Solver().deviation == "signed"
+    assert Solver(density_deviation="compression").deviation == "compression"
+    with pytest.raises(ValueError, match="solver.density_deviation: 'positive' is not one of"):
+        Solver(density_deviation="positive")
+
+
+def test_compression_only_density_source_leaves_an_expansion_unsourced():
+    # Reference: a tank at rest without gravity whose particles (walls too) sit 2% apart more
+    # than the lattice has every number density below n0 and no velocity; with only the density
+    # source (gamma 1) eq. 8 as written pulls it together (suction), the compression-only source
+    # sees nothing to correct: the pressure is exactly 0 (the solve of b = 0 from 0).
+    from jaxmps import casefile, cases
+    from jaxmps.neighbors import NeighborBuilder
+    from jaxmps.step import stepper
+    base = cases.get("still-water-2d").override({"scene.l0": 0.04})
+
+    def pressure(deviation):
+        sets = ['solver.scheme="stable"', "solver.gamma=1.0", "solver.clamp_negative_pressure=false",
+                "gravity=0.0", f'solver.density_deviation="{deviation}"']
+        scene, model, _, _ = casefile.apply_sets(base, sets).build()
+        builder = NeighborBuilder.for_scene(scene, model.solver)
+        init_fn, step_fn = stepper(model, builder)
+        state = init_fn(position=scene.position * 1.02)
+        new, _, _ = jax.jit(step_fn)(state, builder.allocate(state.position), model.physics())
+        return np.asarray(new.pressure[:scene.n_rows])
+
+    assert pressure("signed").min() < -1.0  # Pa: suction
+    assert np.all(pressure("compression") == 0.0)
 
 
 def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
