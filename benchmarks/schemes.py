@@ -6,7 +6,8 @@ A closure that quiets still water by damping the waves is no fix, so each varian
 scheme (packing; surface closure `solver.surface_closure`, the flag of eqs. 10-11 or a ramp in
 n/n0; the weight of eq. 13's virtual particles `solver.surface_virtual`, and the pressure its
 excess over 1 holds, `solver.surface_virtual_excess`: the atmosphere or the row's last pressure;
-the density mixing gamma) is measured three ways in one row:
+the density mixing gamma, and which density deviation sources pressure,
+`solver.density_deviation`) is measured three ways in one row:
 - linear stability: the spectral radius of the settled still-water step at l0 = 0.04 and 0.02 m
   (benchmarks/linear_stability.py, float64; the largest mode, negative: period 2);
 - free decay (free-decay-2d, a 5 mm mode-1 wave, l0 = 0.02 m, 6 s, float32): the period of the
@@ -17,8 +18,8 @@ the density mixing gamma) is measured three ways in one row:
   largest speed and rms speed over sqrt(g h), the bottom pressure against rho g (h + l0/2), its
   step-to-step change, CG iterations.
 About 2 min per row on 2 cores, 30 min in all. `results/schemes.md` holds rows 0-8 (the
-excess weight at the atmosphere), `results/schemes_last_pressure.md` rows 9-14
-(`--only 9 10 11 12 13 14 --out ...`).
+excess weight at the atmosphere), `results/schemes_last_pressure.md` rows 9-16
+(`--only 9 10 11 12 13 14 15 16 --out ...`; 15-16: the compression-only density source).
 """
 from __future__ import annotations
 
