@@ -48,8 +48,8 @@ class Solver:
     # last pressure (`surface_virtual_excess`), the step whose still water is linearly
     # stable and quiet (in 3D the square lattice with the same closure: not measured); "paper":
     # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
-    # stable at rest"]. `packing`, `surface_closure`, `surface_virtual` and
-    # `surface_virtual_excess` left at their defaults follow the scheme.
+    # stable at rest"]. `packing` and the fields of SCHEME_DEFAULTS left at their defaults
+    # follow the scheme.
     scheme: str = "paper"
     packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
@@ -116,15 +116,6 @@ class Solver:
     def __post_init__(self):
         if self.scheme not in SCHEMES:
             raise ValueError(f"solver.scheme: {self.scheme!r} is not one of {SCHEMES}")
-        if self.surface_closure not in SURFACE_CLOSURES:
-            raise ValueError(f"solver.surface_closure: {self.surface_closure!r} is not one of {SURFACE_CLOSURES}")
-        if self.surface_virtual_excess not in SURFACE_VIRTUAL_EXCESS:
-            raise ValueError(f"solver.surface_virtual_excess: {self.surface_virtual_excess!r} is not one of "
-                             f"{SURFACE_VIRTUAL_EXCESS}")
-        if self.density_deviation not in DENSITY_DEVIATIONS:
-            raise ValueError(f"solver.density_deviation: {self.density_deviation!r} is not one of {DENSITY_DEVIATIONS}")
-        if self.packing not in PACKINGS:
-            raise ValueError(f"solver.packing: {self.packing!r} is not one of {PACKINGS}")
         if not (isinstance(self.surface_virtual, (int, float)) and (self.surface_virtual == 0 or self.surface_virtual >= 1)):
             raise ValueError(f"solver.surface_virtual: {self.surface_virtual!r} must be a number >= 1 "
                              "(1: eq. 13 as written) or 0 (the scheme's)")
@@ -143,7 +134,10 @@ class Solver:
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
-                           ("ghost_pressure", GHOST_PRESSURES), ("neighbor_list", NEIGHBOR_LISTS)):
+                           ("ghost_pressure", GHOST_PRESSURES), ("neighbor_list", NEIGHBOR_LISTS),
+                           ("packing", PACKINGS), ("surface_closure", SURFACE_CLOSURES),
+                           ("surface_virtual_excess", SURFACE_VIRTUAL_EXCESS),
+                           ("density_deviation", DENSITY_DEVIATIONS)):
             if getattr(self, f) not in allowed:
                 raise ValueError(f"solver.{f}: {getattr(self, f)!r} is not one of {allowed}")
         if self.re_density < 1.0 or self.re_laplacian < 1.0:

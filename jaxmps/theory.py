@@ -89,25 +89,30 @@ def first_tongue(omega: float, kappa_v: float, damping: float = 0.0):
     return edge(centre, centre * 0.3), edge(centre, centre * 3.0)
 
 
-def mathieu_floquet_rate(omega_v: float, omega: float, kappa_v: float, damping: float = 0.0,
-                         steps: int = 4000) -> float:
-    """Largest Floquet growth rate (1/s) of the damped Mathieu oscillator, by RK4 over one
-    forcing period: an independent check of `growth_rate`."""
-    T = 2.0 * math.pi / omega_v
-    dt = T / steps
-
+def damped_mathieu(omega_v: float, omega: float, kappa_v: float, damping: float, start, dt: float,
+                   n_steps: int) -> np.ndarray:
+    """States (n_steps + 1, 2) of x'' + 2 delta x' + omega^2 (1 - kappa_v cos(omega_v t)) x = 0
+    (the heaved mode with amplitude damping delta) from `start` = (x, x') at t = 0, by RK4 at dt."""
     def rhs(t, y):
         return np.array([y[1], -2.0 * damping * y[1] - omega**2 * (1.0 - kappa_v * math.cos(omega_v * t)) * y[0]])
 
-    monodromy = np.zeros((2, 2))
-    for col, y0 in enumerate((np.array([1.0, 0.0]), np.array([0.0, 1.0]))):
-        y, t = y0.copy(), 0.0
-        for _ in range(steps):
-            k1 = rhs(t, y)
-            k2 = rhs(t + dt / 2, y + dt / 2 * k1)
-            k3 = rhs(t + dt / 2, y + dt / 2 * k2)
-            k4 = rhs(t + dt, y + dt * k3)
-            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            t += dt
-        monodromy[:, col] = y
+    out = np.empty((n_steps + 1, 2))
+    y = out[0] = np.asarray(start, float)
+    for i in range(n_steps):
+        t = i * dt
+        k1 = rhs(t, y)
+        k2 = rhs(t + dt / 2, y + dt / 2 * k1)
+        k3 = rhs(t + dt / 2, y + dt / 2 * k2)
+        k4 = rhs(t + dt, y + dt * k3)
+        y = out[i + 1] = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return out
+
+
+def mathieu_floquet_rate(omega_v: float, omega: float, kappa_v: float, damping: float = 0.0,
+                         steps: int = 4000) -> float:
+    """Largest Floquet growth rate (1/s) of the damped Mathieu oscillator, from its monodromy
+    matrix by RK4 over one forcing period: an independent check of `growth_rate`."""
+    T = 2.0 * math.pi / omega_v
+    monodromy = np.stack([damped_mathieu(omega_v, omega, kappa_v, damping, y0, T / steps, steps)[-1]
+                          for y0 in ((1.0, 0.0), (0.0, 1.0))], axis=1)
     return math.log(np.abs(np.linalg.eigvals(monodromy)).max()) / T

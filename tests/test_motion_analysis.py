@@ -8,6 +8,7 @@ import pytest
 from jaxmps import analysis as an
 from jaxmps import cases
 from jaxmps.motion import Excitation, Motion, history_from_displacement
+from jaxmps.theory import damped_mathieu, mathieu_floquet_rate
 
 
 def test_heave_gives_the_modulated_gravity():
@@ -85,42 +86,18 @@ def test_fitted_frequency_reads_two_noisy_periods():
     assert an.fitted_frequency(t, np.cos(w1 * t), w1) == pytest.approx(w1, rel=1e-6)
 
 
-def _damped_mathieu(w0, W, kappa, d, t_end, dt, start=(1.0, 0.0), periods=None):
-    """RK4 of x'' + 2 d x' + w0^2 (1 - kappa cos W t) x = 0 (the heaved mode with amplitude
-    damping d). Returns (t, x), or with `periods` the monodromy matrix over that many heave periods."""
-    def f(t, y):
-        return np.array([y[1], -2 * d * y[1] - w0**2 * (1 - kappa * np.cos(W * t)) * y[0]])
-
-    def integrate(y, n):
-        out = [y[0]]
-        for i in range(n):
-            t = i * dt
-            k1 = f(t, y)
-            k2 = f(t + dt / 2, y + dt / 2 * k1)
-            k3 = f(t + dt / 2, y + dt / 2 * k2)
-            k4 = f(t + dt, y + dt * k3)
-            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            out.append(y[0])
-        return y, np.array(out)
-
-    if periods:
-        n = int(round(periods * 2 * np.pi / W / dt))
-        return np.stack([integrate(np.array(y0), n)[0] for y0 in ((1.0, 0.0), (0.0, 1.0))], axis=1)
-    n = int(round(t_end / dt))
-    return np.arange(n + 1) * dt, integrate(np.array(start), n)[1]
-
-
 @pytest.mark.parametrize("tune, kappa, d", [(1.0, 0.2, 0.01), (1.02, 0.2, 0.02), (0.97, 0.4, 0.05), (1.1, 0.2, 0.01)])
 def test_floquet_fit_reads_the_growth_of_a_heaved_mode(tune, kappa, d):
-    # reference: the Floquet exponent of the same equation, ln |largest eigenvalue of the
-    # monodromy matrix| / heave period (no averaging); the record starts from rest at a
+    # reference: the Floquet exponent of the same equation (theory.mathieu_floquet_rate: the
+    # monodromy matrix over a heave period, no averaging); the record starts from rest at a
     # displacement, a mix of the growing and the decaying solutions, which an envelope fit
     # reads as a slower growth. Tolerance 0.006 1/s: the averaging's error at kappa 0.4, 1.5%
     w0 = 4.0
     W = 2 * w0 * tune
     dt = 2 * np.pi / W / 400
-    exact = np.log(np.max(np.abs(np.linalg.eigvals(_damped_mathieu(w0, W, kappa, d, 0, dt, periods=1))))) / (2 * np.pi / W)
-    t, x = _damped_mathieu(w0, W, kappa, d, 10.0, dt)
+    exact = mathieu_floquet_rate(W, w0, kappa, d, steps=400)
+    n = int(round(10.0 / dt))
+    t, x = np.arange(n + 1) * dt, damped_mathieu(W, w0, kappa, d, (1.0, 0.0), dt, n)[:, 0]
     fit = an.floquet_fit(t, x, W, (1.0, 9.0))
     assert fit.growth == pytest.approx(exact, abs=0.006)
     assert fit.detuning == pytest.approx(w0 - W / 2, abs=0.03 + 0.1 * abs(w0 - W / 2))
