@@ -6,7 +6,7 @@ import dataclasses
 from typing import NamedTuple
 
 from .kernels import KERNELS
-from .scene import PACKINGS as LATTICES
+from .lattice import PACKINGS as LATTICES
 
 GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
@@ -43,15 +43,15 @@ class Solver:
     unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
-    # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
-    # virtual particles weighted by `surface_virtual` = 4, the excess over 1 holding the row's
-    # last pressure (`surface_virtual_excess`), the step whose still water is linearly
-    # stable and quiet (in 3D the square lattice with the same closure: not measured); "paper":
+    # "stable": the fluid close-packed (2D hexagonal, 3D face-centred cubic), surface rows closed
+    # by a ramp in n/n0 and eq. 13's virtual particles weighted by `surface_virtual` = 4, the
+    # excess over 1 holding the row's last pressure (`surface_virtual_excess`), the step whose
+    # still water is linearly stable and quiet; "paper":
     # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
     # stable at rest"]. `packing` and the fields of SCHEME_DEFAULTS left at their defaults
     # follow the scheme.
     scheme: str = "paper"
-    packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D only), or the scheme's
+    packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D), "fcc" (3D), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
     # how much of a row is closed as free surface (eq. 13's virtual particles, no density source):
     # "flag": all of a flagged row (eqs. 10-11), none of another; "ramp": the share
@@ -149,11 +149,13 @@ class Solver:
             raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
 
     def fluid_packing(self, dimension: int) -> str:
-        """The fluid lattice of a scene of this dimension: the stable scheme packs 2D fluid
-        hexagonally; 3D (no hexagonal packing yet) and the paper's scheme use the square one."""
+        """The fluid lattice of a scene of this dimension: the stable scheme close-packs it
+        (hexagonal in 2D, face-centred cubic in 3D), the paper's scheme uses the square one."""
         if self.packing != "auto":
             return self.packing
-        return "hexagonal" if self.scheme == "stable" and dimension == 2 else "square"
+        if self.scheme != "stable":
+            return "square"
+        return "hexagonal" if dimension == 2 else "fcc"
 
     def _scheme_default(self, field: str, auto):
         """A field's own value, or the scheme's where it is left at `auto` (SCHEME_DEFAULTS)."""

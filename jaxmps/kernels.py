@@ -3,8 +3,8 @@
 The kernel of the paper (eq. 3) is finite at r = 0; the classic Koshizuka-Oka kernel
 `re/r - 1` is offered for comparison. Reference values (`n0`, `lambda` of eq. 7 and the
 flat-surface asymmetry `|F|0` of eq. 11) are computed once, per radius, on the same lattice
-that the scene's fluid is built on: square/cubic of spacing l0, or hexagonal (2D) of the
-scene's own spacing (`scene.Scene.spacing`).
+that the scene's fluid is built on (`scene.Scene.packing`): square/cubic of spacing l0, or a
+close packing (2D hexagonal, 3D face-centred cubic; lattice.py) of one particle per l0^D.
 """
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ import itertools
 from typing import NamedTuple
 
 import numpy as np
+
+from . import lattice
 
 KERNELS = ("improved", "classic")
 
@@ -36,30 +38,19 @@ class ReferenceValues(NamedTuple):
     surface_asymmetry: float  # |F|0 of eq. 11 for a flat free surface
 
 
-def hexagonal_vectors(spacing: float) -> np.ndarray:
-    """The two lattice vectors of the 2D hexagonal (triangular) lattice with nearest-neighbour
-    distance `spacing`: rows along x, a row spacing of sqrt(3)/2 of it."""
-    return np.array([[spacing, 0.0], [0.5 * spacing, 0.5 * np.sqrt(3.0) * spacing]])
-
-
-def _lattice(dimension: int, re: float, l0: float, spacing: float | None = None) -> np.ndarray:
-    if spacing is None:
-        m = int(np.ceil(re / l0)) + 1
-        pts = np.array(list(itertools.product(range(-m, m + 1), repeat=dimension)), float) * l0
-    else:
-        m = int(np.ceil(2 * re / spacing)) + 1
-        pts = np.array(list(itertools.product(range(-m, m + 1), repeat=2)), float) @ hexagonal_vectors(spacing)
+def _lattice(dimension: int, re: float, l0: float, packing: str = "square") -> np.ndarray:
+    basis = lattice.vectors(packing, dimension, l0)
+    m = int(np.ceil(2 * re / lattice.spacing(packing, l0))) + 1
+    pts = np.array(list(itertools.product(range(-m, m + 1), repeat=dimension)), float) @ basis
     r = np.linalg.norm(pts, axis=1)
     return pts[(r > 0) & (r < re)]
 
 
 def reference_values(dimension: int, l0: float, re: float, kernel: str = "improved",
-                     spacing: float | None = None) -> ReferenceValues:
-    """n0, lambda and |F|0 for a particle of an ideal lattice: square/cubic of spacing l0, or
-    (2D, `spacing` given) hexagonal of that nearest-neighbour distance."""
-    if spacing is not None and dimension != 2:
-        raise ValueError(f"reference_values: a hexagonal lattice is 2D only, not {dimension}D")
-    pts = _lattice(dimension, re, l0, spacing)
+                     packing: str = "square") -> ReferenceValues:
+    """n0, lambda and |F|0 for a particle of an ideal lattice (lattice.PACKINGS) of one particle
+    per l0^D: square/cubic of spacing l0, hexagonal (2D) or face-centred cubic (3D)."""
+    pts = _lattice(dimension, re, l0, packing)
     r = np.linalg.norm(pts, axis=1)
     w = weight(r, re, kernel)
     n0 = float(w.sum())

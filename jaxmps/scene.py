@@ -4,11 +4,11 @@ All scenes live on one lattice of spacing l0 whose cells are centred at (i + 1/2
 fluid region [0, L] holds L/l0 particles per axis and a wall layer sits at -l0/2: the wall's
 effective surface is the plane midway between the wall layer and the first fluid layer,
 which keeps the fluid volume equal to the region's volume.
-In 2D the fluid may instead be packed hexagonally (`packing="hexagonal"`): rows along x half a
-row spacing above the floor, alternate rows offset by half a spacing, one particle per l0^2 (a
-tank's rows are rounded to its depth). Walls and ghosts stay on the square lattice. Why: a
-square lattice under pressure has a negative shear stiffness in the MPS pair forces, a
-hexagonal one does not (docs/method-choices.md, "A step stable at rest: the hexagonal packing").
+The fluid may instead be close-packed (lattice.py): hexagonally in 2D (`packing="hexagonal"`),
+face-centred cubic in 3D (`packing="fcc"`), in layers parallel to the floor, half a layer above
+it, one particle per l0^D (a tank's layers are rounded to its depth). Walls and ghosts stay on
+the square lattice. Why: a square lattice under pressure has a negative shear stiffness in the
+MPS pair forces, the close packings do not (docs/method-choices.md, "A step stable at rest").
 The last axis is vertical (y in 2D, z in 3D); gravity points along -e_last.
 """
 from __future__ import annotations
@@ -18,12 +18,9 @@ import itertools
 
 import numpy as np
 
+from . import lattice
+
 FLUID, WALL, GHOST = 0, 1, 2
-PACKINGS = ("square", "hexagonal")
-# the hexagonal lattice with one particle per l0^2, in units of l0: its row spacing and its
-# nearest-neighbour distance (HEX_ROW * 2 / sqrt(3) = 1.0746)
-HEX_ROW = 0.75 ** 0.25
-HEX_SPACING = HEX_ROW * 2.0 / np.sqrt(3.0)
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", GHOST: "ghost"}
 
 
@@ -39,13 +36,17 @@ class Scene:
     ghost_source: np.ndarray  # (N,) index of the wall particle a ghost takes its pressure from; -1 else
     still_level: float | None = None  # height of the still free surface, when the scene has one
     name: str = "scene"
-    # the fluid's lattice: None for the square/cubic lattice of spacing l0, else the
-    # nearest-neighbour distance of its hexagonal lattice (the reference values use the same)
-    spacing: float | None = None
+    # the fluid's lattice (lattice.PACKINGS); the reference values are computed on the same
+    packing: str = "square"
 
     @property
     def dimension(self) -> int:
         return self.position.shape[1]
+
+    @property
+    def spacing(self) -> float:
+        """The fluid lattice's nearest-neighbour distance (l0 for the square one)."""
+        return lattice.spacing(self.packing, self.l0)
 
     @property
     def n_fluid(self) -> int:
@@ -146,33 +147,8 @@ def _nearest_wall(cells: np.ndarray, kind: np.ndarray, reach: int) -> np.ndarray
     return source
 
 
-def _check_packing(packing: str, dimension: int):
-    if packing not in PACKINGS:
-        raise ValueError(f"packing: {packing!r} is not one of {PACKINGS}")
-    if packing == "hexagonal" and dimension != 2:
-        raise ValueError(f"packing: 'hexagonal' is 2D only; a {dimension}D scene is packed 'square'")
-
-
-def _hexagonal(lo, hi, spacing: float, origin=(0.0, 0.0)) -> np.ndarray:
-    """Points of the hexagonal lattice anchored at `origin` (first row half a row spacing above
-    it, its first point a quarter spacing right of it, the next row offset by half a spacing)
-    that sit in the box [lo, hi] with half a spacing to its sides and half a row spacing to its
-    floor and top. (A quarter spacing to a wall, 0.77 l0 from its particles, made wall modes of
-    period 2 at l0 = 0.02 m: docs/method-choices.md.)"""
-    a, b = spacing, 0.5 * np.sqrt(3.0) * spacing
-    lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
-    rows = np.arange(np.floor((lo[1] - origin[1]) / b) - 1, np.ceil((hi[1] - origin[1]) / b) + 1)
-    cols = np.arange(np.floor((lo[0] - origin[0]) / a) - 1, np.ceil((hi[0] - origin[0]) / a) + 1)
-    k, i = np.meshgrid(rows, cols, indexing="ij")
-    x = origin[0] + (i + 0.25 + 0.5 * (k % 2)) * a
-    y = origin[1] + (k + 0.5) * b
-    p = np.stack([x.ravel(), y.ravel()], axis=1)
-    half = np.array([0.5 * a, 0.5 * b]) - 1e-9 * a
-    return p[np.all((p - half >= lo) & (p + half <= hi), axis=1)]
-
-
 def _assemble(fluid_position, boundary_cells, boundary_kind, l0, domain_lo, domain_hi, still_level, name,
-              ghost_layers, spacing=None):
+              ghost_layers, packing="square"):
     # fluid first, then wall, then ghost: the solver computes rows only for the prefix of
     # particles that needs them (ghosts need no neighbour rows of their own)
     order = np.argsort(boundary_kind, kind="stable")
@@ -183,7 +159,7 @@ def _assemble(fluid_position, boundary_cells, boundary_kind, l0, domain_lo, doma
     position = np.concatenate([np.asarray(fluid_position, float), (cells + 0.5) * l0])
     kind = np.concatenate([np.full(nf, FLUID, np.int8), kind])
     return Scene(position, kind, float(l0), np.asarray(domain_lo, float), np.asarray(domain_hi, float),
-                 source, still_level, name, None if spacing is None else float(spacing))
+                 source, still_level, name, packing)
 
 
 def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_layers: int = 1,
@@ -193,15 +169,16 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
     tank height) is the free space kept above the open top for splashes. (An initial wave is
     given as a velocity field, `Case.initial_velocity`, which keeps the spacing exact.)
-    A hexagonal packing is the lattice of one particle per l0^2 with round(depth / (HEX_ROW l0))
-    rows, within half a row of `depth`. The still level (`Scene.still_level`, what wave probes
-    read elevations from) is the fluid's volume over the floor's area, the level it settles to
-    once it fills the tank's width: `depth` for the square lattice; for the hexagonal one within
-    a few per cent of it (its rows keep half a spacing clear of the side walls).
+    A close packing (hexagonal, fcc) keeps its lattice of one particle per l0^D with
+    round(depth / layer) layers, within half a layer of `depth`, centred on the tank's middle.
+    The still level (`Scene.still_level`, what wave probes read elevations from) is the fluid's
+    volume over the floor's area, the level it settles to once it fills the tank: `depth` for
+    the square lattice; for a close packing within a few per cent of it (its layers keep half a
+    pitch clear of the side walls).
     (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
     the density radius and were measured unstable: docs/method-choices.md.)
     """
-    _check_packing(packing, len(size))
+    lattice.check(packing, len(size))
     size = tuple(float(s) for s in size)
     if len(size) not in (2, 3):
         raise ValueError(f"size: {size} must have 2 (2D) or 3 (3D) entries, the last the height")
@@ -209,12 +186,12 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
         raise ValueError(f"depth: {depth} m is above the tank height {size[-1]} m")
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
     nd = _check_multiple("depth", depth, l0)
-    spacing = None
-    if packing == "hexagonal":
-        spacing = HEX_SPACING * l0
-        level = max(1, int(round(depth / (HEX_ROW * l0)))) * HEX_ROW * l0  # whole rows
-        # centred: the rows mirror-symmetric about the tank's middle, as the square lattice's are
-        fluid = _hexagonal((0.0, 0.0), (size[0], level), spacing, origin=(0.5 * size[0] - 0.25 * spacing, 0.0))
+    if packing != "square":
+        a, b = lattice.spacing(packing, l0), lattice.layer(packing, l0)
+        level = max(1, int(round(depth / b))) * b  # whole layers
+        # centred: the layers mirror-symmetric about the tank's middle, as the square lattice's are
+        fluid = lattice.layered_points(packing, np.zeros(len(size)), (*size[:-1], level), l0,
+                                       origin=(*(0.5 * s - 0.25 * a for s in size[:-1]), 0.0))
     else:
         fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
@@ -224,17 +201,16 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     hi = np.array([s + thick for s in size])
     hi[-1] = size[-1] + headroom
     still_level = len(fluid) * l0 ** len(size) / float(np.prod(size[:-1]))
-    return _assemble(fluid, bc, bk, l0, lo, hi, still_level, name, ghost_layers, spacing)
+    return _assemble(fluid, bc, bk, l0, lo, hi, still_level, name, ghost_layers, packing)
 
 
 def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box",
         packing: str = "square") -> Scene:
     """Closed box of inner `size` holding rectangular fluid `blocks` [(lo, hi), ...] (dam break).
-    A hexagonal packing is one lattice (one particle per l0^2) anchored at the box's corner."""
-    _check_packing(packing, len(size))
+    A close packing is one lattice (one particle per l0^D) anchored at the box's corner."""
+    lattice.check(packing, len(size))
     size = tuple(float(s) for s in size)
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
-    spacing = HEX_SPACING * l0 if packing == "hexagonal" else None
     fluid = []
     for b, (lo, hi) in enumerate(blocks):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -242,8 +218,8 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
             raise ValueError(f"blocks[{b}]: corners must have {len(n)} coordinates")
         if (lo < -1e-12).any() or (hi > np.asarray(size) + 1e-12).any() or (hi <= lo).any():
             raise ValueError(f"blocks[{b}]: {lo.tolist()}..{hi.tolist()} is not inside the box 0..{list(size)}")
-        if packing == "hexagonal":
-            fluid.append(_hexagonal(lo, hi, spacing))
+        if packing != "square":
+            fluid.append(lattice.layered_points(packing, lo, hi, l0, origin=np.zeros(len(n))))
         else:
             fluid.append((_cells([int(round(v / l0)) for v in lo], [int(round(v / l0)) for v in hi]) + 0.5) * l0)
     # blocks may overlap: each lattice point once (found on positions rounded to 1e-9 l0; kept
@@ -254,22 +230,22 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
     thick = (wall_layers + ghost_layers) * l0
     lo = np.full(len(n), -thick)
     hi = np.array(size) + thick
-    return _assemble(fluid, bc, bk, l0, lo, hi, None, name, ghost_layers, spacing)
+    return _assemble(fluid, bc, bk, l0, lo, hi, None, name, ghost_layers, packing)
 
 
 def free_body(inside, extent, l0: float, *, margin: float | None = None, name: str = "drop",
               packing: str = "square") -> Scene:
     """Fluid particles of the lattice whose positions satisfy `inside(x) -> bool array`,
     searched within `extent` = (lo, hi); no walls. `margin` is the free space kept around it.
-    The square lattice has cells centred at (i + 1/2) l0; the hexagonal one (one particle per
-    l0^2) has a particle at the origin and is symmetric about both axes through it."""
+    The square lattice has cells centred at (i + 1/2) l0; a close packing (one particle per
+    l0^D) has a particle at the origin and is symmetric about every axis through it."""
     lo, hi = np.asarray(extent[0], float), np.asarray(extent[1], float)
-    _check_packing(packing, len(lo))
-    spacing = None
-    if packing == "hexagonal":
-        spacing = HEX_SPACING * l0
-        # anchored so that the row k = 0 passes through the origin with a point on it
-        points = _hexagonal(lo - spacing, hi + spacing, spacing, origin=(-0.25 * spacing, -0.5 * HEX_ROW * l0))
+    lattice.check(packing, len(lo))
+    if packing != "square":
+        a, b = lattice.spacing(packing, l0), lattice.layer(packing, l0)
+        # anchored so that the layer k = 0 passes through the origin with a point on it
+        points = lattice.layered_points(packing, lo - a, hi + a, l0,
+                                        origin=(*[-0.25 * a] * (len(lo) - 1), -0.5 * b))
     else:
         points = (_cells(np.floor(lo / l0).astype(int), np.ceil(hi / l0).astype(int)) + 0.5) * l0
     keep = np.asarray(inside(points), bool)
@@ -277,4 +253,4 @@ def free_body(inside, extent, l0: float, *, margin: float | None = None, name: s
         raise ValueError("free_body: no lattice point lies inside the shape")
     margin = (hi - lo).max() if margin is None else margin
     return _assemble(points[keep], np.zeros((0, len(lo)), int), np.zeros(0, np.int8), l0,
-                     lo - margin, hi + margin, None, name, 2, spacing)
+                     lo - margin, hi + margin, None, name, 2, packing)

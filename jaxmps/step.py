@@ -85,7 +85,7 @@ class Model:
                 "ghost_layers": self.scene.n_particles > self.scene.n_rows,
                 "wall_particles": self.scene.n_rows > self.scene.n_fluid,
                 "scheme": self.solver.scheme,
-                "packing": "square" if self.scene.spacing is None else "hexagonal",
+                "packing": self.scene.packing,
                 "surface_virtual": self.solver.virtual_weight,
                 "surface_closure": self.solver.closure,
                 "surface_virtual_excess": self.solver.virtual_excess,
@@ -120,9 +120,9 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     if "float64" in (solver.precision, solver.residual_precision):
         jax.config.update("jax_enable_x64", True)
     l0 = scene.l0
-    # on the scene's own fluid lattice (square of l0, or hexagonal of scene.spacing)
-    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel, scene.spacing)
-    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel, scene.spacing)
+    # on the scene's own fluid lattice
+    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel, scene.packing)
+    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel, scene.packing)
     forces = tuple(forces)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         from .surface_tension import make_force

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from jaxmps import lattice
 from jaxmps import scene as sc
 from jaxmps.kernels import reference_values, weight
 
@@ -73,15 +74,15 @@ def test_hexagonal_reference_values_by_hand():
     # nearest-neighbour distance a = 1.0746 l0 (one particle per l0^2): within re = 2.1 l0 lie
     # the shells of 6 at a and 6 at sqrt(3) a = 1.861 l0; the shell at 2a = 2.149 l0 is outside
     l0, re = 0.01, 0.021
-    a = sc.HEX_SPACING * l0
+    a = lattice.HEX_SPACING * l0
     assert a == pytest.approx(1.0746 * l0, rel=1e-4) and a * a * np.sqrt(3) / 2 == pytest.approx(l0 * l0)
-    ref = reference_values(2, l0, re, spacing=a)
+    ref = reference_values(2, l0, re, packing="hexagonal")
     w = lambda r: re / (0.85 * r + 0.15 * re) - 1
     n0 = 6 * w(a) + 6 * w(np.sqrt(3) * a)
     assert ref.n0 == pytest.approx(n0, rel=1e-12)
     assert ref.lam == pytest.approx((6 * a * a * w(a) + 18 * a * a * w(np.sqrt(3) * a)) / n0, rel=1e-12)
     with pytest.raises(ValueError, match="2D only"):
-        reference_values(3, l0, re, spacing=a)
+        reference_values(3, l0, re, packing="hexagonal")
 
 
 @pytest.mark.parametrize("l0", [0.04, 0.02, 0.01])
@@ -124,3 +125,51 @@ def test_hexagonal_box_drop_and_errors():
         sc.tank((0.2, 0.2, 0.2), 0.1, 0.02, packing="hexagonal")
     with pytest.raises(ValueError, match="packing: 'cubic' is not one of"):
         sc.tank((0.2, 0.2), 0.1, 0.02, packing="cubic")
+    with pytest.raises(ValueError, match="'fcc' is 3D only"):
+        sc.tank((0.2, 0.2), 0.1, 0.02, packing="fcc")
+
+
+def test_fcc_reference_values_by_hand():
+    # nearest-neighbour distance d = 2^(1/6) l0 (one particle per l0^3): within re = 2.1 l0 lie
+    # the shells of 12 at d = 1.1225 l0, 6 at sqrt(2) d = 1.587 l0 and 24 at sqrt(3) d = 1.944 l0;
+    # the shell of 12 at 2d = 2.245 l0 is outside
+    l0, re = 0.01, 0.021
+    d = lattice.FCC_SPACING * l0
+    assert d**3 / np.sqrt(2) == pytest.approx(l0**3)
+    ref = reference_values(3, l0, re, packing="fcc")
+    w = lambda r: re / (0.85 * r + 0.15 * re) - 1
+    shells = [(12, d), (6, np.sqrt(2) * d), (24, np.sqrt(3) * d)]
+    n0 = sum(c * w(r) for c, r in shells)
+    assert ref.n0 == pytest.approx(n0, rel=1e-12)
+    assert ref.lam == pytest.approx(sum(c * r * r * w(r) for c, r in shells) / n0, rel=1e-12)
+    with pytest.raises(ValueError, match="3D only"):
+        reference_values(2, l0, re, packing="fcc")
+
+
+@pytest.mark.parametrize("l0", [0.02, 0.01])
+def test_fcc_tank(l0):
+    s = sc.tank((0.2, 0.2, 0.2), 0.1, l0, packing="fcc")
+    f = s.position[: s.n_fluid]
+    d, c = s.spacing, lattice.layer("fcc", l0)
+    assert c == pytest.approx(2 ** (-1 / 3) * l0)
+    # whole layers within half a layer of the depth, half a layer above the floor; the still level
+    # is the fluid's volume (one particle per l0^3) over the floor
+    layers = round(0.1 / c)
+    assert f[:, 2].min() == pytest.approx(c / 2) and f[:, 2].max() == pytest.approx((layers - 0.5) * c)
+    assert len(np.unique(np.round(f[:, 2] / l0, 6))) == layers
+    assert s.still_level == pytest.approx(s.n_fluid * l0**3 / 0.04, rel=1e-12)
+    # twelve nearest neighbours at d for a particle away from the walls and the surface, none nearer
+    r = np.linalg.norm(f[:, None] - f[None], axis=-1) + np.eye(len(f))
+    assert r.min() == pytest.approx(d)
+    inner = np.all((f[:, :2] > 0.1 - 2 * d) & (f[:, :2] < 0.1 + 2 * d), axis=1) & (f[:, 2] > 2 * c) & (f[:, 2] < 0.1 - 2 * c)
+    assert inner.any() and (np.isclose(r[inner], d).sum(axis=1) == 12).all()
+    # half a pitch clear of the side walls, mirror-symmetric about the tank's middle in x and y
+    assert f[:, :2].min() >= d / 2 - 1e-12 and f[:, :2].max() <= 0.2 - d / 2 + 1e-12
+    key = lambda p: np.sort(np.round(p / l0, 6) @ np.array([1e6, 1e3, 1.0]))
+    for axis in (0, 1):
+        m = f.copy()
+        m[:, axis] = 0.2 - m[:, axis]
+        assert np.array_equal(key(m), key(f))
+    drop = sc.free_body(lambda x: np.linalg.norm(x, axis=1) < 0.05, ((-0.05,) * 3, (0.05,) * 3), 0.01, packing="fcc")
+    assert np.abs(drop.position.mean(axis=0)).max() < 1e-12  # symmetric about the centre
+    assert len(drop.position) == pytest.approx(4 / 3 * np.pi * 0.05**3 / 0.01**3, rel=0.1)
