@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/linear_stability.py [--quick] [--out results/linear_stability.md]
 
-The 2D still-water tank (1 m wide, 0.2 m deep) is settled (2 s of damped steps) and one step
+The 2D still-water tank (1 m wide, 0.2 m deep; the last rows: still-water-3d, 0.2 m x 0.2 m x
+0.1 m at its coarsest l0, 0.02 m) is settled (2 s of damped steps) and one step
 is taken. The step map (r, u) -> (r', u') of the fluid particles, with the neighbour list and
 the surface flags held, is then differentiated in float64 (cg_tol 1e-12: forward-mode
 derivatives through the pressure solve, `jax.jvp` column by column) and its eigenvalues
@@ -22,8 +23,9 @@ after 20 steps from the settled positions so that the pressure has settled too. 
 stable scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
 particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the
 test's resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
-waves and still water). `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
-full table about 3 min.
+waves and still water), and the 3D tank: the stable scheme (cubic lattice), the same on the fcc
+lattice, and the paper's. `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
+full table about 12 min (the 3D rows 2-3.5 min each).
 dt is the case's 2 ms at both spacings.
 """
 from __future__ import annotations
@@ -45,9 +47,10 @@ from jaxmps.simulate import RunFailed, settle
 from jaxmps.step import stepper
 
 HERE = pathlib.Path(__file__).parent
-VARIANTS = [  # (label, --set assignments, l0)
-    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)", ['solver.scheme="stable"'], 0.04),
-    ("stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)", ['solver.scheme="stable"'], 0.02),
+STABLE = "stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)"
+VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless given])
+    (STABLE, ['solver.scheme="stable"'], 0.04),
+    (STABLE, ['solver.scheme="stable"'], 0.02),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.04),
     ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.02),
     ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.scheme="paper"', "solver.gradient=symmetric"], 0.04),
@@ -55,16 +58,21 @@ VARIANTS = [  # (label, --set assignments, l0)
     ("gamma 0.003, paper", ['solver.scheme="paper"', "solver.gamma=0.003"], 0.04),
     ("gamma 0.03, paper", ['solver.scheme="paper"', "solver.gamma=0.03"], 0.04),
     ("no clamp of negative pressure, paper", ['solver.scheme="paper"', "solver.clamp_negative_pressure=false"], 0.04),
+    ("3D: stable scheme (cubic lattice, ramp closure, surface_virtual 4 at the last pressure)",
+     ['solver.scheme="stable"'], 0.02, "still-water-3d"),
+    ("3D: stable scheme on the fcc lattice", ['solver.scheme="stable"', 'solver.packing="fcc"'], 0.02,
+     "still-water-3d"),
+    ("3D: paper scheme (cubic lattice, eq. 13)", ['solver.scheme="paper"'], 0.02, "still-water-3d"),
 ]
 
 
-def build(assignments, l0):
-    base = cases.get("still-water-2d").override({"scene.l0": l0})
+def build(assignments, l0, case="still-water-2d"):
+    base = cases.get(case).override({"scene.l0": l0})
     return casefile.apply_sets(base, ["solver.precision=\"float64\"", "solver.cg_tol=1e-12", *assignments])
 
 
-def spectrum(assignments, l0, settle_s=2.0, columns=200):
-    c = build(assignments, l0)
+def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
+    c = build(assignments, l0, case)
     scene, model, _, _ = c.build()
     builder = NeighborBuilder.for_scene(scene, model.solver)
     init_fn, step_fn = stepper(model, builder)
@@ -75,7 +83,7 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
         settled = settle(model, settle_s)
     except RunFailed as e:
         note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the paper scheme's settled state)"
-        settled = settle(build(['solver.scheme="paper"'], l0).build()[1], settle_s)
+        settled = settle(build(['solver.scheme="paper"'], l0, case).build()[1], settle_s)
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = model.physics()
@@ -101,8 +109,8 @@ def spectrum(assignments, l0, settle_s=2.0, columns=200):
     values, vectors = np.linalg.eig(jac)
     pos = np.asarray(state.position[:nf])
     surface = np.asarray(state.surface[:nf])
-    width = c.scene.tank[0]
-    near_wall = (pos[:, 0] < 2 * l0) | (pos[:, 0] > width - 2 * l0)
+    size = np.asarray(c.scene.tank[:-1])
+    near_wall = ((pos[:, :-1] < 2 * l0) | (pos[:, :-1] > size - 2 * l0)).any(axis=1)
     modes = []
     for i in np.argsort(-np.abs(values)):
         if abs(values[i]) <= 1 + 1e-6:
@@ -133,8 +141,8 @@ def main():
         variants = [VARIANTS[i] for i in args.only]
     jax.config.update("jax_enable_x64", True)
     rows, details = [], []
-    for label, sets, l0 in variants:
-        s = spectrum(sets, l0)
+    for label, sets, l0, *case in variants:
+        s = spectrum(sets, l0, *case)
         growing = s["modes"]
         period2 = [m for m in growing if abs(m["value"].imag) < 1e-9 and m["value"].real < 0]
         slow = [m for m in growing if m["value"].real > 0]
@@ -153,17 +161,18 @@ def main():
             for m in growing[:6]))
         print(rows[-1], flush=True)
     text = "\n".join([
-        "# Linear stability of the still-water step (2D tank, float64)",
+        "# Linear stability of the still-water step (2D tank; the 3D rows: still-water-3d; float64)",
         "",
         f"Made by `.venv/bin/python benchmarks/linear_stability.py{' --quick' if args.quick else ''}` on "
         f"{datetime.date.today()}, {platform.machine()}, jax {jax.__version__}.",
-        "The settled still-water tank (1 m x 0.2 m, dt 2 ms); eigenvalues of the Jacobian of one step",
+        "The settled still-water tank (1 m x 0.2 m; 3D: 0.2 m x 0.2 m x 0.1 m; dt 2 ms); eigenvalues of the Jacobian of one step",
         "(r, u) -> (r', u') of the fluid particles, neighbour list and surface flags held, pressure solved",
         "to 1e-12. A modulus above 1 is a perturbation the scheme amplifies every step; `period-2` are",
         "the real negative ones (the sign alternates each step), `slow` the real positive ones (e-fold",
         "time in seconds). `where`: weight on surface-flagged particles, and position part over velocity",
         "part times dt (near 1: a velocity-pressure loop); for slow modes also the weight within 2 l0 of",
-        "a side wall first. `s`: seconds to build the Jacobian.",
+        "a side wall first (in the 3D tank, 10 l0 wide, two thirds of the fluid is that near a wall).",
+        "`s`: seconds to build the Jacobian.",
         "",
         "| variant | l0 m | fluid | spectral radius | period-2 modes | largest | where (surface / ratio) | "
         "slow modes | largest | e-fold s | where (walls / surface / ratio) | s |",

@@ -18,7 +18,8 @@ Over the late half of the run (the reference: water at rest, hydrostatic pressur
   drift that a 5 s run has not yet shown at its end).
 Where the fastest particle is at the end (depth below the still level, distance from the
 nearest side wall, in l0) says which part of the tank moves.
-Rows: the stable scheme and the paper's at each `--l0`; `--set` adds assignments to every row
+Rows: the stable scheme and the paper's at each `--l0` (in 3D also the stable scheme on the fcc
+lattice); `--set` adds assignments to every row
 (e.g. time.settle=3). `--quick`: l0 = 0.04 m, 2 s. Writes benchmarks/results/still_water.md.
 """
 from __future__ import annotations
@@ -40,7 +41,8 @@ from jaxmps import probes as pb
 
 HERE = pathlib.Path(__file__).parent
 G = 9.81
-SCHEMES = [("stable", ['solver.scheme="stable"']), ("paper", ['solver.scheme="paper"'])]
+SCHEMES = [("stable", ['solver.scheme="stable"']), ("paper", ['solver.scheme="paper"']),
+           ("stable, fcc packing", ['solver.scheme="stable"', 'solver.packing="fcc"'])]  # the last 3D only
 
 
 def rms_speed(scene):
@@ -80,15 +82,16 @@ def main():
     ap.add_argument("--settle", type=float, default=1.0)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--set", action="append", default=[], dest="sets")
-    ap.add_argument("--schemes", nargs="+", default=[s for s, _ in SCHEMES])
+    ap.add_argument("--schemes", nargs="+", help="rows by name (default: stable, paper; in 3D also the fcc packing)")
     ap.add_argument("--out")
     a = ap.parse_args()
     out = a.out or str(HERE / "results" / ("still_water.md" if a.case == "still-water-2d" else "still_water_3d.md"))
     l0s, duration = ([0.04], 2.0) if a.quick else (a.l0, a.duration)
+    schemes = a.schemes or [s for s, _ in SCHEMES if a.case == "still-water-3d" or "fcc" not in s]
     rows = []
     for l0 in l0s:
         for name, sets in SCHEMES:
-            if name not in a.schemes:
+            if name not in schemes:
                 continue
             m = measure([*sets, *a.sets], l0, a.settle, duration, a.case)
             rows.append((name, l0, m))

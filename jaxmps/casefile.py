@@ -52,7 +52,7 @@ FIELDS = {
     "motion.sway_amplitude": ("m", "horizontal perturbation a_h: x_tank = a_h sin(omega_h t), tapered off; 0: off"),
     "motion.sway_omega": ("rad/s", "sway angular frequency omega_h"),
     "motion.sway_duration": ("s", "sway duration; the last part is a smooth taper to rest"),
-    "solver.scheme": ("", "stable (the fluid close-packed: hexagonal in 2D, fcc in 3D; surface rows closed by a ramp, eq. 13's "
+    "solver.scheme": ("", "stable (2D fluid packed hexagonally, surface rows closed by a ramp, eq. 13's "
                           "virtual particles weighted 4: still water linearly stable and quiet) or paper (the square lattice and eq. 13 as written)"),
     "solver.packing": ("", "fluid lattice: auto (the scheme's), square, hexagonal (2D) or fcc (3D)"),
     "solver.surface_virtual": ("", "weight of eq. 13's virtual particles in a surface row; 0: the scheme's "

@@ -43,10 +43,11 @@ class Solver:
     unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
-    # "stable": the fluid close-packed (2D hexagonal, 3D face-centred cubic), surface rows closed
-    # by a ramp in n/n0 and eq. 13's virtual particles weighted by `surface_virtual` = 4, the
-    # excess over 1 holding the row's last pressure (`surface_virtual_excess`), the step whose
-    # still water is linearly stable and quiet; "paper":
+    # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
+    # virtual particles weighted by `surface_virtual` = 4, the excess over 1 holding the row's
+    # last pressure (`surface_virtual_excess`), the step whose 2D still water is linearly stable
+    # and quiet (in 3D the cubic lattice with the same closure: its slow modes remain, and the
+    # fcc packing, offered, does not remove them); "paper":
     # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
     # stable at rest"]. `packing` and the fields of SCHEME_DEFAULTS left at their defaults
     # follow the scheme.
@@ -149,13 +150,13 @@ class Solver:
             raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
 
     def fluid_packing(self, dimension: int) -> str:
-        """The fluid lattice of a scene of this dimension: the stable scheme close-packs it
-        (hexagonal in 2D, face-centred cubic in 3D), the paper's scheme uses the square one."""
+        """The fluid lattice of a scene of this dimension: the stable scheme packs 2D fluid
+        hexagonally; 3D and the paper's scheme use the square (cubic) one. (The 3D fcc packing
+        keeps the step's slow modes and, in a small tank, loses a third of the water to the
+        gaps at the side walls: docs/method-choices.md, "3D: the fcc packing".)"""
         if self.packing != "auto":
             return self.packing
-        if self.scheme != "stable":
-            return "square"
-        return "hexagonal" if dimension == 2 else "fcc"
+        return "hexagonal" if self.scheme == "stable" and dimension == 2 else "square"
 
     def _scheme_default(self, field: str, auto):
         """A field's own value, or the scheme's where it is left at `auto` (SCHEME_DEFAULTS)."""

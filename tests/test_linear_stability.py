@@ -16,6 +16,7 @@ import jax
 import numpy as np
 import pytest
 
+from jaxmps import cases
 from jaxmps.config import Solver
 
 _path = pathlib.Path(__file__).parents[1] / "benchmarks" / "linear_stability.py"
@@ -37,6 +38,9 @@ def test_scheme_settings():
     assert Solver(scheme="stable").fluid_packing(2) == "hexagonal"
     assert Solver(scheme="stable").fluid_packing(3) == "square"
     assert Solver(scheme="stable", packing="square").fluid_packing(2) == "square"
+    assert Solver(scheme="stable", packing="fcc").fluid_packing(3) == "fcc"
+    with pytest.raises(ValueError, match="packing: 'fcc' is 3D only"):  # named before any compile
+        cases.get("still-water-2d").override({"solver.packing": "fcc"}).build_scene()
     with pytest.raises(ValueError, match="solver.scheme: 'exact' is not one of"):
         Solver(scheme="exact")
     with pytest.raises(ValueError, match="solver.surface_virtual: 0.5 must be a number >= 1"):
