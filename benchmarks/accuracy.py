@@ -25,13 +25,14 @@ Scenes and references (2D, float32 unless the variant says otherwise):
   over the experimental points with Z_exp < 3.8 (the box is 4a wide). The same measure between
   the experiment's two column sizes (a = 1.125 in against 2.25 in) is printed beside it: no
   model can be judged closer than that.
-Variants: l0 at three values (dt scaled with l0, the same Courant number), and at the base l0:
+Variants: l0 at three values (dt scaled with l0, the same Courant number), the stable scheme
+(`solver.scheme = "stable"`: hexagonal packing, ramp closure) at the same three, and at the base l0:
 dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, and says so),
 float64 (cg_tol 1e-10), the uncorrected operators of the paper (eqs. 5-6 without the corrective
 matrix, `solver.gradient = "symmetric"`), the classic gradient, the classic kernel, and the
 preconditioner that "auto" did not choose (the same answer to the solver tolerance, at another
-cost). The long scenes (oscillating drop, parametric, dam break) run the l0 values, the
-uncorrected operators, the classic gradient and the other preconditioner only.
+cost). The long scenes (oscillating drop, parametric, dam break) run the l0 values (both
+schemes), the uncorrected operators, the classic gradient and the other preconditioner only.
 Per run: error, ms per step (median chunk after the first, so without compile), steps, total
 seconds (with compile and settling), particles. Writes benchmarks/results/accuracy.md (the table and
 the observed order of convergence in l0) and accuracy.png (error against total seconds).
@@ -171,6 +172,9 @@ def variants(base, l0s, base_l0, full=True):
     out = []
     for l0 in l0s:
         out.append((f"l0 = {l0}", base.at_resolution(l0)))
+    # the stable scheme beside the default at every resolution: what it changes in each scene
+    for l0 in l0s:
+        out.append((f"l0 = {l0}, stable scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.scheme="stable"'])))
     b = base.at_resolution(base_l0)
     tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.gradient="symmetric"'])),
             (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
