@@ -272,16 +272,18 @@ def main():
     md += ["## Observed order of convergence in l0", "",
            "Slope of log |error| against log l0 over the resolution variants (positive: the error falls as l0 "
            "falls); a scene whose error does not fall has no order, and says so.", "",
-           "| scene | metric | errors at the l0 values | order |", "|---|---|---|---|"]
+           "| scene | metric | scheme | errors at the l0 values | order |", "|---|---|---|---|---|"]
+    resolution_only = {"default (paper)": lambda v: "," not in v, "stable": lambda v: v.endswith(", stable scheme")}
     for name, _, _, l0s, _, _ in scenes:
         for metric in sorted({r["metric"] for r in rows if r["scene"] == name}):
-            pts = [(r["l0"], abs(r["error"])) for r in rows if r["scene"] == name and r["metric"] == metric
-                   and r["variant"].startswith("l0 = ") and "," not in r["variant"]]
-            if len(pts) >= 2:
-                x, y = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-12) for p in pts])
-                order = float(np.polyfit(x, y, 1)[0])
-                md.append(f"| {name} | {metric} | " + ", ".join(f"{e:.4f} at {l}" for l, e in pts) +
-                          f" | {order:.2f} |")
+            for scheme, picks in resolution_only.items():
+                pts = [(r["l0"], abs(r["error"])) for r in rows if r["scene"] == name and r["metric"] == metric
+                       and r["variant"].startswith("l0 = ") and picks(r["variant"])]
+                if len(pts) >= 2:
+                    x, y = np.log([p[0] for p in pts]), np.log([max(p[1], 1e-12) for p in pts])
+                    order = float(np.polyfit(x, y, 1)[0])
+                    md.append(f"| {name} | {metric} | {scheme} | " + ", ".join(f"{e:.4f} at {l}" for l, e in pts) +
+                              f" | {order:.2f} |")
     (RESULTS / "accuracy.md").write_text("\n".join(md) + "\n")
 
     import matplotlib

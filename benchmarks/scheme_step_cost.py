@@ -1,0 +1,84 @@
+"""The step's cost by scheme: the stable scheme's still-tank step against the paper's, timed in turn.
+
+    .venv/bin/python benchmarks/scheme_step_cost.py [--quick] [--settle 0.1]
+
+The still-water tank of benchmarks/step_cost.py (1.0 m wide, 0.2 m deep, dt = l0 / 10 s) at
+l0 = 0.00625 and 1/275 m (6,002 and 16,628 particles on the square lattice), built by each
+scheme (`solver.scheme`: the stable one packs the fluid hexagonally, so the particle counts
+differ by a few per cent) and advanced `--settle` seconds (0.5) of plain steps from its lattice. Then one step of each is timed in turn (timing.paired: one call of
+each per round, medians after warm-up, block_until_ready), with its CG iterations at that state:
+most of the difference is the pressure solve's iteration count, which the paper's step-to-step
+pressure alternation keeps high. Writes benchmarks/results/scheme_step_cost.md.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+from pathlib import Path
+
+os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times here are compiles
+
+import jax
+
+sys.path.insert(0, str(Path(__file__).parent))
+import timing  # noqa: E402
+
+from jaxmps import scene as sc  # noqa: E402
+from jaxmps.compile import jit  # noqa: E402
+from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.step import make_model  # noqa: E402
+
+SCHEMES = ("paper", "stable")
+
+
+def prepared(scheme, l0, settle_s):
+    """(step thunk, particles, CG iterations of the timed step, compile s) for one scheme."""
+    solver = Solver(scheme=scheme)
+    scene = sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
+    dt = l0 / 10
+    model = make_model(scene, Fluid(), solver, dt)
+    n = max(1, int(round(settle_s / dt)))
+    sim = Simulation(model, min(n, 100))
+    r = sim.run(n_steps=n)
+    if not r.ok:
+        raise SystemExit(f"{scheme} at l0 = {l0}: {r.message}")
+    state, nbrs, phys = r.state, r.neighbors, model.physics()
+    step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.cpu_ynn_fusions)
+    _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
+    iters = int(step(state, nbrs)[2].cg_iterations)
+    return (lambda: step(state, nbrs)[0].position), scene.n_particles, iters, compile_s
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="l0 = 0.00625 m only")
+    ap.add_argument("--settle", type=float, default=0.5, help="seconds stepped from the lattice before timing")
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "scheme_step_cost.md"))
+    args = ap.parse_args()
+    rows = []
+    for l0 in ([0.00625] if args.quick else [0.00625, 1 / 275]):
+        prep = {s: prepared(s, l0, args.settle) for s in SCHEMES}
+        med = timing.paired({s: prep[s][0] for s in SCHEMES}, args.repeats)
+        rows.append((l0, prep, med))
+        print(l0, {s: (prep[s][1], prep[s][2], round(med[s] * 1e3, 2)) for s in SCHEMES}, flush=True)
+    lines = ["# The step's cost by scheme (still-water tank, float32, CPU)", "",
+             f"Made by `.venv/bin/python benchmarks/scheme_step_cost.py{' --quick' if args.quick else ''} --settle "
+             f"{args.settle}` on {platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, "
+             f"jax {jax.__version__}. Each scheme's tank stepped {args.settle} s from its lattice, then one step "
+             f"of each timed in turn, medians of {args.repeats} (benchmarks/scheme_step_cost.py).", "",
+             "| l0 m | paper: particles | paper: CG iters | paper: step ms | stable: particles | stable: CG iters | "
+             "stable: step ms | stable / paper | compile s (paper / stable) |", "|---|---|---|---|---|---|---|---|---|"]
+    for l0, prep, med in rows:
+        (_, n_p, it_p, c_p), (_, n_s, it_s, c_s) = prep["paper"], prep["stable"]
+        lines.append(f"| {l0:.5g} | {n_p} | {it_p} | {med['paper'] * 1e3:.1f} | {n_s} | {it_s} | {med['stable'] * 1e3:.1f} | "
+                     f"{med['stable'] / med['paper']:.2f} | {c_p:.1f} / {c_s:.1f} |")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
