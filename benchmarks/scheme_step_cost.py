@@ -35,7 +35,8 @@ SCHEMES = ("paper", "stable")
 
 
 def prepared(scheme, l0, settle_s):
-    """(step thunk, particles, CG iterations of the timed step, compile s) for one scheme."""
+    """(step thunk, particles, CG iterations of the timed step, compile s, note) for one scheme.
+    A run that stops before `settle_s` is timed from its last good state, and says so."""
     solver = Solver(scheme=scheme)
     scene = sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
     dt = l0 / 10
@@ -43,13 +44,12 @@ def prepared(scheme, l0, settle_s):
     n = max(1, int(round(settle_s / dt)))
     sim = Simulation(model, min(n, 100))
     r = sim.run(n_steps=n)
-    if not r.ok:
-        raise SystemExit(f"{scheme} at l0 = {l0}: {r.message}")
+    note = "" if r.ok else f"{scheme} at l0 = {l0:.5g}: {r.message.split(';')[0]}; timed from its last good state"
     state, nbrs, phys = r.state, r.neighbors, model.physics()
     step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.cpu_ynn_fusions)
     _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
     iters = int(step(state, nbrs)[2].cg_iterations)
-    return (lambda: step(state, nbrs)[0].position), scene.n_particles, iters, compile_s
+    return (lambda: step(state, nbrs)[0].position), scene.n_particles, iters, compile_s, note
 
 
 def main():
@@ -73,9 +73,12 @@ def main():
              "| l0 m | paper: particles | paper: CG iters | paper: step ms | stable: particles | stable: CG iters | "
              "stable: step ms | stable / paper | compile s (paper / stable) |", "|---|---|---|---|---|---|---|---|---|"]
     for l0, prep, med in rows:
-        (_, n_p, it_p, c_p), (_, n_s, it_s, c_s) = prep["paper"], prep["stable"]
+        (_, n_p, it_p, c_p, _), (_, n_s, it_s, c_s, _) = prep["paper"], prep["stable"]
         lines.append(f"| {l0:.5g} | {n_p} | {it_p} | {med['paper'] * 1e3:.1f} | {n_s} | {it_s} | {med['stable'] * 1e3:.1f} | "
                      f"{med['stable'] / med['paper']:.2f} | {c_p:.1f} / {c_s:.1f} |")
+    notes = [f"- {p[4]}." for _, prep, _ in rows for p in prep.values() if p[4]]
+    if notes:
+        lines += [""] + notes
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
