@@ -7,7 +7,8 @@ horizontal axis: in 2D that is the hexagonal lattice (layer = sqrt(3)/2 pitch), 
 face-centred cubic one with its (100) planes horizontal (layer = pitch / sqrt(2)); in both the
 nearest-neighbour distance is the pitch. Why close packings: under the MPS pair forces of a held
 pressure the square and cubic lattices have a negative shear stiffness, the hexagonal and
-face-centred cubic ones do not (docs/method-choices.md, "A step stable at rest").
+face-centred cubic ones do not (docs/method-choices.md, "A step stable at rest"; in 3D the fcc
+packing did not make the step stable, and it is not the stable scheme's: "3D: the fcc packing").
 Walls and ghosts stay on the square lattice of l0 (scene.py).
 """
 from __future__ import annotations
