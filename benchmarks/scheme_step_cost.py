@@ -1,12 +1,13 @@
 """The step's cost by scheme: the stable scheme's still-tank step against the paper's, timed in turn.
 
-    .venv/bin/python benchmarks/scheme_step_cost.py [--quick] [--settle 0.1]
+    .venv/bin/python benchmarks/scheme_step_cost.py [--quick] [--settle 0.5]
 
 The still-water tank of benchmarks/step_cost.py (1.0 m wide, 0.2 m deep, dt = l0 / 10 s) at
 l0 = 0.00625 and 1/275 m (6,002 and 16,628 particles on the square lattice), built by each
 scheme (`solver.scheme`: the stable one packs the fluid hexagonally, so the particle counts
-differ by a few per cent) and advanced `--settle` seconds (0.5) of plain steps from its lattice. Then one step of each is timed in turn (timing.paired: one call of
-each per round, medians after warm-up, block_until_ready), with its CG iterations at that state:
+differ by a few per cent) and advanced `--settle` seconds (0.5) of plain steps from its lattice.
+Then one step of each is timed in turn (timing.paired: one call of each per round, medians after
+warm-up, block_until_ready), with its CG iterations at that state:
 most of the difference is the pressure solve's iteration count, which the paper's step-to-step
 pressure alternation keeps high. Writes benchmarks/results/scheme_step_cost.md.
 """
