@@ -2,6 +2,7 @@
 and 60 s runs with their conservation figures.
 
     .venv/bin/python benchmarks/stability.py [--t-map 5] [--t-long 60] [--skip-long]
+    .venv/bin/python benchmarks/stability.py --set 'solver.scheme="stable"' --tag _stable
 
 1. Envelope: the 2D tank (parametric-2d: 1 m x 0.2 m water, heave at 2 omega_1 on an initial
    3 mm mode-1 surface, settled 1 s) at l0 = 0.05 and 0.025 m, dt = 0.5, 1 and 2 times the
@@ -13,7 +14,8 @@ and 60 s runs with their conservation figures.
    the number density, V / V0 = mean over fluid particles of min(n0 / n_i, 1) (1: no
    compression; surface particles count as 1), and for still water the mechanical energy
    per unit mass, 0.5 |u|^2 + g z, against its start.
-Writes benchmarks/results/stability.md and stability_map.png; docs/stability.md quotes them.
+Writes benchmarks/results/stability.md and stability_map.png (`--tag _T`: stability_T.md ...);
+docs/stability.md quotes them. `--set` adds case assignments to every run (another scheme).
 """
 from __future__ import annotations
 
@@ -36,14 +38,14 @@ KAPPAS = (0.3, 0.534, 0.8, 1.0, 1.2)
 SHORT = {0: "completed", 1: "non-finite", 2: "CG failed", 3: "Courant", 4: "escaped"}
 
 
-def envelope(t_map):
+def envelope(t_map, sets=()):
     rows = []
     for l0 in (0.05, 0.025):
         for factor in (0.5, 1.0, 2.0):
             dt = 2e-3 * l0 / 0.02 * factor
             try:
                 c = casefile.apply_sets(cases.get("parametric-2d"), [f"scene.l0={l0}", f"time.dt={dt}",
-                                                                     "time.settle=1.0"])
+                                                                     "time.settle=1.0", *sets])
             except ValueError as e:  # the pre-run Courant estimate refuses it: that is an outcome too
                 rows += [(l0, dt, k, "refused", 0.0, 0, str(e).split(";")[0]) for k in KAPPAS]
                 continue
@@ -104,17 +106,21 @@ def main():
     ap.add_argument("--t-map", type=float, default=5.0)
     ap.add_argument("--t-long", type=float, default=60.0)
     ap.add_argument("--skip-long", action="store_true")
+    ap.add_argument("--set", action="append", default=[], dest="sets", help="a case assignment for every run")
+    ap.add_argument("--tag", default="", help="suffix of the output files")
     args = ap.parse_args()
+    tag, sets = args.tag, args.sets
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     RESULTS.mkdir(exist_ok=True)
-    md = ["# Stability at the extremes", "", f"Measured by `benchmarks/stability.py` on {device}.", "",
+    made = "".join(f" --set '{x}'" for x in sets) + (f" --tag {tag}" if tag else "")
+    md = ["# Stability at the extremes", "", f"Measured by `benchmarks/stability.py{made}` on {device}.", "",
           f"## Envelope: parametric-2d, {args.t_map:g} s per member", "",
           "| l0 [m] | dt [s] | kappa_v | outcome | t reached [s] | escaped | note |", "|---|---|---|---|---|---|---|"]
-    rows = envelope(args.t_map)
+    rows = envelope(args.t_map, sets)
     for l0, dt, k, outcome, t, esc, note in rows:
         md.append(f"| {l0} | {dt:.4g} | {k} | {outcome} | {t:.3g} | {esc} | {note} |")
     md += ["", "Causes: " + "; ".join(f"{SHORT[c]}: {CAUSES[c]}" for c in CAUSES), ""]
-    (RESULTS / "stability.md").write_text("\n".join(md) + "\n")
+    (RESULTS / f"stability{tag}.md").write_text("\n".join(md) + "\n")
 
     import matplotlib
     matplotlib.use("Agg")
@@ -137,16 +143,16 @@ def main():
     axes[1].legend(fontsize=7, loc="upper right")
     fig.suptitle(f"stable envelope, parametric-2d, {args.t_map:g} s (label: time reached)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(RESULTS / "stability_map.png", dpi=110)
+    fig.savefig(RESULTS / f"stability_map{tag}.png", dpi=110)
     plt.close(fig)
 
     if not args.skip_long:
         md += [f"## Long runs: {args.t_long:g} s at l0 = 0.02 m", "",
                "| run | outcome | steps | wall s | fluid | escaped | level drift [l0] (end; max abs) | "
                "V/V0 (end; min) | energy change [J/kg] (end) | max speed [m/s] |", "|---|---|---|---|---|---|---|---|---|---|"]
-        runs = [long_run(casefile.apply_sets(cases.get("still-water-2d"), ["time.settle=1.0"]), args.t_long,
+        runs = [long_run(casefile.apply_sets(cases.get("still-water-2d"), ["time.settle=1.0", *sets]), args.t_long,
                          "still water"),
-                long_run(cases.get("parametric-2d"), args.t_long, "parametric, kappa_v = 0.4")]
+                long_run(casefile.apply_sets(cases.get("parametric-2d"), sets), args.t_long, "parametric, kappa_v = 0.4")]
         for r in runs:
             md.append(f"| {r['label']} | {r['status']} | {r['steps']} | {r['wall']:.0f} | {r['n_fluid']} | "
                       f"{int(r['escaped'][-1])} | {r['level'][-1]:+.3f}; {np.abs(r['level']).max():.3f} | "
@@ -161,9 +167,9 @@ def main():
             ax.set_ylabel(lab)
             ax.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(RESULTS / "stability_long.png", dpi=110)
+        fig.savefig(RESULTS / f"stability_long{tag}.png", dpi=110)
         plt.close(fig)
-    (RESULTS / "stability.md").write_text("\n".join(md) + "\n")
+    (RESULTS / f"stability{tag}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 
 
