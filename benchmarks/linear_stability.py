@@ -171,7 +171,7 @@ def main():
         "the real negative ones (the sign alternates each step), `slow` the real positive ones (e-fold",
         "time in seconds). `where`: weight on surface-flagged particles, and position part over velocity",
         "part times dt (near 1: a velocity-pressure loop); for slow modes also the weight within 2 l0 of",
-        "a side wall first (in the 3D tank, 10 l0 wide, two thirds of the fluid is that near a wall).",
+        "a side wall first (in the 3D tank, 10 l0 wide, 64% of the cubic lattice's fluid is that near a wall).",
         "`s`: seconds to build the Jacobian.",
         "",
         "| variant | l0 m | fluid | spectral radius | period-2 modes | largest | where (surface / ratio) | "

@@ -18,6 +18,7 @@ import os
 import platform
 import sys
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times here are compiles
 
@@ -35,9 +36,19 @@ from jaxmps.step import make_model  # noqa: E402
 SCHEMES = ("paper", "stable")
 
 
-def prepared(scheme, l0, settle_s):
-    """(step thunk, particles, CG iterations of the timed step, compile s, note) for one scheme.
-    A run that stops before `settle_s` is timed from its last good state, and says so."""
+class Prepared(NamedTuple):
+    """One scheme's tank, ready to time."""
+
+    step: Callable  # one step from the prepared state, returning an array to wait for
+    particles: int
+    cg_iterations: int  # of the timed step
+    compile_s: float
+    note: str  # why the stepping stopped early, or ""
+
+
+def prepared(scheme, l0, settle_s) -> Prepared:
+    """One scheme's tank stepped `settle_s` from its lattice. A run that stops before that is
+    timed from its last good state, and says so."""
     solver = Solver(scheme=scheme)
     scene = sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
     dt = l0 / 10
@@ -50,7 +61,7 @@ def prepared(scheme, l0, settle_s):
     step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.cpu_ynn_fusions)
     _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
     iters = int(step(state, nbrs)[2].cg_iterations)
-    return (lambda: step(state, nbrs)[0].position), scene.n_particles, iters, compile_s, note
+    return Prepared(lambda: step(state, nbrs)[0].position, scene.n_particles, iters, compile_s, note)
 
 
 def main():
@@ -63,9 +74,9 @@ def main():
     rows = []
     for l0 in ([0.00625] if args.quick else [0.00625, 1 / 275]):
         prep = {s: prepared(s, l0, args.settle) for s in SCHEMES}
-        med = timing.paired({s: prep[s][0] for s in SCHEMES}, args.repeats)
+        med = timing.paired({s: prep[s].step for s in SCHEMES}, args.repeats)
         rows.append((l0, prep, med))
-        print(l0, {s: (prep[s][1], prep[s][2], round(med[s] * 1e3, 2)) for s in SCHEMES}, flush=True)
+        print(l0, {s: (prep[s].particles, prep[s].cg_iterations, round(med[s] * 1e3, 2)) for s in SCHEMES}, flush=True)
     lines = ["# The step's cost by scheme (still-water tank, float32, CPU)", "",
              f"Made by `.venv/bin/python benchmarks/scheme_step_cost.py{' --quick' if args.quick else ''} --settle "
              f"{args.settle}` on {platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, "
@@ -74,10 +85,11 @@ def main():
              "| l0 m | paper: particles | paper: CG iters | paper: step ms | stable: particles | stable: CG iters | "
              "stable: step ms | stable / paper | compile s (paper / stable) |", "|---|---|---|---|---|---|---|---|---|"]
     for l0, prep, med in rows:
-        (_, n_p, it_p, c_p, _), (_, n_s, it_s, c_s, _) = prep["paper"], prep["stable"]
-        lines.append(f"| {l0:.5g} | {n_p} | {it_p} | {med['paper'] * 1e3:.1f} | {n_s} | {it_s} | {med['stable'] * 1e3:.1f} | "
-                     f"{med['stable'] / med['paper']:.2f} | {c_p:.1f} / {c_s:.1f} |")
-    notes = [f"- {p[4]}." for _, prep, _ in rows for p in prep.values() if p[4]]
+        p, s = prep["paper"], prep["stable"]
+        lines.append(f"| {l0:.5g} | {p.particles} | {p.cg_iterations} | {med['paper'] * 1e3:.1f} | {s.particles} | "
+                     f"{s.cg_iterations} | {med['stable'] * 1e3:.1f} | {med['stable'] / med['paper']:.2f} | "
+                     f"{p.compile_s:.1f} / {s.compile_s:.1f} |")
+    notes = [f"- {p.note}." for _, prep, _ in rows for p in prep.values() if p.note]
     if notes:
         lines += [""] + notes
     Path(args.out).write_text("\n".join(lines) + "\n")

@@ -42,7 +42,8 @@ from jaxmps import probes as pb
 HERE = pathlib.Path(__file__).parent
 G = 9.81
 SCHEMES = [("stable", ['solver.scheme="stable"']), ("paper", ['solver.scheme="paper"']),
-           ("stable, fcc packing", ['solver.scheme="stable"', 'solver.packing="fcc"'])]  # the last 3D only
+           ("stable, fcc packing", ['solver.scheme="stable"', 'solver.packing="fcc"'])]
+ROWS = {"still-water-2d": ["stable", "paper"], "still-water-3d": ["stable", "paper", "stable, fcc packing"]}
 
 
 def rms_speed(scene):
@@ -87,7 +88,7 @@ def main():
     a = ap.parse_args()
     out = a.out or str(HERE / "results" / ("still_water.md" if a.case == "still-water-2d" else "still_water_3d.md"))
     l0s, duration = ([0.04], 2.0) if a.quick else (a.l0, a.duration)
-    schemes = a.schemes or [s for s, _ in SCHEMES if a.case == "still-water-3d" or "fcc" not in s]
+    schemes = a.schemes or ROWS[a.case]
     rows = []
     for l0 in l0s:
         for name, sets in SCHEMES:
