@@ -1,6 +1,7 @@
 """Gradients through a run: their cost, their memory, and how far they stay informative.
 
-    .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick]
+    .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick] [--sections growth,period]
+        [--set 'solver.scheme="stable"' --tag _stable]
 
 1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
    rollout (targeted at <= 3x), plain and rematerialised, after warm-up,
@@ -14,8 +15,11 @@
    three horizons (twin data at sigma = 0.0728) and |d loss / d log sigma| against the horizon,
    beside the large-scale secant slope between sigma = 0.05 and 0.1.
 4. The twin experiment at a larger size: drop-2d at R = 10 l0, fitting sigma from 0.2 N/m.
+5. The twin experiment over a whole mode-2 period of drop-coarse-2d (150 steps), exact gradient.
 
-Writes benchmarks/results/gradient_cost.md and gradient_horizon.png.
+Writes benchmarks/results/gradient_cost.md and gradient_horizon.png (each section's part in
+results/gradient_cost/); `--set` applies assignments to every case and `--tag` names the files
+(gradient_cost_stable.md, gradient_horizon_stable.png, gradient_cost/growth_stable.md, ...).
 """
 from __future__ import annotations
 
@@ -36,11 +40,15 @@ from jaxmps.compile import jit
 from jaxmps.simulate import Simulation, rollout
 
 RESULTS = Path(__file__).parent / "results"
+SETS: list = []  # --set: assignments applied to every case of every section (a scheme)
+
+
+def case_of(name, *sets):
+    return casefile.apply_sets(cases.get(name), [*sets, *SETS])
 
 
 def tank_case(*sets):
-    return casefile.apply_sets(cases.get("parametric-2d"), ["time.settle=0.0", "fluid.surface_tension=0.0728",
-                                                           *sets])
+    return case_of("parametric-2d", "time.settle=0.0", "fluid.surface_tension=0.0728", *sets)
 
 
 class Setup:
@@ -67,7 +75,7 @@ class Setup:
 def cost_table(repeats, quick):
     rows = []
     for label, case, probe, steps in (
-            ("drop-coarse-2d (float64)", cases.get("drop-coarse-2d"), "column", 40),
+            ("drop-coarse-2d (float64)", case_of("drop-coarse-2d"), "column", 40),
             ("parametric-2d l0 = 0.02 (float32)", tank_case(), "side-column", 100 if quick else 200)):
         s = Setup(case, probe)
         dtype = s.model.solver.dtype
@@ -111,7 +119,7 @@ def growth_table(quick):
                        ("drop-coarse-2d", []), ("drop-coarse-2d", ['solver.gradient="classic"']),
                        ("drop-2d", ["scene.deformation=0.1", "time.dt=5e-4"])):
         base = name.split(" ")[0]
-        c = casefile.apply_sets(cases.get(base), ['solver.precision="float64"', "solver.cg_tol=1e-12", *sets])
+        c = case_of(base, 'solver.precision="float64"', "solver.cg_tol=1e-12", *sets)
         lam = float(np.mean(calibrate.tangent_growth(c, 80)[40:]))
         label = f"{base} " + " ".join(sets)
         lines.append(f"| {label} | {lam:+.3f} | {10 / lam:.0f} |" if lam > 0 else f"| {label} | {lam:+.3f} | - |")
@@ -146,9 +154,8 @@ def twin_large(quick):
              "loss start -> end | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     n_fluid = 0
     for steps, segment in ((15, None), (25, None), (50, 10)):
-        case = casefile.apply_sets(cases.get("drop-2d"), ["scene.deformation=0.1", 'solver.precision="float64"',
-                                                          "solver.cg_tol=1e-12", "time.dt=5e-4",
-                                                          f"time.t_end={steps * 5e-4}"])
+        case = case_of("drop-2d", "scene.deformation=0.1", 'solver.precision="float64"', "solver.cg_tol=1e-12",
+                       "time.dt=5e-4", f"time.t_end={steps * 5e-4}")
         case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
         scene, model, probes, _ = case.build()
         n_fluid = scene.n_fluid
@@ -164,6 +171,27 @@ def twin_large(quick):
                          f"{r.history['loss'][-1]:.3g} | {r.wall_seconds:.0f} |")
     return [f"{n_fluid} fluid particles, float64, dt = 0.5 ms (mode-2 period 0.30 s = 600 steps), truth 0.0728 N/m.",
             ""] + lines
+
+
+def twin_period(quick):
+    """drop-coarse-2d over a whole mode-2 period (150 steps) with the exact, untruncated
+    gradient, from sigma = 0.2 and 0.03 (truth 0.0728): the window a fit of sigma wants."""
+    steps = 40 if quick else 150
+    case = case_of("drop-coarse-2d", f"time.t_end={steps * 2e-3}")
+    truth = case.run()
+    if not truth.ok:
+        return [f"The twin data run failed: {truth.message}"]
+    data = calibrate.data_from_arrays(truth.time, {"column": truth.probes["column"]})
+    lines = ["| window (steps) | start sigma | fitted sigma | error | iterations | message | loss start -> lowest | "
+             "wall s |", "|---|---|---|---|---|---|---|---|"]
+    for start in (0.2, 0.03):
+        r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=20 if quick else 60)
+        sigma = r.parameters["fluid.surface_tension"]
+        lines.append(f"| {steps} | {start} | {sigma:.5g} | {100 * (sigma / 0.0728 - 1):+.2f}% | "
+                     f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
+                     f"{min(r.history['loss']):.3g} | {r.wall_seconds:.0f} |")
+    return [f"drop-coarse-2d (R = 5 l0, float64, cg_tol 1e-12, dt = 2 ms), twin data at 0.0728 N/m over {steps} "
+            "steps; at most 60 iterations of the default optimiser; the fit returns the lowest loss seen.", "", *lines]
 
 
 def horizon_lines(quick):
@@ -195,7 +223,7 @@ def horizon_lines(quick):
     b.legend(fontsize=8)
     b.set_title("gradient size against horizon", fontsize=9)
     fig.tight_layout()
-    fig.savefig(RESULTS / "gradient_horizon.png", dpi=110)
+    fig.savefig(RESULTS / f"gradient_horizon{TAG}.png", dpi=110)
     plt.close(fig)
     return lines
 
@@ -214,7 +242,9 @@ SECTIONS = {
                 "Loss against sigma at three horizons, and the exact gradient's size against the horizon beside "
                 "the coarse secant slope (gradient_horizon.png).", None),
     "twin": ("Twin experiment, larger: drop-2d at R = 10 l0", "", None),
+    "period": ("Twin experiment over a whole mode-2 period: drop-coarse-2d, 150 steps, exact gradient", "", None),
 }
+TAG = ""  # --tag: added to every file name this run writes
 
 
 def main():
@@ -223,29 +253,36 @@ def main():
     ap.add_argument("--quick", action="store_true", help="shorter horizons and fewer points (a smoke run)")
     ap.add_argument("--sections", default=",".join(SECTIONS), help=f"which to (re)measure, of {','.join(SECTIONS)}; "
                     "the others keep their last results")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an assignment applied to every case (e.g. 'solver.scheme=\"stable\"'); with --tag")
+    ap.add_argument("--tag", default="", help="added to the name of every file written (e.g. _stable)")
     args = ap.parse_args()
+    global TAG
+    SETS.extend(args.set)
+    TAG = args.tag
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     parts = RESULTS / "gradient_cost"
     parts.mkdir(parents=True, exist_ok=True)
     run = {"cost": lambda: cost_table(args.repeats, args.quick), "memory": lambda: memory_table(args.quick),
            "growth": lambda: growth_table(args.quick), "horizon": lambda: horizon_lines(args.quick),
-           "twin": lambda: twin_large(args.quick)}
+           "twin": lambda: twin_large(args.quick), "period": lambda: twin_period(args.quick)}
     for name in args.sections.split(","):
         if name not in SECTIONS:
             raise SystemExit(f"--sections: {name!r} is not one of {', '.join(SECTIONS)}")
         t0 = time.perf_counter()
         lines = run[name]()
         title, intro, _ = SECTIONS[name]
-        stamp = (f"Measured by `benchmarks/gradient_cost.py --sections {name}{' --quick' if args.quick else ''}` "
+        flags = "".join(f" --set '{a}'" for a in args.set) + (f" --tag {TAG}" if TAG else "")
+        stamp = (f"Measured by `benchmarks/gradient_cost.py --sections {name}{' --quick' if args.quick else ''}{flags}` "
                  f"on {device} in {time.perf_counter() - t0:.0f} s; timings are medians of {args.repeats} calls "
                  "after a warm-up, compile times apart.")
-        (parts / f"{name}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
+        (parts / f"{name}{TAG}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
                                                     *lines]) + "\n")
-    md = ["# Gradients through a run: cost, memory, horizon", ""]
+    md = ["# Gradients through a run: cost, memory, horizon" + (f" ({', '.join(args.set)})" if args.set else ""), ""]
     for name in SECTIONS:
-        if (parts / f"{name}.md").is_file():
-            md += [(parts / f"{name}.md").read_text()]
-    (RESULTS / "gradient_cost.md").write_text("\n".join(md))
+        if (parts / f"{name}{TAG}.md").is_file():
+            md += [(parts / f"{name}{TAG}.md").read_text()]
+    (RESULTS / f"gradient_cost{TAG}.md").write_text("\n".join(md))
     print("\n".join(md))
 
 
