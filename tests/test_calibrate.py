@@ -49,6 +49,21 @@ def test_twin_experiment_recovers_sigma(twin):
     assert err < 0.1 * np.ptp(data.values["column"])
 
 
+@pytest.mark.slow  # two 150-step runs and up to 60 gradients: about 50 s on 2 cores (make test-slow)
+def test_stable_scheme_twin_over_a_whole_mode_2_period():
+    """Reference: the twin data's own sigma. With the stable scheme the exact, untruncated
+    gradient over a whole mode-2 period (150 steps) recovers sigma from 0.2 N/m: measured
+    0.07289 (+0.12%, the lowest loss at iteration 50; from 0.03: -0.28%), where the paper's scheme
+    stops at 0.158 (benchmarks/results/gradient_cost_stable.md, gradient_cost.md). Bound: 2%."""
+    from jaxmps import casefile
+    case = casefile.apply_sets(cases.get("drop-coarse-2d"), ['solver.scheme="stable"', "time.t_end=0.3"])
+    truth = case.run()
+    assert truth.ok and len(truth.time) == 150
+    data = calibrate.data_from_arrays(truth.time, {"column": truth.probes["column"]})
+    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=60)
+    assert result.parameters["fluid.surface_tension"] == pytest.approx(TRUE_SIGMA, rel=0.02), result.message
+
+
 def test_fit_output_file(twin, tmp_path):
     case, data = twin
     result = calibrate.fit(case, data, {"fluid.surface_tension": 0.1}, iterations=2)
