@@ -91,10 +91,10 @@ def main():
             + " | ".join(f"wall dp / max at {x:g} s" for x in marks) + " | first step > 1e-9 m |")
     lines = [head, "|---|---|---|" + "---|" * (2 * len(marks) + 1)]
     started = time.perf_counter()
-    particles = None
+    particles = {}
     for scheme in SCHEMES:
         case, rows, seconds = compare(scheme, l0, t_end)
-        particles = case.build_scene().n_fluid if particles is None else particles
+        particles[scheme] = case.build_scene().n_fluid
         print(f"{scheme}: {seconds:.0f} s")
         for r in rows:
             if "failed" in r:
@@ -109,7 +109,8 @@ def main():
     cmd = "benchmarks/sweep_equality.py" + (" --quick" if args.quick else f" --t-end {t_end:g} --l0 {l0:g}")
     text = ["# Sweep members against their separate runs (float64, cg_tol 1e-12)", "",
             f"Measured by `{cmd}` on {device}, {datetime.date.today()}, {time.perf_counter() - started:.0f} s.",
-            f"faraday-validation-probe-2d at l0 = {l0:g} m ({particles} fluid particles), settled 2 s, then "
+            f"faraday-validation-probe-2d at l0 = {l0:g} m ("
+            + ", ".join(f"{k}: {v} fluid particles" for k, v in particles.items()) + f"), settled 2 s, then "
             f"{t_end:g} s; two members in one vmapped batch (\"batch\") and the first member nudged by "
             f"{NUDGE:g} l0 (\"nudged\"), each against the run alone. The largest difference "
             "up to each time: the wave-column probes (m) and the wall pressure over its own largest value.", "",
