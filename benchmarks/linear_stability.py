@@ -80,10 +80,10 @@ def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
     # within the 2 s) is linearised about the paper scheme's, and says so
     note = ""
     try:
-        settled = settle(model, settle_s)
+        settled = settle(model, settle_s).position
     except RunFailed as e:
         note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the paper scheme's settled state)"
-        settled = settle(build(['solver.scheme="paper"'], l0, case).build()[1], settle_s)
+        settled = settle(build(['solver.scheme="paper"'], l0, case).build()[1], settle_s).position
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = model.physics()

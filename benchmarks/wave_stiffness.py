@@ -32,7 +32,7 @@ def main():
     c = casefile.apply_sets(base, args.set)  # the CLI's --set: same parsing and checks
     scene, model, _, _ = c.build()
     h, k, nf, dt = c.scene.depth, np.pi / c.scene.tank[0], scene.n_fluid, model.dt
-    settled = np.asarray(settle(model, 2.0))
+    settled = np.asarray(settle(model, 2.0).position)
 
     def field(r):
         x, z = r[:, 0], r[:, 1]

@@ -262,11 +262,12 @@ class Case:
                 bar.close()
 
     def initial_state(self, simulation, scene):
-        """The state at t = 0: the lattice, settled for `time.settle` seconds if asked, with the
-        initial wave's velocity field."""
+        """The state at t = 0: the lattice, settled for `time.settle` seconds if asked (positions
+        and pressure), with the initial wave's velocity field."""
         from .simulate import settle
-        position = settle(simulation.model, self.time.settle) if self.time.settle else None
-        return simulation.init_fn(position=position, velocity=self.initial_velocity(scene))
+        settled = settle(simulation.model, self.time.settle)
+        return simulation.init_fn(position=settled.position, velocity=self.initial_velocity(scene),
+                                  pressure=settled.pressure)
 
     def initial_velocity(self, scene):
         """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the

@@ -433,14 +433,23 @@ def rollout(simulation: Simulation, state: State, neighbors, physics, excitation
     return state, readings, diags, neighbors.did_buffer_overflow
 
 
-def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps: int = 100):
+def settle(model: Model, duration: float, relaxation: float = 0.02, chunk_steps: int = 100) -> Settled:
     """Relax the scene's lattice start to hydrostatic equilibrium: run `duration` seconds with
     a fraction `relaxation` of the fluid velocity removed each step, no tank motion. A lattice
     start sinks by a fraction of a spacing as it settles and releases potential energy of the
     order of a small wave's energy (docs/method-choices.md); settling first keeps that out of the
-    wave. Returns the settled positions."""
+    wave. Returns the settled positions and pressure: a run that starts from the positions alone
+    starts its last pressure at zero, which the stable scheme's surface rows read (a kick of
+    about 1% of sqrt(g h) in its first steps at l0 = 0.02 m, docs/method-choices.md)."""
     if duration <= 0:
-        return model.scene.position
+        return Settled(model.scene.position, None)
     relaxed = dataclasses.replace(model, relaxation=float(relaxation), tank_acceleration=None)
     result = Simulation(relaxed, chunk_steps).run(t_end=duration, throw=True)
-    return np.asarray(result.state.position)
+    return Settled(np.asarray(result.state.position), np.asarray(result.state.pressure))
+
+
+class Settled(NamedTuple):
+    """A settled start (`settle`): positions, and the last pressure (None: not settled)."""
+
+    position: np.ndarray
+    pressure: np.ndarray | None

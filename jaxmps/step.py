@@ -133,7 +133,7 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
 def stepper(model: Model, builder):
     """Return `(init_fn, step_fn)`.
 
-    init_fn(position=None, velocity=None) -> State
+    init_fn(position=None, velocity=None, pressure=None) -> State
     step_fn(state, neighbors, physics, excitation=None) -> (State, neighbors, Diagnostics)
     """
     scene, solver, dt = model.scene, model.solver, model.dt
@@ -153,11 +153,14 @@ def stepper(model: Model, builder):
     coarse = ppe.coarse_grid_for(scene, solver)
     accumulate = jnp.float64 if solver.residual_precision == "float64" else None
 
-    def init_fn(position=None, velocity=None) -> State:
+    def init_fn(position=None, velocity=None, pressure=None) -> State:
+        # `pressure`: the last pressure (a settled state's), which a step that reads it
+        # (Solver.reads_last_pressure) needs and every step's solve takes as its warm start
         r = jnp.asarray(scene.position if position is None else position, dtype)
         u = jnp.zeros_like(r) if velocity is None else jnp.asarray(velocity, dtype)
         n = r.shape[0]
-        return State(r, u, jnp.zeros(n, dtype), jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32),
+        p = jnp.zeros(n, dtype) if pressure is None else jnp.asarray(pressure, dtype)
+        return State(r, u, p, jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32),
                      jnp.zeros(n, bool))
 
     def effective_gravity(t, physics, excitation):

@@ -158,3 +158,17 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     assert np.abs(p - np.asarray(b.probes["wall-pressure"])).max() < 1e-10 * np.abs(p).max()
     # the heave does reach the probes: the runs are not at rest by construction
     assert np.ptp(p) > 0.1 * np.abs(p).max()
+
+
+def test_a_settled_start_carries_its_pressure():
+    # Reference: a settled tank is at rest, so its first steps must stay at rest. The stable
+    # scheme's surface rows read the last pressure; a start that kept the settled positions but
+    # not that pressure kicked the default case (l0 = 0.02 m, settled 2 s) to 1.01% of sqrt(g h)
+    # within 0.1 s; with it 0.16% (measured). Bound 0.4%.
+    from jaxmps import casefile
+    case = casefile.apply_sets(cases.get("faraday-validation-probe-2d"),
+                               ['solver.scheme="stable"', "time.t_end=0.1", "motion.heave_amplitude=0.0",
+                                "motion.sway_amplitude=0.0"])
+    r = case.run()
+    assert r.ok
+    assert np.asarray(r.diagnostics["max_speed"]).max() < 0.004 * np.sqrt(9.81 * case.scene.depth)
