@@ -176,7 +176,7 @@ def twin_large(quick):
 def twin_period(quick):
     """drop-coarse-2d over a whole mode-2 period (150 steps) with the exact, untruncated
     gradient, from sigma = 0.2 and 0.03 (truth 0.0728): the window a fit of sigma wants."""
-    steps = 40 if quick else 150
+    steps, iterations = (40, 20) if quick else (150, 60)
     case = case_of("drop-coarse-2d", f"time.t_end={steps * 2e-3}")
     truth = case.run()
     if not truth.ok:
@@ -185,13 +185,14 @@ def twin_period(quick):
     lines = ["| window (steps) | start sigma | fitted sigma | error | iterations | message | loss start -> lowest | "
              "wall s |", "|---|---|---|---|---|---|---|---|"]
     for start in (0.2, 0.03):
-        r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=20 if quick else 60)
+        r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=iterations)
         sigma = r.parameters["fluid.surface_tension"]
         lines.append(f"| {steps} | {start} | {sigma:.5g} | {100 * (sigma / 0.0728 - 1):+.2f}% | "
                      f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
                      f"{min(r.history['loss']):.3g} | {r.wall_seconds:.0f} |")
     return [f"drop-coarse-2d (R = 5 l0, float64, cg_tol 1e-12, dt = 2 ms), twin data at 0.0728 N/m over {steps} "
-            "steps; at most 60 iterations of the default optimiser; the fit returns the lowest loss seen.", "", *lines]
+            f"steps; at most {iterations} iterations of the default optimiser; the fit returns the lowest loss seen.",
+            "", *lines]
 
 
 def horizon_lines(quick):

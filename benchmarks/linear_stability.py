@@ -1,6 +1,7 @@
 """Linear stability of the still-water step: the spectrum of the step's Jacobian.
 
     .venv/bin/python benchmarks/linear_stability.py [--quick] [--out results/linear_stability.md]
+    .venv/bin/python benchmarks/linear_stability.py --fine --only --out results/linear_stability_fine.md
 
 The 2D still-water tank (1 m wide, 0.2 m deep; the last rows: still-water-3d, 0.2 m x 0.2 m x
 0.1 m at its coarsest l0, 0.02 m) is settled (2 s of damped steps) and one step
@@ -26,7 +27,8 @@ test's resolution), then variants of the paper's scheme at 0.04 m (benchmarks/sc
 waves and still water), and the 3D tank: the stable scheme (cubic lattice), the same on the fcc
 lattice, and the paper's. `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
 full table about 12 min (the 3D rows 2-3.5 min each).
-dt is the case's 2 ms at both spacings.
+dt is the case's 2 ms at both spacings. `--fine` adds the stable scheme at l0 = 0.01 m (dt 1 ms, a
+state of about 9,900 numbers: 25 min and 4 GB); `--fine --only` runs that row alone.
 """
 from __future__ import annotations
 
@@ -64,11 +66,15 @@ VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless give
      "still-water-3d"),
     ("3D: paper scheme (cubic lattice, eq. 13)", ['solver.scheme="paper"'], 0.02, "still-water-3d"),
 ]
+# the 2D stable scheme at l0 = 0.01 m (dt 1 ms: the Courant bound; about 25 min, 4 GB): not in the
+# full table's run; `--fine` adds it, `--fine --only` runs it alone
+FINE = (STABLE + ", dt 1 ms", ['solver.scheme="stable"', "time.dt=0.001"], 0.01)
 
 
 def build(assignments, l0, case="still-water-2d"):
-    base = cases.get(case).override({"scene.l0": l0})
-    return casefile.apply_sets(base, ["solver.precision=\"float64\"", "solver.cg_tol=1e-12", *assignments])
+    # l0 among the assignments, checked once with them (a finer l0 needs its dt in the same change)
+    return casefile.apply_sets(cases.get(case), [f"scene.l0={l0}", "solver.precision=\"float64\"",
+                                                 "solver.cg_tol=1e-12", *assignments])
 
 
 def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
@@ -134,11 +140,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="the stable scheme at l0 = 0.04 m only")
     ap.add_argument("--only", type=int, nargs="*", help="run these rows of VARIANTS (0-based) only")
+    ap.add_argument("--fine", action="store_true", help="add the stable scheme at l0 = 0.01 m (about 25 min)")
     ap.add_argument("--out", default=str(HERE / "results" / "linear_stability.md"))
     args = ap.parse_args()
     variants = VARIANTS[:1] if args.quick else VARIANTS
-    if args.only:
+    if args.only is not None:
         variants = [VARIANTS[i] for i in args.only]
+    if args.fine:
+        variants = [*variants, FINE]
     jax.config.update("jax_enable_x64", True)
     rows, details = [], []
     for label, sets, l0, *case in variants:
