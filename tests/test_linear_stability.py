@@ -132,12 +132,12 @@ def test_ramp_closure_share():
 def test_round_off_stays_round_off_in_the_stable_scheme():
     # Reference: two runs of the same scene that part by round-off must not part further in a
     # step that is stable at rest. The default case (heave at 2 omega_1, l0 = 0.02 m, float64,
-    # cg_tol 1e-12), settled 1 s, run 0.5 s (250 steps) from that state and again with the
+    # cg_tol 1e-12), settled 1 s, run 1 s (500 steps) from that state and again with the
     # fluid positions moved by a random 1e-14 l0. Measured (benchmarks/results/sweep_equality.md,
-    # after 2 s of settling): the stable scheme's probes differ by 2e-16 m and its wall pressure by
-    # 1.5e-14 of its largest value after 0.5 s (and 5 s); the paper's by 2e-6 m and 0.22 (its first
-    # difference above 1e-9 m at step 193; after this test's 1 s of settling, 1.5e-11 m: the check
-    # fails on the paper's scheme). Bounds 1e-12 m and 1e-10: about a thousand times round-off.
+    # after 2 s of settling): the stable scheme's probes differ by 3e-16 m and its wall pressure by
+    # 1.4e-14 of its largest value after 1 s (5e-16 m after 5 s); the paper's by 5e-5 m and 0.59
+    # (its first difference above 1e-9 m at step 189). After this test's 1 s of settling the paper's
+    # reads 6e-6 m: the check fails on it. Bounds 1e-12 m and 1e-10: about a thousand times round-off.
     from jaxmps import casefile
     from jaxmps.simulate import Simulation
     jax.config.update("jax_enable_x64", True)
@@ -149,9 +149,9 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     state = case.initial_state(sim, scene)
     kick = np.random.default_rng(0).normal(size=state.position.shape) * 1e-14 * scene.l0
     kick[scene.n_fluid:] = 0.0
-    a = sim.run(t_end=0.5, state=state, excitation=excitation)
-    b = sim.run(t_end=0.5, state=state._replace(position=state.position + kick), excitation=excitation)
-    assert a.ok and b.ok and len(a.time) == 250
+    a = sim.run(t_end=1.0, state=state, excitation=excitation)
+    b = sim.run(t_end=1.0, state=state._replace(position=state.position + kick), excitation=excitation)
+    assert a.ok and b.ok and len(a.time) == 500
     for name in ("probe-1-column", "side-column"):
         assert np.abs(np.asarray(a.probes[name]) - np.asarray(b.probes[name])).max() < 1e-12, name
     p = np.asarray(a.probes["wall-pressure"])
