@@ -19,10 +19,12 @@ TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.
         "solver.cg_tol=1e-12"]
 OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
 T_END = 1.0
-# Tolerances (float64, cg_tol 1e-12). vmap evaluates the same arithmetic in another order
+# Tolerances (float64, cg_tol 1e-12). vmap may evaluate the same arithmetic in another order
 # (batched reductions), so members agree with separate runs to round-off amplified through 200
-# steps: measured 4e-14 m on the wave probes and 3e-8 Pa on a ~2.6 kPa wall pressure. Bounds:
-# 1e-10 m and 1e-5 Pa. In float32 (cg_tol 1e-5) the same comparison reads about 1e-6 m for most
+# steps: an earlier build measured 4e-14 m on the wave probes and 3e-8 Pa on a ~2.6 kPa wall
+# pressure; on this CPU with jax 0.12.1 they are equal bit for bit (measured 0 on every probe,
+# benchmarks/results/sweep_equality.md at l0 = 0.02 m too). Bounds: 1e-10 m and 1e-5 Pa. In
+# float32 (cg_tol 1e-5) the same comparison read (earlier build) about 1e-6 m for most
 # members, but 7e-5 m and 68 Pa for one (9 rad/s) whose run crosses a threshold (a surface flag,
 # the negative-pressure clamp) a step earlier or later: round-off amplified by a switch, not a
 # different program, which is why the check runs in float64.
