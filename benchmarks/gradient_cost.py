@@ -32,7 +32,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from timing import timed  # benchmarks/timing.py: these scripts run from this folder
+import variants  # benchmarks/variants.py: these scripts run from this folder
+from timing import timed
 
 from jaxmps import calibrate, casefile, cases
 from jaxmps.cases import ProbeSpec
@@ -254,12 +255,10 @@ def main():
     ap.add_argument("--quick", action="store_true", help="shorter horizons and fewer points (a smoke run)")
     ap.add_argument("--sections", default=",".join(SECTIONS), help=f"which to (re)measure, of {','.join(SECTIONS)}; "
                     "the others keep their last results")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="an assignment applied to every case (e.g. 'solver.scheme=\"stable\"'); with --tag")
-    ap.add_argument("--tag", default="", help="added to the name of every file written (e.g. _stable)")
+    variants.add_arguments(ap)
     args = ap.parse_args()
     global TAG
-    SETS.extend(args.set)
+    SETS.extend(args.sets)
     TAG = args.tag
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     parts = RESULTS / "gradient_cost"
@@ -273,13 +272,13 @@ def main():
         t0 = time.perf_counter()
         lines = run[name]()
         title, intro, _ = SECTIONS[name]
-        flags = "".join(f" --set '{a}'" for a in args.set) + (f" --tag {TAG}" if TAG else "")
-        stamp = (f"Measured by `benchmarks/gradient_cost.py --sections {name}{' --quick' if args.quick else ''}{flags}` "
+        stamp = (f"Measured by `benchmarks/gradient_cost.py --sections {name}{' --quick' if args.quick else ''}"
+                 f"{variants.flags(args)}` "
                  f"on {device} in {time.perf_counter() - t0:.0f} s; timings are medians of {args.repeats} calls "
                  "after a warm-up, compile times apart.")
         (parts / f"{name}{TAG}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
                                                     *lines]) + "\n")
-    md = ["# Gradients through a run: cost, memory, horizon" + (f" ({', '.join(args.set)})" if args.set else ""), ""]
+    md = ["# Gradients through a run: cost, memory, horizon" + (f" ({', '.join(args.sets)})" if args.sets else ""), ""]
     for name in SECTIONS:
         if (parts / f"{name}{TAG}.md").is_file():
             md += [(parts / f"{name}{TAG}.md").read_text()]

@@ -27,6 +27,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import variants  # benchmarks/variants.py: these scripts run from this folder
 
 from jaxmps import casefile, cases, sweep
 from jaxmps import operators as ops
@@ -106,13 +107,12 @@ def main():
     ap.add_argument("--t-map", type=float, default=5.0)
     ap.add_argument("--t-long", type=float, default=60.0)
     ap.add_argument("--skip-long", action="store_true")
-    ap.add_argument("--set", action="append", default=[], dest="sets", help="a case assignment for every run")
-    ap.add_argument("--tag", default="", help="suffix of the output files")
+    variants.add_arguments(ap)
     args = ap.parse_args()
     tag, sets = args.tag, args.sets
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     RESULTS.mkdir(exist_ok=True)
-    made = "".join(f" --set '{x}'" for x in sets) + (f" --tag {tag}" if tag else "")
+    made = variants.flags(args)
     md = ["# Stability at the extremes", "", f"Measured by `benchmarks/stability.py{made}` on {device}.", "",
           f"## Envelope: parametric-2d, {args.t_map:g} s per member", "",
           "| l0 [m] | dt [s] | kappa_v | outcome | t reached [s] | escaped | note |", "|---|---|---|---|---|---|---|"]

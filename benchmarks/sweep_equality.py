@@ -37,6 +37,7 @@ NUDGE = 1e-14
 
 
 def compare(scheme, l0, t_end):
+    """(fluid particles, a row per pair compared, seconds) for one scheme."""
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d").at_resolution(l0),
                                [f'solver.scheme="{scheme}"', 'solver.precision="float64"', "solver.cg_tol=1e-12"])
     t0 = time.perf_counter()
@@ -54,19 +55,23 @@ def compare(scheme, l0, t_end):
                 rows.append(dict(member=m, against=against, failed=f"alone: {alone.message}; {against}: {message}"))
                 continue
             rows.append(dict(member=m, omega=omega, against=against, **differences(alone, probes)))
-    return case, rows, time.perf_counter() - t0
+    return case.build_scene().n_fluid, rows, time.perf_counter() - t0
+
+
+def nudged(state, scene, size=NUDGE):
+    """`state` with its fluid positions moved by a random `size` l0 (float64's round-off on
+    positions of order 1 m is 1e-16 m): the start of a run that parts from `state`'s by round-off."""
+    kick = np.random.default_rng(0).normal(size=state.position.shape) * size * scene.l0
+    kick[scene.n_fluid:] = 0.0
+    return state._replace(position=state.position + kick)
 
 
 def run_nudged(case, t_end):
-    """The run alone with its settled fluid positions moved by a random 1e-14 l0 (float64's
-    round-off on positions of order 1 m is 1e-16 m): what two runs that part by round-off do."""
+    """The run alone from its settled state, nudged."""
     from jaxmps.simulate import Simulation
     scene, model, probes, excitation = case.build()
     sim = Simulation(model, case.time.chunk_steps, probes)
-    state = case.initial_state(sim, scene)
-    kick = np.random.default_rng(0).normal(size=state.position.shape) * NUDGE * scene.l0
-    kick[scene.n_fluid:] = 0.0
-    return sim.run(t_end=t_end, state=state._replace(position=state.position + kick), excitation=excitation)
+    return sim.run(t_end=t_end, state=nudged(case.initial_state(sim, scene), scene), excitation=excitation)
 
 
 def differences(alone, probes):
@@ -88,13 +93,12 @@ def main():
     l0, t_end = (0.04, 0.2) if args.quick else (args.l0, args.t_end)
     marks = [x for x in (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0) if x < t_end] + [t_end]
     head = ("| scheme | member (omega_v / omega_1) | against | " + " | ".join(f"wave dm at {x:g} s" for x in marks) + " | "
-            + " | ".join(f"wall dp / max at {x:g} s" for x in marks) + " | first step > 1e-9 m |")
+            + " | ".join(f"wall dp / max at {x:g} s" for x in marks) + f" | first step > {THRESHOLD_M:g} m |")
     lines = [head, "|---|---|---|" + "---|" * (2 * len(marks) + 1)]
     started = time.perf_counter()
     particles = {}
     for scheme in SCHEMES:
-        case, rows, seconds = compare(scheme, l0, t_end)
-        particles[scheme] = case.build_scene().n_fluid
+        particles[scheme], rows, seconds = compare(scheme, l0, t_end)
         print(f"{scheme}: {seconds:.0f} s")
         for r in rows:
             if "failed" in r:

@@ -23,6 +23,9 @@ _path = pathlib.Path(__file__).parents[1] / "benchmarks" / "linear_stability.py"
 _spec = importlib.util.spec_from_file_location("linear_stability", _path)
 linear_stability = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(linear_stability)
+_spec = importlib.util.spec_from_file_location("sweep_equality", _path.with_name("sweep_equality.py"))
+sweep_equality = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(sweep_equality)
 
 
 @pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])
@@ -147,10 +150,8 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     scene, model, probes, excitation = case.build()
     sim = Simulation(model, 125, probes)
     state = case.initial_state(sim, scene)
-    kick = np.random.default_rng(0).normal(size=state.position.shape) * 1e-14 * scene.l0
-    kick[scene.n_fluid:] = 0.0
     a = sim.run(t_end=1.0, state=state, excitation=excitation)
-    b = sim.run(t_end=1.0, state=state._replace(position=state.position + kick), excitation=excitation)
+    b = sim.run(t_end=1.0, state=sweep_equality.nudged(state, scene, 1e-14), excitation=excitation)
     assert a.ok and b.ok and len(a.time) == 500
     for name in ("probe-1-column", "side-column"):
         assert np.abs(np.asarray(a.probes[name]) - np.asarray(b.probes[name])).max() < 1e-12, name
@@ -163,8 +164,9 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
 def test_a_settled_start_carries_its_pressure():
     # Reference: a settled tank is at rest, so its first steps must stay at rest. The stable
     # scheme's surface rows read the last pressure; a start that kept the settled positions but
-    # not that pressure kicked the default case (l0 = 0.02 m, settled 2 s) to 1.01% of sqrt(g h)
-    # within 0.1 s; with it 0.16% (measured). Bound 0.4%.
+    # not that pressure kicked the default case without its motion (l0 = 0.02 m, settled 2 s) to
+    # 1.00% of sqrt(g h) within 0.1 s; with it 0.027% (measured; with the heave and sway on, 1.01%
+    # against 0.16%). Bound 0.4%.
     from jaxmps import casefile
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d"),
                                ['solver.scheme="stable"', "time.t_end=0.1", "motion.heave_amplitude=0.0",
