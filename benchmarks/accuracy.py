@@ -25,8 +25,9 @@ Scenes and references (2D, float32 unless the variant says otherwise):
   over the experimental points with Z_exp < 3.8 (the box is 4a wide). The same measure between
   the experiment's two column sizes (a = 1.125 in against 2.25 in) is printed beside it: no
   model can be judged closer than that.
-Variants: l0 at three values (dt scaled with l0, the same Courant number), the stable scheme
-(`solver.scheme = "stable"`: hexagonal packing, ramp closure) at the same three, and at the base l0:
+Variants: l0 at three values (dt scaled with l0, the same Courant number) with the default (stable)
+scheme, the paper's scheme (`solver.scheme = "paper"`: square lattice, eq. 13's flag closure) at
+the same three, and at the base l0:
 dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, and says so),
 float64 (cg_tol 1e-10), the uncorrected operators of the paper (eqs. 5-6 without the corrective
 matrix, `solver.gradient = "symmetric"`), the classic gradient, the classic kernel, and the
@@ -172,9 +173,9 @@ def variants(base, l0s, base_l0, full=True):
     out = []
     for l0 in l0s:
         out.append((f"l0 = {l0}", base.at_resolution(l0)))
-    # the stable scheme beside the default at every resolution: what it changes in each scene
+    # the paper's scheme beside the default at every resolution: what the stable one changes in each scene
     for l0 in l0s:
-        out.append((f"l0 = {l0}, stable scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.scheme="stable"'])))
+        out.append((f"l0 = {l0}, paper's scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.scheme="paper"'])))
     b = base.at_resolution(base_l0)
     tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.gradient="symmetric"'])),
             (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
@@ -273,7 +274,7 @@ def main():
            "Slope of log |error| against log l0 over the resolution variants (positive: the error falls as l0 "
            "falls); a scene whose error does not fall has no order, and says so.", "",
            "| scene | metric | scheme | errors at the l0 values | order |", "|---|---|---|---|---|"]
-    resolution_only = {"default (paper)": lambda v: "," not in v, "stable": lambda v: v.endswith(", stable scheme")}
+    resolution_only = {"default (stable)": lambda v: "," not in v, "paper": lambda v: v.endswith(", paper's scheme")}
     for name, _, _, l0s, _, _ in scenes:
         for metric in sorted({r["metric"] for r in rows if r["scene"] == name}):
             for scheme, picks in resolution_only.items():

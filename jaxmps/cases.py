@@ -344,15 +344,17 @@ def expected_speed(case: Case) -> tuple[float, str]:
 
 
 def _still_water_2d():
+    # settled 1 s: the lattice is not the discrete equations' rest state, and the stable step,
+    # neutral about rest, keeps what the lattice start excites (7% of sqrt(g h) unsettled)
     return Case("still-water-2d", "2D tank at rest: hydrostatic pressure, no spurious flow",
-                SceneSpec("tank", 2, (1.0, 0.4), 0.2, 0.02), time=TimeSpec(2e-3, 5.0, 100),
+                SceneSpec("tank", 2, (1.0, 0.4), 0.2, 0.02), time=TimeSpec(2e-3, 5.0, 100, settle=1.0),
                 probes=(ProbeSpec("bottom-centre", "pressure", (0.5, -0.01)),
                         ProbeSpec("centre", "wave", (0.5,)), ProbeSpec("centre-column", "wave-column", (0.5,))))
 
 
 def _still_water_3d():
     return Case("still-water-3d", "small 3D tank at rest",
-                SceneSpec("tank", 3, (0.2, 0.2, 0.2), 0.1, 0.02), time=TimeSpec(2e-3, 1.0, 50),
+                SceneSpec("tank", 3, (0.2, 0.2, 0.2), 0.1, 0.02), time=TimeSpec(2e-3, 1.0, 50, settle=1.0),
                 probes=(ProbeSpec("bottom-centre", "pressure", (0.1, 0.1, -0.01)),
                         ProbeSpec("centre", "wave", (0.1, 0.1))))
 

@@ -43,15 +43,15 @@ class Solver:
     unknowns, benchmarks/results/float32_floor.md) unless `residual_precision` is "float64".
     """
 
-    # "stable": a 2D fluid packed hexagonally, surface rows closed by a ramp in n/n0 and eq. 13's
-    # virtual particles weighted by `surface_virtual` = 4, the excess over 1 holding the row's
-    # last pressure (`surface_virtual_excess`), the step whose 2D still water is linearly stable
-    # and quiet (in 3D the cubic lattice with the same closure: its slow modes remain, and the
-    # fcc packing, offered, does not remove them); "paper":
-    # the square lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "A step
-    # stable at rest"]. `packing` and the fields of SCHEME_DEFAULTS left at their defaults
-    # follow the scheme.
-    scheme: str = "paper"
+    # "stable" (the default): a 2D fluid packed hexagonally, surface rows closed by a ramp in
+    # n/n0 and eq. 13's virtual particles weighted by `surface_virtual` = 4, the excess over 1
+    # holding the row's last pressure (`surface_virtual_excess`), the step whose 2D still water
+    # is linearly stable and quiet (in 3D the cubic lattice with the same closure: its slow
+    # modes remain, and the fcc packing, offered, does not remove them); "paper": the square
+    # lattice and eqs. 10-13 as written [choice: docs/method-choices.md, "The stable scheme as
+    # the default"]. `packing` and the fields of SCHEME_DEFAULTS left at their defaults follow
+    # the scheme.
+    scheme: str = "stable"
     packing: str = "auto"  # the fluid's lattice: "square", "hexagonal" (2D), "fcc" (3D), or the scheme's
     surface_virtual: float = 0.0  # weight of eq. 13's virtual particles; 0: the scheme's
     # how much of a row is closed as free surface (eq. 13's virtual particles, no density source):

@@ -3,7 +3,7 @@ mode, and both equal central finite differences, for each traced parameter.
 
 Loss: the mean square of a smooth probe over 40 steps, over its first value. Tolerances: grad
 against jvp 1e-6 (the same derivative two ways, through a forward tangent solve and an adjoint
-solve, each to cg_tol 1e-13: measured 3e-10 for a_v, 3e-7 for sigma), grad against central
+solve, each to cg_tol 1e-13: measured 3e-10 for a_v, 3e-7 for sigma with the paper's scheme), grad against central
 differences 1e-4 with a relative step of 1e-5 (1e-3 for viscosity, whose effect over 40 steps
 is so small that a 1e-5 step drowns in the solve's 1e-10 noise): truncation ~ h^2, noise
 ~ 1e-13 / h. sigma is checked in the tank with surface tension on: a coarse drop (R = 5 l0,

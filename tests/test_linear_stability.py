@@ -36,7 +36,8 @@ def test_still_water_spectral_radius(scheme, low, high):
 
 
 def test_scheme_settings():
-    assert Solver(scheme="stable").virtual_weight == 4.0 and Solver().virtual_weight == 1.0
+    assert Solver().scheme == "stable"  # the default; the paper's scheme is one setting away
+    assert Solver(scheme="stable").virtual_weight == 4.0 and Solver(scheme="paper").virtual_weight == 1.0
     assert Solver(scheme="stable", surface_virtual=3).virtual_weight == 3.0
     assert Solver(scheme="stable").fluid_packing(2) == "hexagonal"
     assert Solver(scheme="stable").fluid_packing(3) == "square"
@@ -50,11 +51,11 @@ def test_scheme_settings():
         Solver(surface_virtual=0.5)
     with pytest.raises(ValueError, match="solver.packing: 'hex' is not one of"):
         Solver(packing="hex")
-    assert Solver(scheme="stable").closure == "ramp" and Solver().closure == "flag"
+    assert Solver(scheme="stable").closure == "ramp" and Solver(scheme="paper").closure == "flag"
     assert Solver(scheme="stable", surface_closure="flag").closure == "flag"
     with pytest.raises(ValueError, match="solver.surface_closure: 'smooth' is not one of"):
         Solver(surface_closure="smooth")
-    assert Solver(scheme="stable").virtual_excess == "last_pressure" and Solver().virtual_excess == "atmosphere"
+    assert Solver(scheme="stable").virtual_excess == "last_pressure" and Solver(scheme="paper").virtual_excess == "atmosphere"
     assert Solver(scheme="stable", surface_virtual_excess="atmosphere").virtual_excess == "atmosphere"
     with pytest.raises(ValueError, match="solver.surface_virtual_excess: 'zero' is not one of"):
         Solver(surface_virtual_excess="zero")
@@ -127,7 +128,7 @@ def test_ramp_closure_share():
     from jaxmps.surface import closure_share
     ratio = jnp.array([0.5, 0.8, 0.885, 0.97, 1.0, 1.1])
     flag = jnp.array([True, True, False, True, False, False])
-    assert closure_share(ratio, flag, Solver()).tolist() == [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]
+    assert closure_share(ratio, flag, Solver(surface_closure="flag")).tolist() == [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]
     ramp = closure_share(ratio, flag, Solver(surface_closure="ramp"))
     assert ramp.tolist() == pytest.approx([1.0, 1.0, 0.5, 0.0, 0.0, 0.0], abs=1e-6)
 

@@ -45,10 +45,15 @@ def coarse_size(scene, system):
 
 def test_system_is_symmetric_positive_definite():
     s, sys_, surface = system_of("still-water-2d")
-    # the top fluid layer and the walls above the water are surface, nothing in the bulk
-    top = s.position[: s.n_fluid, 1] > 0.18
-    assert np.asarray(surface)[: s.n_fluid][top].all()
-    assert not np.asarray(surface)[: s.n_fluid][~top].any()
+    # the top fluid row and the walls above the water are surface; below it nothing but the ends
+    # of the hexagonal packing's offset rows, whose gap to the side walls (half a spacing more
+    # than the other rows') thins their neighbourhood below eq. 10's 0.97 n0
+    x, z = s.position[: s.n_fluid].T
+    top = z > z.max() - 0.5 * s.l0
+    ends = (x < s.l0) | (x > x.max() + x.min() - s.l0)
+    flagged = np.asarray(surface)[: s.n_fluid]
+    assert flagged[top].all()
+    assert not flagged[~top & ~ends].any()
     A = np.asarray(ppe.dense_matrix(sys_), float)
     np.testing.assert_allclose(A, A.T, atol=1e-6 * np.abs(A).max())
     assert np.linalg.eigvalsh(A).min() > 0

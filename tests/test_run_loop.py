@@ -25,9 +25,9 @@ def test_neighbour_overflow_is_repaired_and_equals_ample_capacity():
     r_ample = Simulation(ample, 50).run(n_steps=100)
     assert r_small.ok and r_ample.ok
     assert r_small.neighbor_reallocations >= 1 and r_ample.neighbor_reallocations == 0
-    # the collapsing column amplifies round-off by about e^0.3 per step (measured: 7e-15 m after
-    # 50 steps, 1e-12 after 100, 1.5e-6 to 2e-4 after 150 depending on the discrete switches
-    # crossed), so the lists are compared at 100 steps, where the two runs still agree to
+    # the collapsing column amplifies round-off by about e^0.3 per step (measured with the paper's
+    # scheme: 7e-15 m after 50 steps, 1e-12 after 100, 1.5e-6 to 2e-4 after 150 depending on the
+    # discrete switches crossed), so the lists are compared at 100 steps, where the two runs still agree to
     # round-off; 1e-9 m is 1,000 times the measured difference there
     np.testing.assert_allclose(np.asarray(r_small.state.position), np.asarray(r_ample.state.position),
                                atol=1e-9)
@@ -76,8 +76,8 @@ def test_capacity_exhausted_mid_run_is_repaired_and_equals_ample_capacity():
     a neighbour list starved to half its row capacity and due for a rebuild: the overflow shows
     at the rebuild inside the next chunk, the host reallocates and reruns that chunk, and the
     result equals the same continuation with the ample list. Float64, 40 steps: the repaired
-    list orders pairs differently, and this flow amplifies that round-off fast (measured with a
-    fresh list against the carried one: 2e-14 m after 30 steps, 1.4e-11 m after 50, 1e-3 m after
+    list orders pairs differently, and this flow amplifies that round-off fast (measured with the
+    paper's scheme, a fresh list against the carried one: 2e-14 m after 30 steps, 1.4e-11 m after 50, 1e-3 m after
     100: surface flags flip), so the tolerance 1e-6 l0 holds at 40 steps and not at 100."""
     s, m = dam_break(precision="float64", cg_tol=1e-11)
     first = Simulation(m, 50).run(n_steps=100)

@@ -4,11 +4,11 @@ with a message naming the cause, the step and the time, and what it wrote is fin
 runs and the envelope map are in benchmarks/stability.py (docs/stability.md).
 
 Tolerances (float32): still water settled for 0.5 s and run for 1 s keeps its particle count
-and its mean level within 0.25 l0 of the lattice start (it sinks as it settles: measured
-0.07 l0 at 3 layers, 0.08 l0 at 4), and the largest particle speed over the last 100 steps
-below 15% of sqrt(g h): a stability bound, not an accuracy one (measured 5% at 3 layers, 10% at
-4 layers, 9% for the 10-layer still-water-2d case under the same settling; the surface
-particles' jitter, docs/method-choices.md)."""
+and its mean level within 0.25 l0 of the lattice start (measured +0.04 l0 at 3 layers, -0.02 l0
+at 4; the paper's scheme sank 0.07-0.08 l0), and the largest particle speed over the last 100
+steps below 15% of sqrt(g h): a stability bound, not an accuracy one (measured 3.3% at 3 layers,
+3.7% at 4, 0.86% for the 10-layer still-water-2d case under the same settling; the paper's
+scheme 5% / 10% / 9%, its surface particles' jitter, docs/method-choices.md)."""
 import math
 import subprocess
 import sys

@@ -1,22 +1,19 @@
 """Still water: the tank at rest stays at rest and holds hydrostatic pressure.
 
 References: hydrostatics, p = rho g (h - z), and the wave speed sqrt(g h) as the speed scale.
-Tolerances (float32, dt = 2e-3 s, l0 = 0.02 m) and what was measured:
-- time-averaged pressure of the bottom wall particles at the centre within 5% of the hydrostatic
+The default (stable) scheme from the case's settled start (1 s of damped relaxation), float32,
+dt = 2e-3 s, l0 = 0.02 m, 5 s; tolerances and what was measured:
+- time-averaged pressure of the bottom wall particles at the centre within 2% of the hydrostatic
   pressure at their height, rho g (h - z_wall) with z_wall = -l0/2 (the wall layer sits half a
-  spacing below the wall surface; measured +1.8 to +2.4% in 2D, which is +6.8 to +7.5% against
-  rho g h);
-- particle velocities averaged over the last second below 1.5% of sqrt(g h) (spurious flow);
-  the instantaneous maximum below 12%. The runs are chaotic at the particle scale, so changes
-  at round-off level move these figures: measured mean flow 0.73% / 1.19% / 1.11% / 0.88% /
-  1.07% and maximum 4.2% / 4.6% / 6.4% / 9.9% / 5.6% (rows in jax-md order; ordered for the
-  density slots; float64; cg_tol 1e-6; dt 1.9 ms), 1.9-2.5% maximum with the uncorrected
-  operators, whose lattice stiffness also held particle-scale disorder down
-  (docs/method-choices.md, "The corrective matrix"). The target is a maximum below 1%: not
-  met (a particle-scale jitter that regrows within 0.5 s after a damped settling, at dt 2 ms
-  and 1 ms alike);
+  spacing below the wall surface; measured +0.33%), and its mean step-to-step change under 3%
+  of that (measured 1.3e-4%; the paper's scheme alternates by about 25%);
+- particle velocities averaged over the last second below 0.3% of sqrt(g h) (spurious flow;
+  measured 0.085%), the largest speed over the last 2 s below 1% (measured 0.20%). The paper's
+  scheme (`solver.scheme = "paper"`) fails both: a particle-scale jitter of 4-10% that regrows
+  after any settling (benchmarks/results/still_water.md); the stable scheme unsettled, from the
+  lattice, keeps 7.1% (why the case settles);
 - the surface (highest particle in each 2 l0 wide column) within 0.5 l0 of its median
-  (measured 0.33-0.42 l0);
+  (measured 0.13 l0);
 - no fluid particle leaves the tank.
 """
 import numpy as np
@@ -34,13 +31,14 @@ def run_still(name, t_end, average_over, chunk):
     s = c.build_scene()
     m = make_model(s, c.fluid, c.solver, c.time.dt)
     sim = Simulation(m, chunk, c.build_probes(s))
+    state = c.initial_state(sim, s)  # the case's settled start
     velocities = []
 
     def keep(chunk):
         if chunk.time[-1] > t_end - average_over - 1e-9:
             velocities.append(np.asarray(chunk.state.velocity[: s.n_fluid]))
 
-    r = sim.run(t_end=t_end, on_chunk=keep)
+    r = sim.run(t_end=t_end, state=state, on_chunk=keep)
     return c, s, r, np.stack(velocities)
 
 
@@ -56,8 +54,10 @@ def check(c, s, r, velocities, t_avg, p_tol, mean_speed_tol, max_speed_tol):
     size = np.asarray(c.scene.tank)
     assert (pos[:, :-1] > 0).all() and (pos[:, :-1] < size[:-1]).all() and (pos[:, -1] < size[-1]).all()
     late = r.time > r.time[-1] - t_avg
-    p_bottom = r.probes["bottom-centre"][late].mean()
-    assert abs(p_bottom / (1000 * G * (h + 0.5 * s.l0)) - 1) < p_tol, p_bottom
+    p_hydrostatic = 1000 * G * (h + 0.5 * s.l0)
+    p_bottom = r.probes["bottom-centre"][late]
+    assert abs(p_bottom.mean() / p_hydrostatic - 1) < p_tol, p_bottom.mean()
+    assert np.mean(np.abs(np.diff(p_bottom))) < 0.03 * p_hydrostatic  # no step-to-step alternation
     c_wave = np.sqrt(G * h)
     mean_flow = np.linalg.norm(velocities.mean(axis=0), axis=1).max()
     assert mean_flow < mean_speed_tol * c_wave, mean_flow
@@ -67,7 +67,7 @@ def check(c, s, r, velocities, t_avg, p_tol, mean_speed_tol, max_speed_tol):
 
 def test_still_water_2d(still_2d):
     c, s, r, vel = still_2d
-    pos = check(c, s, r, vel, 2.0, 0.05, 0.015, 0.12)
+    pos = check(c, s, r, vel, 2.0, 0.02, 0.003, 0.01)
     l0 = s.l0
     edges = np.arange(0.0, c.scene.tank[0] + 1e-9, 2 * l0)
     tops = np.array([pos[(pos[:, 0] >= a) & (pos[:, 0] < b), 1].max() for a, b in zip(edges[:-1], edges[1:])])
@@ -75,18 +75,19 @@ def test_still_water_2d(still_2d):
     # the surface sits where the particles put it: the top layer's centres half a spacing below h
     assert abs(np.median(tops) - (c.scene.depth - 0.5 * l0)) < 0.5 * l0
     # wave probes read still water: the highest-particle probe within one layer (it reads the top
-    # particle of a disordered surface layer, measured 0.1-0.54 l0), the smooth column-height
-    # probe within 0.25 l0 (measured 0.08 l0)
+    # particle of the surface row: measured 0.21 l0; 0.1-0.54 l0 in the paper's disordered surface
+    # layer), the smooth column-height probe within 0.25 l0 (measured 0.015 l0)
     late = r.time > r.time[-1] - 2.0
     assert abs(r.probes["centre"][late].mean()) < l0
     assert abs(r.probes["centre-column"][late].mean()) < 0.25 * l0
 
 
 def test_still_water_3d():
-    # 0.2 m x 0.2 m base, 0.1 m deep (five layers), l0 = 0.02 m, 1 s. Stable and hydrostatic
-    # (bottom pressure measured -2.8% against rho g (h + l0/2)), but not yet still: the bottom
-    # layer of a cubic lattice rearranges and keeps a spurious motion of about 0.1-0.26 m/s
-    # (10-26% of sqrt(g h)) at this coarse resolution, mean flow 4.7%. Bounds are set just above
-    # the measurement so that a regression shows; the 2D bounds are the target.
+    # 0.2 m x 0.2 m base, 0.1 m deep (five layers), l0 = 0.02 m, settled 1 s, then 1 s. Stable and
+    # hydrostatic (bottom pressure measured -2.6% against rho g (h + l0/2)), but not yet still: the
+    # cubic lattice's slow modes where the fluid meets the wall lattice stay in the stable scheme
+    # (docs/method-choices.md, "3D: the fcc packing"): largest speed 9.7% of sqrt(g h) over the
+    # last 0.5 s, mean flow 2.8% (the target is 2%: not met; unsettled and with the paper's scheme
+    # 10-28%). Bounds are set above the measurement so that a regression shows.
     c, s, r, vel = run_still("still-water-3d", 1.0, 0.5, 25)
-    check(c, s, r, vel, 0.5, 0.05, 0.08, 0.35)
+    check(c, s, r, vel, 0.5, 0.05, 0.05, 0.15)

@@ -15,10 +15,10 @@ W1 = th.omega_n(1, 1.0, 0.2)
 def test_free_decay_period_at_coarse_resolution():
     # the default suite's guard against the wave defect: l0 = 0.02 m, 3.5 s (two periods) after the
     # case's 2 s settling, the period of the least-squares sinusoid through the side probe within
-    # 8%. Measured over round-off-level variants (default, float64, cg_tol 1e-6, dt 1.9 / 2.1 ms):
-    # +4.4 / +5.4 / +3.9 / +3.5 / +3.8%; the uncorrected operators: -23%. (Two zero-crossing
-    # periods of the same records scatter from +1.7% to +11.7%: they read a jittering surface at a
-    # few samples.) The 3% check is the slow test below.
+    # 8%. Measured +2.6% (the paper's scheme over round-off-level variants, default, float64,
+    # cg_tol 1e-6, dt 1.9 / 2.1 ms: +4.4 / +5.4 / +3.9 / +3.5 / +3.8%; its uncorrected operators:
+    # -23%; two zero-crossing periods of its records scattered from +1.7% to +11.7%, a jittering
+    # surface read at a few samples). The 3% check is the slow test below.
     r = cases.get("free-decay-2d").run(3.5)
     assert r.ok, r.message
     period = 2 * np.pi / an.fitted_frequency(r.time, r.probes["side-column"], W1)
@@ -28,8 +28,8 @@ def test_free_decay_period_at_coarse_resolution():
 @pytest.mark.slow
 def test_free_decay_period_within_3_percent():
     # l0 = 0.01 m (dt 1e-3 s), 6 s: the period of the least-squares sinusoid through the side probe
-    # (measured +2.2%; its zero crossings read +2.8%, and +2.5% over three periods in
-    # benchmarks/results/accuracy.md; +3.5-5.4% at l0 = 0.02 m)
+    # (measured +2.6%; the paper's scheme +2.2%, its zero crossings +2.8%; the zero crossings over
+    # three periods in benchmarks/results/accuracy.md for both schemes)
     r = cases.get("free-decay-2d").at_resolution(0.01).run(6.0)
     assert r.ok, r.message
     period = 2 * np.pi / an.fitted_frequency(r.time, r.probes["side-column"], W1)
@@ -44,9 +44,9 @@ def heave_at(omega_v, kappa=0.4):
 @pytest.mark.slow
 def test_parametric_resonance_grows_inside_the_tongue_and_not_outside():
     # kappa_v = 0.4 at l0 = 0.02 m for 10 s, the 3 mm mode-1 start: at omega_v = 2 omega_1 linear
-    # theory grows at kappa omega_1 / 4 = 0.41 1/s less the damping (measured +0.22-0.28 1/s, at
-    # omega_1); at 1.25 x 2 omega_1, beyond the tongue's upper edge (1.10 x), nothing grows
-    # (measured -0.14 1/s)
+    # theory grows at kappa omega_1 / 4 = 0.41 1/s less the damping (measured +0.25 1/s at
+    # 1.007 omega_1; the paper's scheme +0.22-0.28); at 1.25 x 2 omega_1, beyond the tongue's upper
+    # edge (1.10 x), nothing grows (measured -0.08 1/s; the paper's -0.14)
     lo, hi = th.first_tongue(W1, 0.4)
     assert lo < 2 * W1 < hi < 2.5 * W1
     inside = heave_at(2 * W1).run(10.0)
