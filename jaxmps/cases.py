@@ -294,12 +294,16 @@ class Case:
 
 def _mode2(x):
     """The mode-2 shape function at points x: cos(2 theta) in 2D (theta from the x axis), the
-    Legendre P2(cos theta) in 3D (theta from the z axis)."""
-    rr = np.maximum(np.linalg.norm(x, axis=1), 1e-300)
+    Legendre P2(cos theta) in 3D (theta from the z axis); 0 at the centre, where theta is
+    undefined (a lattice with a point there, the hexagonal one, keeps that point inside)."""
+    rr2 = np.sum(x**2, axis=1)
+    at_centre = rr2 == 0.0
+    rr2 = np.where(at_centre, 1.0, rr2)
     if x.shape[1] == 2:
-        return (x[:, 0] ** 2 - x[:, 1] ** 2) / rr**2
-    c = x[:, -1] / rr
-    return 0.5 * (3 * c**2 - 1)
+        shape = (x[:, 0] ** 2 - x[:, 1] ** 2) / rr2
+    else:
+        shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
+    return np.where(at_centre, 0.0, shape)
 
 
 def _plain(x):

@@ -3,8 +3,8 @@ files, and bad input fails before anything compiles.
 
 Twin experiment: data from `drop-coarse-2d` (R = 5 l0, float64) at sigma = 0.0728 N/m over its
 40-step window (0.08 s, a quarter of the mode-2 period); the fit starts at 0.2 N/m (a factor
-2.75 off) and must land within 5% of the truth in at most 60 iterations (measured: -1.6%, the
-lowest loss at iteration 15, the last iterate at -4.2%: the fit returns the lowest loss seen;
+2.75 off) and must land within 5% of the truth in at most 60 iterations (measured: +1.4%, the
+lowest loss at iteration 14, the last iterate at -3.3%: the fit returns the lowest loss seen;
 the paper's scheme: 0.35% at iteration 25, then uphill to 0.088; about 30 s on 2 cores). Over this window the gradient matches central finite
 differences within 2-3% for sigma >= 0.05; from below (0.03) the gradients are noisy
 (docs/calibration.md) and a start there lands 4% off, so the test starts from above."""

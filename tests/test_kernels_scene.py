@@ -173,3 +173,14 @@ def test_fcc_tank(l0):
     drop = sc.free_body(lambda x: np.linalg.norm(x, axis=1) < 0.05, ((-0.05,) * 3, (0.05,) * 3), 0.01, packing="fcc")
     assert np.abs(drop.position.mean(axis=0)).max() < 1e-12  # symmetric about the centre
     assert len(drop.position) == pytest.approx(4 / 3 * np.pi * 0.05**3 / 0.01**3, rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["drop-coarse-2d", "drop-2d"])
+def test_a_deformed_drop_keeps_its_centre_particle(name):
+    # the hexagonal lattice has a point at the drop's centre, where the mode-2 shape of the
+    # deformed outline has no angle; it belongs to the drop (a NaN there once left a hole)
+    from jaxmps import cases
+    s = cases.get(name).build_scene()
+    f = s.position[: s.n_fluid]
+    assert np.linalg.norm(f - f.mean(axis=0), axis=1).min() < 1e-9 * s.l0
+    assert np.isfinite(f).all()
