@@ -19,13 +19,18 @@ import pytest
 from jaxmps import cases
 from jaxmps.config import Solver
 
-_path = pathlib.Path(__file__).parents[1] / "benchmarks" / "linear_stability.py"
-_spec = importlib.util.spec_from_file_location("linear_stability", _path)
-linear_stability = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(linear_stability)
-_spec = importlib.util.spec_from_file_location("sweep_equality", _path.with_name("sweep_equality.py"))
-sweep_equality = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(sweep_equality)
+
+def _benchmark(name):
+    """A script of benchmarks/ as a module (the folder is not a package)."""
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+linear_stability = _benchmark("linear_stability")
+sweep_equality = _benchmark("sweep_equality")
 
 
 @pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])

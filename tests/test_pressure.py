@@ -46,11 +46,11 @@ def coarse_size(scene, system):
 def test_system_is_symmetric_positive_definite():
     s, sys_, surface = system_of("still-water-2d")
     # the top fluid row and the walls above the water are surface; below it nothing but the ends
-    # of the hexagonal packing's offset rows, whose gap to the side walls (half a spacing more
-    # than the other rows') thins their neighbourhood below eq. 10's 0.97 n0
+    # of the hexagonal packing's offset rows, which sit 0.82 l0 from the side walls' surface
+    # among the walls' square lattice (the other rows 1.36 l0) and are flagged by eqs. 10-11
     x, z = s.position[: s.n_fluid].T
     top = z > z.max() - 0.5 * s.l0
-    ends = (x < s.l0) | (x > x.max() + x.min() - s.l0)
+    ends = np.minimum(x - x.min(), x.max() - x) < s.l0
     flagged = np.asarray(surface)[: s.n_fluid]
     assert flagged[top].all()
     assert not flagged[~top & ~ends].any()

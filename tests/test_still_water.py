@@ -88,6 +88,7 @@ def test_still_water_3d():
     # cubic lattice's slow modes where the fluid meets the wall lattice stay in the stable scheme
     # (docs/method-choices.md, "3D: the fcc packing"): largest speed 9.7% of sqrt(g h) over the
     # last 0.5 s, mean flow 2.8% (the target is 2%: not met; unsettled and with the paper's scheme
-    # 10-28%). Bounds are set above the measurement so that a regression shows.
+    # 10-28%), the bottom pressure's step-to-step change 0.019%. Bounds are set above the
+    # measurement so that a regression shows.
     c, s, r, vel = run_still("still-water-3d", 1.0, 0.5, 25)
     check(c, s, r, vel, 0.5, 0.05, 0.05, 0.15)
