@@ -288,6 +288,7 @@ def main():
     (RESULTS / "accuracy.md").write_text("\n".join(md) + "\n")
 
     import matplotlib
+    import matplotlib.ticker
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     metrics = sorted({(r["scene"], r["metric"]) for r in rows if r["metric"] != "-"})
@@ -299,12 +300,14 @@ def main():
     for ax, (scene, metric) in zip(axes.flat, metrics):
         for r in rows:
             if r["scene"] == scene and r["metric"] == metric and np.isfinite(r["error"]):
-                marker = "o" if "," not in r["variant"] else "s"
+                # circles: the default at each l0; triangles: the paper's scheme; squares: other variants
+                marker = "o" if "," not in r["variant"] else "^" if r["variant"].endswith("paper's scheme") else "s"
                 ax.loglog(r["total"], max(abs(r["error"]), 1e-6), marker, label=r["variant"])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # the decades alone: readable
         ax.set_xlabel("total seconds (2-core CPU)")
         ax.set_ylabel(f"|{metric}|")
-        ax.set_title(scene, fontsize=9)
-        ax.legend(fontsize=6)
+        ax.set_title(f"{scene}: {metric}", fontsize=9)
+        ax.legend(fontsize=5, framealpha=0.6)
     fig.tight_layout()
     fig.savefig(RESULTS / "accuracy.png", dpi=110)
     print("\n".join(md))

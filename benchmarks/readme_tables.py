@@ -58,23 +58,26 @@ def section() -> str:
             best = min(runs, key=lambda r: abs(float(r["error"])))
             out.append(f"- {key[0]}, {key[1]}: no run reached 1%; the best was {best['variant']} (error "
                        f"{best['error']}, {best['total s']} s)")
-    out += ["", "The errors are not always monotone in l0: the still-water figures are 1 s time averages of a "
-            "field that jitters at the particle scale, single runs of the drop and the parametric scene "
-            "amplify tolerance-level differences, and the free-decay period (a least-squares sinusoid through "
-            "the side probe over three periods) differs by several per cent between variants that should agree "
-            "(+0.8% to +8.2% for dt / 2, cg_tol, float64, the other preconditioner at l0 = 0.02 m), so a pick "
-            "says what this table measured, not a converged trend. The rows above were rerun on 2026-12-16 on "
-            "the corrected operators with the ordered neighbour rows, before the sorted neighbour build "
-            "(which changes a rebuild's cost and the order of pairs within a row, not the step's "
-            "arithmetic; run-to-run times on this machine vary by about 10%). The two cost tables below are the current step: corrected operators, the "
-            "density-radius operators on the leading `slots` of each ordered neighbour row (`all slots`: "
-            "the same step reading all K; `XLA defaults ms`: the same step compiled by plain jax.jit, with "
-            "XLA's YNNPACK fusions, which jaxmps/compile.py turns off; both timed in turn with the step in the "
-            "same run). Absolute times on this shared machine move by up to a factor of two between hours "
-            "(a 2D step at 6,002 particles: 42.7 ms on 2026-12-15, 48-106 ms for the same code on 2026-12-16), "
-            "so compare within a table. Two runs of term_cost.py differed by up to "
-            "10% in the ratios of terms that add no work (heave, sway: 0.94 against 1.14), so read a "
-            "ratio within 1.1 as free.", ""]
+    # the spread of the free-decay period over the variants that change only the numerics at the
+    # base spacing (time step, tolerance, precision, preconditioner): what a pick can be trusted to
+    numerics = ("dt / 2", "cg_tol", "float64", "preconditioner")
+    spread = [float(r["error"]) for r in acc if r["scene"] == "free decay" and r["run"] == "completed"
+              and any(k in r["variant"] for k in numerics)]
+    spread_text = (f" ({min(spread):+.1%} to {max(spread):+.1%} over dt / 2, cg_tol, float64 and the other "
+                   "preconditioner)" if spread else "")
+    out += ["", "Rows without a scheme name are the default (the stable scheme); `paper's scheme` rows are "
+            "`solver.scheme = \"paper\"` at the same spacing. The errors are not always monotone in l0: the "
+            "still-water figures are 1 s time averages of a field that moves at the particle scale, single runs "
+            "of the drop and the parametric scene amplify tolerance-level differences (the paper's scheme "
+            "amplifies round-off: two of its runs started 1e-14 l0 apart part by 0.8 mm in 5 s), and the free-decay "
+            f"period moves with the numerics at l0 = 0.02 m{spread_text}, so a pick says what this table "
+            "measured, not a converged trend. The two cost tables below are the current step: corrected "
+            "operators, the density-radius operators on the leading `slots` of each ordered neighbour row "
+            "(`all slots`: the same step reading all K; `XLA defaults ms`: the same step compiled by plain "
+            "jax.jit, with XLA's YNNPACK fusions, which jaxmps/compile.py turns off; both timed in turn with "
+            "the step in the same run). Absolute times on this shared machine move by up to a factor of two "
+            "between hours, so compare within a table. Two runs of term_cost.py differed by up to 10% in the "
+            "ratios of terms that add no work (heave, sway), so read a ratio within 1.1 as free.", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]

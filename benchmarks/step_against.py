@@ -13,12 +13,17 @@ commit's; `max dp` the largest difference of its step's pressure from the first 
 the largest pressure. (The same state for all: the paper's scheme is not stable at rest, and two
 settled runs that differ by round-off differ by tens of per cent in pressure after 40 steps.) Scenes: step_cost's
 2D tanks of 6,002 and 16,628 particles and its 3D tank of 11,548 (--quick: 6,002 only).
-Writes benchmarks/results/step_against.md (or --out).
+--own: each version builds its own tank, packed as its default scheme packs it (the stable
+scheme's 2D tank is hexagonal: 5,897 and 16,519 particles), and settles it 40 steps itself, so
+that a version whose default scheme changed is timed on the scene it runs (`max dp` is then
+not a comparison and reads "-").
+Writes benchmarks/results/step_against.md (or --out; --own: step_against_own.md).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import platform
 import subprocess
@@ -73,8 +78,11 @@ def version_step(name: str, extent, depth, l0, dt, start=None) -> Version:
     simulate = importlib.import_module(f"{name}.simulate")
     step = importlib.import_module(f"{name}.step")
     compile_ = importlib.import_module(f"{name}.compile")
-    scene = sc.tank(extent, depth, l0)
-    model = step.make_model(scene, config.Fluid(), config.Solver(), dt)
+    solver = config.Solver()
+    # the tank as this version's default scheme packs it (versions before the packings: square)
+    packing = solver.fluid_packing(len(extent)) if hasattr(solver, "fluid_packing") else "square"
+    scene = sc.tank(extent, depth, l0) if packing == "square" else sc.tank(extent, depth, l0, packing=packing)
+    model = step.make_model(scene, config.Fluid(), solver, dt)
     sim = simulate.Simulation(model, 40)
     if start is None:
         state = sim.run(n_steps=40).state
@@ -94,8 +102,11 @@ def main():
     ap.add_argument("commits", nargs="+", help="commits to time against the working tree (the first is the baseline)")
     ap.add_argument("--quick", action="store_true", help="the 6,002-particle tank only")
     ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "step_against.md"))
+    ap.add_argument("--own", action="store_true",
+                    help="each version on its own default tank, settled by itself (see the module text)")
+    ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    out = args.out or str(Path(__file__).parent / "results" / ("step_against_own.md" if args.own else "step_against.md"))
     versions = [*args.commits, "worktree"]
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                           text=True).stdout.strip()
@@ -105,23 +116,27 @@ def main():
         names = {v: package(v, Path(tmp)) for v in versions}
         for label, extent, depth, l0, dt in SCENES[:1] if args.quick else SCENES:
             first = version_step(names[versions[0]], extent, depth, l0, dt)
-            built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt, first.state)
+            built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt,
+                                                            None if args.own else first.state)
                                             for v in versions[1:]}}
             medians = timing.paired({v: built[v].call for v in versions}, args.repeats)
             base = medians[versions[0]]
             for v in versions:
                 b = built[v]
-                dp = float(jnp.max(jnp.abs(b.pressure - first.pressure)) / jnp.max(jnp.abs(first.pressure)))
+                dp = (float("nan") if args.own else
+                      float(jnp.max(jnp.abs(b.pressure - first.pressure)) / jnp.max(jnp.abs(first.pressure))))
                 rows.append(dict(scene=label, version=v, particles=b.particles, ms=medians[v] * 1e3,
                                  ratio=medians[v] / base, iters=b.iterations, compile=b.compile_s, dp=dp))
                 print(rows[-1], flush=True)
     lines = [
         "# The step against earlier commits (still-water tank, float32, CPU, solver defaults)",
         "",
-        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)}` on "
+        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)}{' --own' if args.own else ''}` on "
         f"{platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, jax {jax.__version__}, "
         f"Python {sys.version.split()[0]}; `worktree` is the working tree (HEAD {head}).",
-        f"Every version steps from the state of {versions[0]}'s tank settled 40 steps; the versions are called in turn, "
+        (f"Every version steps from its own default tank (packed as its default scheme packs it), settled 40 steps "
+         "by itself; the versions are called in turn, " if args.own else
+         f"Every version steps from the state of {versions[0]}'s tank settled 40 steps; the versions are called in turn, ") +
         f"one call each per round, {args.repeats} rounds, medians after warm-up (block_until_ready). `ratio`: over "
         f"{versions[0]}; `max dp`: the largest difference of the step's pressure from {versions[0]}'s, over the largest "
         "pressure. `compile s`: the first call minus one run, persistent cache off.",
@@ -131,9 +146,9 @@ def main():
     ]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['version']} | {r['particles']} | {r['ms']:.1f} | {r['ratio']:.2f} | "
-                     f"{r['iters']} | {r['dp']:.1e} | {r['compile']:.1f} |")
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("wrote", args.out)
+                     f"{r['iters']} | {'-' if math.isnan(r['dp']) else format(r['dp'], '.1e')} | {r['compile']:.1f} |")
+    Path(out).write_text("\n".join(lines) + "\n")
+    print("wrote", out)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@
 
 Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at l0 = 0.02, 0.01, 0.005, 0.0025 m
 (and 0.00125 m, 130,000 particles, with --large) and a 3D tank (0.2 m x 0.2 m base, 0.1 m deep)
-at l0 = 0.02, 0.0125, 0.01 m (and 1/120 m with --large), each advanced 40 steps from the lattice
+at l0 = 0.02, 0.0125, 0.01 m (and 1/120 m with --large), packed as the solver's scheme packs its fluid
+(the default stable scheme: hexagonal in 2D), each advanced 40 steps from the lattice
 first (so the pressure solve sees a settling state, not the trivial first step). Every figure is
 a median over repeats after warm-up, with block_until_ready; compile time is the first call minus
 one run, with the persistent compilation cache off; memory is XLA's analysis of the compiled step (arguments, outputs and temporaries),
@@ -141,18 +142,25 @@ def main():
         if not key.startswith("solver."):
             raise SystemExit(f"--set {item!r}: only solver.* fields")
         solver = casefile.apply_sets(cases.Case("bench", solver=solver), [item]).solver
-    scenes = [("2D l0=0.02", sc.tank((1.0, 0.4), 0.2, 0.02), 2e-3),
-              ("2D l0=0.01", sc.tank((1.0, 0.4), 0.2, 0.01), 1e-3),
-              ("2D l0=0.00625", sc.tank((1.0, 0.4), 0.2, 0.00625), 6.25e-4),
-              ("2D l0=0.005", sc.tank((1.0, 0.4), 0.2, 0.005), 5e-4),
-              ("2D l0=1/275", sc.tank((1.0, 0.4), 0.2, 1 / 275), 1 / 2750),
-              ("2D l0=0.0025", sc.tank((1.0, 0.4), 0.2, 0.0025), 2.5e-4),
-              ("3D l0=0.02", sc.tank((0.2, 0.2, 0.2), 0.1, 0.02), 2e-3),
-              ("3D l0=0.0125", sc.tank((0.2, 0.2, 0.2), 0.1, 0.0125), 1.25e-3),
-              ("3D l0=0.01", sc.tank((0.2, 0.2, 0.2), 0.1, 0.01), 1e-3)]
+    # each tank packed as the solver's scheme packs it (the stable scheme's 2D fluid is hexagonal)
+    def tank2(l0):
+        return sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
+
+    def tank3(l0):
+        return sc.tank((0.2, 0.2, 0.2), 0.1, l0, packing=solver.fluid_packing(3))
+
+    scenes = [("2D l0=0.02", tank2(0.02), 2e-3),
+              ("2D l0=0.01", tank2(0.01), 1e-3),
+              ("2D l0=0.00625", tank2(0.00625), 6.25e-4),
+              ("2D l0=0.005", tank2(0.005), 5e-4),
+              ("2D l0=1/275", tank2(1 / 275), 1 / 2750),
+              ("2D l0=0.0025", tank2(0.0025), 2.5e-4),
+              ("3D l0=0.02", tank3(0.02), 2e-3),
+              ("3D l0=0.0125", tank3(0.0125), 1.25e-3),
+              ("3D l0=0.01", tank3(0.01), 1e-3)]
     if args.large:
-        scenes.insert(4, ("2D l0=0.00125", sc.tank((1.0, 0.4), 0.2, 0.00125), 1.25e-4))
-        scenes.append(("3D l0=1/120", sc.tank((0.2, 0.2, 0.2), 0.1, 1 / 120), 1 / 1200))
+        scenes.insert(4, ("2D l0=0.00125", tank2(0.00125), 1.25e-4))
+        scenes.append(("3D l0=1/120", tank3(1 / 120), 1 / 1200))
     if args.quick:
         scenes = [scenes[0], next(s for s in scenes if s[0].startswith("3D"))]
     rows = []

@@ -6,23 +6,28 @@ Scene: parametric-2d's tank (1 m x 0.2 m water, a 3 mm mode-1 wave) at rest, flo
 the bare tank (no motion, no surface tension), + heave, + sway, + surface tension, all three,
 and the solver variants (classic gradient, classic kernel, float64). Every figure is the median of
 `repeats` calls of one jitted chunk of `steps` steps after a warm-up call (block_until_ready),
-all in one run of this script, so the ratios to the bare tank are comparable; compile time is
-the first call minus one run. Which terms a run compiled in is recorded in its output file
+the variants called in turn (one chunk of each per round), so the ratios to the bare tank see
+the same machine load; compile time is the first call minus one run (persistent cache off). Which terms a run compiled in is recorded in its output file
 (/config attrs compiled_*, from Model.terms). Writes benchmarks/results/term_cost.md.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import platform
-import statistics
-import time
+import sys
 from pathlib import Path
+
+os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times are compiles
 
 import jax
 import jax.numpy as jnp
 
-from jaxmps import casefile, cases
-from jaxmps.simulate import Simulation
+sys.path.insert(0, str(Path(__file__).parent))
+import timing  # noqa: E402
+
+from jaxmps import casefile, cases  # noqa: E402
+from jaxmps.simulate import Simulation  # noqa: E402
 
 VARIANTS = {
     "bare tank": [],
@@ -46,37 +51,32 @@ def main():
     args = ap.parse_args()
     base = ["motion.heave_amplitude=0.0", "motion.heave_omega=0.0", "time.settle=0.0", f"scene.l0={args.l0}",
             f"time.dt={2e-3 * args.l0 / 0.02}"]
-    rows = []
+    built = {}
     for label, sets in VARIANTS.items():
         case = casefile.apply_sets(cases.get("parametric-2d"), base + sets)
         scene, model, probes, excitation = case.build()
         sim = Simulation(model, args.steps, probes)
         state = case.initial_state(sim, scene)
         nbrs = sim.builder.allocate(state.position, extra_capacity=32)
-        physics = model.physics()
-        stop = jnp.int32(10**9)
 
-        def call():
-            return sim.chunk(state, nbrs, physics, excitation, stop)
-        t0 = time.perf_counter()
-        jax.block_until_ready(call())
-        first = time.perf_counter() - t0
-        runs = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            out = call()
-            jax.block_until_ready(out)
-            runs.append(time.perf_counter() - t0)
-        med = statistics.median(runs)
-        iters = float(jnp.mean(out[4][0].cg_iterations))
+        def call(sim=sim, state=state, nbrs=nbrs, physics=model.physics(), excitation=excitation):
+            return sim.chunk(state, nbrs, physics, excitation, jnp.int32(10**9))
+        # compile time: the first call minus one run (the persistent cache is off above)
+        _, compile_s = timing.timed(call, 1)
+        built[label] = (call, model, scene, compile_s)
+    # the variants called in turn, one chunk of each per round: ratios under the same machine load
+    medians = timing.paired({k: v[0] for k, v in built.items()}, args.repeats)
+    rows = []
+    for label, (call, model, scene, compile_s) in built.items():
+        iters = float(jnp.mean(call()[4][0].cg_iterations))
         terms = model.terms
         compiled = ", ".join(k for k in ("surface_tension", "heave", "sway") if terms[k]) or "-"
-        rows.append((label, compiled, scene.n_particles, 1000 * med / args.steps, max(first - med, 0.0), iters))
+        rows.append((label, compiled, scene.n_particles, 1000 * medians[label] / args.steps, compile_s, iters))
     ref = rows[0][3]
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     md = ["# Cost of each optional term (2D tank)", "",
           f"Made by `benchmarks/term_cost.py --l0 {args.l0}` on {device}: medians of {args.repeats} chunks of "
-          f"{args.steps} steps after warm-up, all in one run.", "",
+          f"{args.steps} steps after warm-up, the variants called in turn (one chunk of each per round).", "",
           "| variant | compiled terms | particles | ms per step | / bare tank | compile s | CG iterations |",
           "|---|---|---|---|---|---|---|"]
     for label, compiled, n, ms, comp, iters in rows:
