@@ -24,7 +24,7 @@ run: venv
 	$(VENV)/bin/jaxmps run $(CASE) -o $(OUT)
 
 test: venv
-	$(PY) -m pytest -q $(XDIST) tests notebooks --nbmake
+	$(PY) -m pytest -q $(XDIST) --durations=20 tests notebooks --nbmake
 
 test-slow: venv
 	$(PY) -m pytest -q $(XDIST) -m slow
