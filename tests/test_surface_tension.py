@@ -84,8 +84,8 @@ def aspect_moment(n_fluid):
 
 @pytest.mark.slow  # 9,600 steps of 1,263 particles: about 90 s on 2 cores (make test-slow)
 def test_a_2d_drop_oscillates_at_the_inviscid_frequency():
-    # R / l0 = 20: measured 1.023 of the analytic period (with the centre particle then left out,
-    # 1,262 of 1,263; the paper's scheme: 0.935; 0.864 at R / l0 = 10)
+    # R / l0 = 20: measured 1.012 of the analytic period (1.023 while the centre particle was
+    # left out, 1,262 of 1,263; the paper's scheme: 0.935; 0.864 at R / l0 = 10)
     c = cases.get("drop-2d").override({"scene.l0": 0.0005, "time.dt": 1.25e-4})
     scene, model, _, _ = c.build()
     r = Simulation(model, 100, (aspect_moment(scene.n_fluid),)).run(t_end=0.9)
