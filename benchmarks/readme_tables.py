@@ -76,8 +76,9 @@ def section() -> str:
             "(`all slots`: the same step reading all K; `XLA defaults ms`: the same step compiled by plain "
             "jax.jit, with XLA's YNNPACK fusions, which jaxmps/compile.py turns off; both timed in turn with "
             "the step in the same run). Absolute times on this shared machine move by up to a factor of two "
-            "between hours, so compare within a table. Two runs of term_cost.py differed by up to 10% in the "
-            "ratios of terms that add no work (heave, sway), so read a ratio within 1.1 as free.", ""]
+            "between hours, so compare within a table. term_cost.py calls its variants in turn: so timed, heave "
+            "and sway, which add no work, read 1.00 and 0.99 of the bare tank, where timed one after another in "
+            "the same hour they had read 1.27 and 1.46 (2026-12-18).", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]

@@ -11,8 +11,9 @@ pressures, in the version's own types, and a neighbour list built from those pos
 one call of each per round (medians, block_until_ready). `ratio` is each step over the first
 commit's; `max dp` the largest difference of its step's pressure from the first commit's, over
 the largest pressure. (The same state for all: the paper's scheme is not stable at rest, and two
-settled runs that differ by round-off differ by tens of per cent in pressure after 40 steps.) Scenes: step_cost's
-2D tanks of 6,002 and 16,628 particles and its 3D tank of 11,548 (--quick: 6,002 only).
+settled runs that differ by round-off differ by tens of per cent in pressure after 40 steps.) Scenes: still-water
+tanks on the square lattice, 2D of 6,002 and 16,628 particles and 3D of 11,548 (--quick: 6,002
+only), which every version steps with its own default scheme.
 --own: each version builds its own tank, packed as its default scheme packs it (the stable
 scheme's 2D tank is hexagonal: 5,897 and 16,519 particles), and settles it 40 steps itself, so
 that a version whose default scheme changed is timed on the scene it runs (`max dp` is then
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import os
 import platform
 import subprocess
@@ -70,18 +70,20 @@ class Version(NamedTuple):
     state: list  # the leaves of the state it steps from
 
 
-def version_step(name: str, extent, depth, l0, dt, start=None) -> Version:
+def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False) -> Version:
     """Package `name`'s step on one tank, from `start` (another version's state leaves) when
-    given, else from its own settled tank."""
+    given, else from its own settled tank; the tank square, or with `own_packing` packed as the
+    version's default scheme packs it (--own)."""
     sc = importlib.import_module(f"{name}.scene")
     config = importlib.import_module(f"{name}.config")
     simulate = importlib.import_module(f"{name}.simulate")
     step = importlib.import_module(f"{name}.step")
     compile_ = importlib.import_module(f"{name}.compile")
     solver = config.Solver()
-    # the tank as this version's default scheme packs it (versions before the packings: square)
-    packing = solver.fluid_packing(len(extent)) if hasattr(solver, "fluid_packing") else "square"
-    scene = sc.tank(extent, depth, l0) if packing == "square" else sc.tank(extent, depth, l0, packing=packing)
+    # versions before the packings build square tanks only
+    packing = ({"packing": solver.fluid_packing(len(extent))} if own_packing and hasattr(solver, "fluid_packing")
+               else {})
+    scene = sc.tank(extent, depth, l0, **packing)
     model = step.make_model(scene, config.Fluid(), solver, dt)
     sim = simulate.Simulation(model, 40)
     if start is None:
@@ -115,15 +117,15 @@ def main():
         sys.path.insert(0, tmp)
         names = {v: package(v, Path(tmp)) for v in versions}
         for label, extent, depth, l0, dt in SCENES[:1] if args.quick else SCENES:
-            first = version_step(names[versions[0]], extent, depth, l0, dt)
+            first = version_step(names[versions[0]], extent, depth, l0, dt, own_packing=args.own)
             built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt,
-                                                            None if args.own else first.state)
+                                                            None if args.own else first.state, args.own)
                                             for v in versions[1:]}}
             medians = timing.paired({v: built[v].call for v in versions}, args.repeats)
             base = medians[versions[0]]
             for v in versions:
                 b = built[v]
-                dp = (float("nan") if args.own else
+                dp = (None if args.own else  # each version on its own state: nothing to compare
                       float(jnp.max(jnp.abs(b.pressure - first.pressure)) / jnp.max(jnp.abs(first.pressure))))
                 rows.append(dict(scene=label, version=v, particles=b.particles, ms=medians[v] * 1e3,
                                  ratio=medians[v] / base, iters=b.iterations, compile=b.compile_s, dp=dp))
@@ -146,7 +148,7 @@ def main():
     ]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['version']} | {r['particles']} | {r['ms']:.1f} | {r['ratio']:.2f} | "
-                     f"{r['iters']} | {'-' if math.isnan(r['dp']) else format(r['dp'], '.1e')} | {r['compile']:.1f} |")
+                     f"{r['iters']} | {'-' if r['dp'] is None else format(r['dp'], '.1e')} | {r['compile']:.1f} |")
     Path(out).write_text("\n".join(lines) + "\n")
     print("wrote", out)
 

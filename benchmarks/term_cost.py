@@ -16,6 +16,7 @@ import argparse
 import os
 import platform
 import sys
+import time
 from pathlib import Path
 
 os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times are compiles
@@ -61,17 +62,19 @@ def main():
 
         def call(sim=sim, state=state, nbrs=nbrs, physics=model.physics(), excitation=excitation):
             return sim.chunk(state, nbrs, physics, excitation, jnp.int32(10**9))
-        # compile time: the first call minus one run (the persistent cache is off above)
-        _, compile_s = timing.timed(call, 1)
-        built[label] = (call, model, scene, compile_s)
+        # the first call compiles (the persistent cache is off above) and gives the CG iterations
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(call())
+        built[label] = (call, model, scene, time.perf_counter() - t0, float(jnp.mean(out[4][0].cg_iterations)))
     # the variants called in turn, one chunk of each per round: ratios under the same machine load
     medians = timing.paired({k: v[0] for k, v in built.items()}, args.repeats)
     rows = []
-    for label, (call, model, scene, compile_s) in built.items():
-        iters = float(jnp.mean(call()[4][0].cg_iterations))
+    for label, (call, model, scene, first, iters) in built.items():
         terms = model.terms
         compiled = ", ".join(k for k in ("surface_tension", "heave", "sway") if terms[k]) or "-"
-        rows.append((label, compiled, scene.n_particles, 1000 * medians[label] / args.steps, compile_s, iters))
+        # compile time: the first call minus a run
+        rows.append((label, compiled, scene.n_particles, 1000 * medians[label] / args.steps,
+                     max(first - medians[label], 0.0), iters))
     ref = rows[0][3]
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     md = ["# Cost of each optional term (2D tank)", "",
