@@ -277,7 +277,10 @@ def cmd_run(args) -> int:
         state = State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
                       jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32),
                       # files written before escape handling have no mask: nothing had escaped
-                      jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))))
+                      jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))),
+                      # the coarse inverse the next step would use (None: files from before it was
+                      # carried, or a Jacobi solve; the step then forms it afresh)
+                      None if "coarse" not in restart else jnp.asarray(restart["coarse"]))
         nbrs = sim.builder.restore(state.position, restart["neighbors"])
     else:
         scene, model, probes, excitation = case.build()

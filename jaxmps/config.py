@@ -84,8 +84,10 @@ class Solver:
     # which grows with that width, makes it pay), else Jacobi [choice: benchmarks/solver_speed.py]
     preconditioner: str = "auto"
     coarse_from: float = 80.0
-    coarse_unknowns: float = 32.0
-    coarse_max_cells: int = 256
+    # formed at each neighbour-list rebuild, not each solve (step.State.coarse), so finer cells
+    # than a per-solve Cholesky could afford: fewer CG iterations [choice: docs/method-choices.md]
+    coarse_unknowns: float = 16.0
+    coarse_max_cells: int = 1024
     re_density: float = 2.1  # number density, gradient, surface detection
     re_laplacian: float = 4.01  # Laplacian (pressure equation, viscosity)
     kernel: str = "improved"  # eq. 3, or "classic" re/r - 1
@@ -132,7 +134,7 @@ class Solver:
             raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
         if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 4096):
             raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 4096] "
-                             "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per solve)")
+                             "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per neighbour-list rebuild)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
                            ("ghost_pressure", GHOST_PRESSURES), ("neighbor_list", NEIGHBOR_LISTS),

@@ -5,7 +5,9 @@ Two preconditioners: Jacobi, and a two-level one (Jacobi plus a coarse-grid corr
 aggregates: the unknowns inside one cell of a regular grid over the domain). Jacobi's CG needs
 iterations in proportion to the system's width in particles, which makes a step's cost per
 particle grow with N; the coarse correction removes the smooth error CG is slow on, at the price
-of one small dense Cholesky per solve [choice: benchmarks/results/solver_speed.md].
+of one small dense Cholesky, which the step forms at each neighbour-list rebuild and keeps in
+between (any SPD coarse matrix makes a valid preconditioner) [choice:
+benchmarks/results/solver_speed.md, docs/method-choices.md].
 
 With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
 surface row add to its diagonal only, which makes every connected cluster holding a surface
@@ -158,34 +160,39 @@ def galerkin(system: PressureSystem, n_aggregates: int):
     return a + jnp.diag(diagonal + jnp.where(empty, 1.0, 0.0))
 
 
-def preconditioner(system: PressureSystem, n_aggregates: int = 0):
-    """z = M^-1 r: Jacobi, plus the coarse correction P (P^T A P)^-1 P^T r when the system
-    carries aggregates (additive two-level; SPD as a sum of an SPD and a PSD term). A coarse
-    matrix whose Cholesky fails in the working precision leaves Jacobi alone."""
+def coarse_inverse(system: PressureSystem, n_aggregates: int):
+    """(P^T A P)^-1 (n_aggregates^2, dense, symmetric), the coarse part of the two-level
+    preconditioner; zeros where the coarse matrix's Cholesky fails in the working precision
+    (the preconditioner is then Jacobi alone). Formed as L^-T L^-1 from one triangular solve and
+    a product, so that each application is one small dense product instead of two triangular
+    solves, which XLA's CPU runs slowly (benchmarks/results/step_profile.md)."""
+    chol = jnp.linalg.cholesky(galerkin(system, n_aggregates))
+    usable = jnp.all(jnp.isfinite(chol))
+    eye = jnp.eye(n_aggregates, dtype=chol.dtype)
+    l_inverse = solve_triangular(jnp.where(usable, chol, eye), eye, lower=True)
+    return jnp.where(usable, l_inverse.T @ l_inverse, 0.0)
+
+
+def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse=None):
+    """z = M^-1 r: Jacobi, plus the coarse correction P C^-1 P^T r when the system carries
+    aggregates (additive two-level). `coarse` is C^-1; None: `coarse_inverse(system)`, the
+    Galerkin matrix P^T A P of this very system. Any SPD C serves: the sum of an SPD and a PSD
+    term is SPD, so a C^-1 formed from an earlier system (the step keeps the one of the last
+    neighbour-list rebuild) changes how many iterations CG takes, not where it stops."""
     inv_diag = 1.0 / system.diagonal
     if system.aggregate is None or n_aggregates == 0:
         return lambda r: inv_diag * r
     agg = system.aggregate
-    chol = jnp.linalg.cholesky(galerkin(system, n_aggregates))
-    usable = jnp.all(jnp.isfinite(chol))
-    eye = jnp.eye(n_aggregates, dtype=chol.dtype)
-    chol = jnp.where(usable, chol, eye)
-    # the coarse inverse, formed once per solve: each application is then one small dense
-    # product instead of two triangular solves, which XLA's CPU runs slowly
-    # (benchmarks/results/step_profile.md); formed as L^-T L^-1 from one triangular solve and a
-    # product (symmetric by construction), cheaper than cho_solve's two (docs/method-choices.md)
-    l_inverse = solve_triangular(chol, eye, lower=True)
-    inverse = jnp.where(usable, l_inverse.T @ l_inverse, 0.0)
+    inverse = coarse_inverse(system, n_aggregates) if coarse is None else coarse
 
     def apply(r):
-        coarse = inverse @ jax.ops.segment_sum(r, agg, n_aggregates)
-        return inv_diag * r + coarse[agg]
+        return inv_diag * r + (inverse @ jax.ops.segment_sum(r, agg, n_aggregates))[agg]
 
     return apply
 
 
 def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggregates: int = 0,
-         accumulate=None):
+         accumulate=None, coarse=None):
     """PCG from the best multiple of x0 (`solve`) by iterative refinement (residual replacement).
 
     Each pass corrects the current x by PCG on A d = r, r = b - A x the true residual, iterating
@@ -204,7 +211,7 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggre
     exact = system if acc == work else system._replace(weight=system.weight.astype(acc),
                                                         virtual=system.virtual.astype(acc))
     b_acc = b.astype(acc)
-    precondition = preconditioner(system, n_aggregates)
+    precondition = preconditioner(system, n_aggregates, coarse)
     b_norm2 = jnp.sum(b_acc * b_acc)
     tiny = jnp.finfo(work).tiny
     goal2 = ((0.25 * tol**2) * b_norm2).astype(work)
@@ -262,11 +269,14 @@ def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggre
     return x.astype(work), SolveInfo(k, residual.astype(work))
 
 
-def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates: int = 0, accumulate=None):
+def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates: int = 0, accumulate=None,
+          coarse=None):
     """x with A x = b, differentiable by an adjoint solve (not by unrolling CG).
 
     `n_aggregates` (static) is the coarse grid's size when the system carries aggregates;
-    `accumulate` (static) the precision of the refinement's residual and solution (`_pcg`).
+    `accumulate` (static) the precision of the refinement's residual and solution (`_pcg`);
+    `coarse` the coarse inverse of the two-level preconditioner (`preconditioner`), None: this
+    system's own.
 
     The warm start x0 only changes where CG starts; it carries no derivative. The same solve
     serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other
@@ -274,11 +284,11 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates:
     alpha x0 with alpha = x0.b / x0.A x0, which is x0 itself for the pressure (b ~ A x0) and
     never a worse start than zero (starting the adjoint solve from x0 itself returns garbage
     when the cotangent is small against x0; tests/test_pressure.py)."""
-    x0 = lax.stop_gradient(x0)
+    x0, coarse = lax.stop_gradient(x0), lax.stop_gradient(coarse)
     frozen = lax.stop_gradient(system)
 
     def _solve(mv, rhs):
-        return _pcg(frozen, rhs, x0, tol, maxiter, n_aggregates=n_aggregates, accumulate=accumulate)
+        return _pcg(frozen, rhs, x0, tol, maxiter, n_aggregates=n_aggregates, accumulate=accumulate, coarse=coarse)
 
     return lax.custom_linear_solve(lambda v: matvec(system, v), b, _solve, symmetric=True, has_aux=True)
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from .compile import jit, use_persistent_cache
 from .neighbors import NeighborBuilder, capacity
-from .step import Diagnostics, Model, State, stepper
+from .step import Diagnostics, Model, State, stepper, with_carried
 
 OK, NONFINITE, CG_FAILED, COURANT, ESCAPED = 0, 1, 2, 3, 4
 BATCH_AXIS = "members"  # the vmap axis of run_batch
@@ -218,7 +218,7 @@ class Simulation:
         `params` (default `params()`; or the solver's own `physics` and `excitation`).
         `on_chunk(Chunk)` is called after each completed chunk (saving, progress; an exception
         raised there stops the run after that chunk). With `throw` a failure raises RunFailed."""
-        state = self.initial_state() if state is None else state
+        state = with_carried(self.model, self.initial_state() if state is None else state)
         if params is not None:
             from .params import split
             physics, excitation = split(params, self.model)
@@ -246,7 +246,7 @@ class Simulation:
         its reason while the others go on: no exception. `sharding` (a `jax.sharding.Sharding`
         of the batch axis) places the members across devices; results do not depend on it."""
         b = int(jax.tree_util.tree_leaves(physics)[0].shape[0])
-        state = self.init_fn() if state is None else state
+        state = with_carried(self.model, self.init_fn() if state is None else state)
         if np.ndim(state.step) == 0:
             state = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b, *jnp.shape(a))), state)
         total = self._total(t_end, n_steps, int(np.max(np.asarray(state.step))))
@@ -419,7 +419,7 @@ def rollout(simulation: Simulation, state: State, neighbors, physics, excitation
         return jax.lax.scan(body, carry, ks)
 
     ks = jnp.arange(n_steps)
-    carry = (state, neighbors)
+    carry = (with_carried(simulation.model, state), neighbors)
     if checkpoint_every is None or checkpoint_every >= n_steps:
         carry, out = steps(carry, ks)
     else:

@@ -11,6 +11,7 @@ from typing import Callable, NamedTuple, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from . import operators as ops
 from . import pressure as ppe
@@ -32,6 +33,10 @@ class State(NamedTuple):
     # (N,) bool: fluid particles that left the domain (a splash above the head-room): frozen
     # where they last were inside, at rest, and out of every pair, probe and pressure row
     escaped: jnp.ndarray
+    # (C, C) the two-level preconditioner's coarse inverse, formed at the last neighbour-list
+    # rebuild and kept until the next (zeros: not formed yet); None where the scene's solve is
+    # Jacobi alone [choice: docs/method-choices.md, "The coarse matrix between rebuilds"]
+    coarse: jnp.ndarray | None = None
 
 
 class Diagnostics(NamedTuple):
@@ -130,6 +135,17 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     return Model(scene, fluid, solver, float(dt), dref, lref, forces, float(gravity), tank_acceleration)
 
 
+def with_carried(model: Model, state: State) -> State:
+    """`state` with the fields `model`'s step carries: a coarse inverse not formed yet where the
+    scene's solve is two-level and the state has none (a state built by hand, or read from a file
+    written before it was carried), so that a run's carry keeps one structure from its start."""
+    grid = ppe.coarse_grid_for(model.scene, model.solver)
+    if grid is None or state.coarse is not None:
+        return state
+    # a batch's state (leading member axis on every field) gets one per member
+    return state._replace(coarse=jnp.zeros((*jnp.shape(state.step), grid.size, grid.size), model.solver.dtype))
+
+
 def stepper(model: Model, builder):
     """Return `(init_fn, step_fn)`.
 
@@ -160,8 +176,21 @@ def stepper(model: Model, builder):
         u = jnp.zeros_like(r) if velocity is None else jnp.asarray(velocity, dtype)
         n = r.shape[0]
         p = jnp.zeros(n, dtype) if pressure is None else jnp.asarray(pressure, dtype)
-        return State(r, u, p, jnp.zeros(n, bool), jnp.asarray(0.0, dtype), jnp.asarray(0, jnp.int32),
-                     jnp.zeros(n, bool))
+        return with_carried(model, State(r, u, p, jnp.zeros(n, bool), jnp.asarray(0.0, dtype),
+                                         jnp.asarray(0, jnp.int32), jnp.zeros(n, bool)))
+
+    def coarse_inverse(system, rebuilt, previous):
+        """The coarse inverse the solve uses: `previous`, formed afresh where the neighbour list
+        was rebuilt this step or none was formed yet (a valid inverse has a positive diagonal).
+        A batch (the builder's `batch_axis`) asks once whether any member needs it, as the
+        list's update does, so that a step in which no member needs it forms none; each member
+        still takes the one it would take alone."""
+        fresh = rebuilt | ~(previous[0, 0] > 0)
+        form = lambda: ppe.coarse_inverse(lax.stop_gradient(system), coarse.size)
+        if builder.batch_axis is None:
+            return lax.cond(fresh, form, lambda: previous)
+        any_member = lax.psum(fresh.astype(jnp.int32), builder.batch_axis) > 0
+        return lax.cond(any_member, lambda: jnp.where(fresh, form(), previous), lambda: previous)
 
     def effective_gravity(t, physics, excitation):
         g = physics.gravity
@@ -170,8 +199,10 @@ def stepper(model: Model, builder):
         return g
 
     def step_fn(state: State, neighbors, physics: Physics, excitation=None):
+        state = with_carried(model, state)
         r, u = state.position, state.velocity
         active = ~state.escaped
+        listed_at = neighbors.reference_position
         t = state.step.astype(dtype) * dt  # not an accumulated sum: exact restarts, no drift
         rho = physics.density
         g_eff = effective_gravity(t, physics, excitation)
@@ -236,8 +267,12 @@ def stepper(model: Model, builder):
             b = b + (solver.virtual_weight - 1.0) * share * ppe.missing_neighbours(n_lap, lref.n0) * x0
         if dry is not None:
             b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
+        inverse = None
+        if coarse is not None:
+            rebuilt = jnp.any(neighbors.reference_position != listed_at)
+            inverse = coarse_inverse(system, rebuilt, state.coarse)
         p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
-                                0 if coarse is None else coarse.size, accumulate)
+                                0 if coarse is None else coarse.size, accumulate, inverse)
         if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
             p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref
@@ -275,7 +310,8 @@ def stepper(model: Model, builder):
         diag = Diagnostics(speed, speed * dt / l0, info.iterations, info.residual,
                            jnp.sum(surface[:n_fluid] & active[:n_fluid]).astype(jnp.int32), finite,
                            jnp.sum(escaped).astype(jnp.int32))
-        new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1, escaped)
+        new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1, escaped,
+                    inverse)
         return new, neighbors, diag
 
     return init_fn, step_fn

@@ -201,3 +201,34 @@ def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
     assert r.ok, r.message
     assert r.state.position.dtype == jnp.float32 and r.state.pressure.dtype == jnp.float32
     assert np.asarray(r.diagnostics["cg_residual"]).max() <= 1e-7
+
+
+def test_the_step_keeps_its_coarse_inverse_until_the_list_is_rebuilt():
+    """The two-level solve's coarse inverse (step.State.coarse) is formed at the first step and
+    at every step whose neighbour list was rebuilt, and carried unchanged otherwise; a stale
+    one is still a preconditioner, so every step's solve still meets cg_tol. A collapsing dam
+    break at l0 = 0.02 m (the two-level solve forced: the tank is 50 spacings wide) rebuilds its
+    list every few tens of steps: 150 steps see both kinds."""
+    c = cases.get("dam-break-2d").at_resolution(0.02)
+    c = c.override({"solver.preconditioner": "two-level"})
+    scene, model, _, _ = c.build()
+    sim = Simulation(model, 10)
+    step = jax.jit(lambda st, nb: sim.step_fn(st, nb, model.physics()))
+    state = sim.initial_state()
+    grid = ppe.coarse_grid_for(scene, model.solver)
+    assert state.coarse.shape == (grid.size, grid.size) and not np.any(np.asarray(state.coarse))
+    nbrs = sim.builder.allocate(state.position)
+    kept = formed = 0
+    for k in range(150):
+        new, new_nbrs, diag = step(state, nbrs)
+        assert float(diag.cg_residual) <= model.solver.cg_tol, k
+        rebuilt = bool(jnp.any(new_nbrs.reference_position != nbrs.reference_position))
+        same = bool(jnp.array_equal(new.coarse, state.coarse))
+        if k == 0 or rebuilt:
+            assert not same and np.all(np.diag(np.asarray(new.coarse)) > 0), k
+            formed += 1
+        else:
+            assert same, k
+            kept += 1
+        state, nbrs = new, new_nbrs
+    assert formed >= 3 and kept >= 10, (formed, kept)

@@ -14,9 +14,10 @@ from jaxmps import casefile, cases, sweep
 from jaxmps.simulate import COURANT, ESCAPED, NONFINITE, OK
 
 # 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test; float64
-# with the pressure solved to 1e-12, so that "equal" can be checked tightly
+# with the pressure solved to 1e-12, so that "equal" can be checked tightly; the two-level solve
+# forced (the tank is 20 spacings wide), whose coarse inverse each member forms at its own rebuilds
 TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0", 'solver.precision="float64"',
-        "solver.cg_tol=1e-12"]
+        "solver.cg_tol=1e-12", 'solver.preconditioner="two-level"']
 OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
 T_END = 1.0
 # Tolerances (float64, cg_tol 1e-12). vmap may evaluate the same arithmetic in another order
@@ -55,6 +56,9 @@ def test_a_batch_of_four_equals_four_separate_runs(batch):
         single = c.override({"motion.heave_omega": omega}).run(T_END)
         assert single.ok
         assert_same_probes(c, single.probes, {k: v[m] for k, v in r.batch.probes.items()})
+        # the coarse inverse it ended with was formed at the member's own last rebuild, not at
+        # another member's (a batch forms it only when some member needs it, for those that do)
+        assert np.array_equal(np.asarray(single.state.coarse), np.asarray(r.batch.state.coarse[m])), m
     # the members did respond differently: the batch is not one run copied four times
     assert np.ptp([r.batch.probes["side"][m][-1] for m in range(4)]) > 1e-4
 
