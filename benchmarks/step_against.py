@@ -18,7 +18,13 @@ only), which every version steps with its own default scheme.
 scheme's 2D tank is hexagonal: 5,897 and 16,519 particles), and settles it 40 steps itself, so
 that a version whose default scheme changed is timed on the scene it runs (`max dp` is then
 not a comparison and reads "-").
-Writes benchmarks/results/step_against.md (or --out; --own: step_against_own.md).
+--case NAME --l0 L --steps N: whole runs instead of one step, for a scene that flows (its list
+rebuilt every few tens of steps, whatever the step keeps between rebuilds paid with it): every
+version runs case NAME at spacing L for N steps from its start, the versions in turn, `--repeats`
+rounds (default 2); ms per step is the run's wall time over N (compile excluded: each version
+runs one chunk first), with the mean CG iterations per step.
+Writes benchmarks/results/step_against.md (or --out; --own: step_against_own.md; --case:
+run_against.md).
 """
 from __future__ import annotations
 
@@ -36,6 +42,7 @@ os.environ["JAXMPS_CACHE_DIR"] = "off"  # compile times are compiles
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
@@ -67,7 +74,7 @@ class Version(NamedTuple):
     iterations: int  # CG iterations of that step
     compile_s: float
     pressure: jax.Array  # after the step
-    state: list  # the leaves of the state it steps from
+    state: list  # the leaves of the state it steps from, less a coarse inverse (the versions' grids differ)
 
 
 def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False) -> Version:
@@ -88,15 +95,69 @@ def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False
     sim = simulate.Simulation(model, 40)
     if start is None:
         state = sim.run(n_steps=40).state
-    else:  # the same fields in this version's own types
-        state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(sim.init_fn()), start)
+    else:  # the same fields in this version's own types (`start` carries no coarse inverse)
+        template = sim.init_fn()
+        template = template._replace(coarse=None) if hasattr(template, "coarse") else template
+        state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), start)
     nbrs = sim.builder.allocate(state.position)  # the build depends on the positions alone
     physics = model.physics()
     fn = compile_.jit(lambda st, nb: sim.step_fn(st, nb, physics))
+    if start is not None and hasattr(state, "coarse"):
+        # the coarse inverse this version's step forms from the shared start, so that the timed
+        # step is one between rebuilds, as a settled run's is
+        state = state._replace(coarse=fn(state, nbrs)[0].coarse)
     _, compile_s = timing.timed(lambda: fn(state, nbrs)[0].position, 1)
     new, _, diag = fn(state, nbrs)
+    shared = state._replace(coarse=None) if hasattr(state, "coarse") else state
     return Version(lambda: fn(state, nbrs), scene.n_particles, int(diag.cg_iterations), compile_s, new.pressure,
-                   jax.tree_util.tree_leaves(state))
+                   jax.tree_util.tree_leaves(shared))
+
+
+def version_run(name: str, case_name: str, l0: float, n_steps: int) -> Callable:
+    """Package `name`'s run of case `case_name` at spacing `l0`: a call runs `n_steps` steps from
+    the case's start and returns (wall seconds, mean CG iterations, particles); compiled first."""
+    cases = importlib.import_module(f"{name}.cases")
+    simulate = importlib.import_module(f"{name}.simulate")
+    scene, model, _, _ = cases.get(case_name).at_resolution(l0).build()
+    sim = simulate.Simulation(model, min(n_steps, 100))
+    sim.run(n_steps=min(n_steps, 100))  # compiles the chunk
+
+    def call():
+        r = sim.run(n_steps=n_steps)
+        return r.wall_seconds, float(np.mean(r.diagnostics["cg_iterations"])), scene.n_particles
+
+    return call
+
+
+def main_runs(args, versions, names, head):
+    """--case: whole runs of one case, the versions in turn."""
+    runs = {v: version_run(names[v], args.case, args.l0, args.steps) for v in versions}
+    rounds = {v: [] for v in versions}
+    for _ in range(args.repeats):
+        for v in versions:
+            rounds[v].append(runs[v]())
+    base = np.median([w for w, _, _ in rounds[versions[0]]])
+    lines = [
+        f"# Whole runs against earlier commits: {args.case} at l0 = {args.l0:g} m, {args.steps} steps (float32, CPU)",
+        "",
+        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)} --case {args.case} "
+        f"--l0 {args.l0:g} --steps {args.steps} --repeats {args.repeats}` on {platform.processor() or platform.machine()}, "
+        f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}; `worktree` is the "
+        f"working tree (HEAD {head}). Each version runs the case from its start with its own defaults (neighbour "
+        "rebuilds and all that the step does at them included), the versions in turn, one run each per round; "
+        "ms per step: the run's wall time over its steps, per round; `ratio`: medians over the first commit's.",
+        "",
+        "| version | particles | ms per step, each round | ratio | mean CG iterations |",
+        "|---|---|---|---|---|",
+    ]
+    for v in versions:
+        walls = [w for w, _, _ in rounds[v]]
+        lines.append(f"| {v} | {rounds[v][0][2]} | {' / '.join(f'{w / args.steps * 1e3:.1f}' for w in walls)} | "
+                     f"{np.median(walls) / base:.2f} | {rounds[v][0][1]:.1f} |")
+        print(lines[-1], flush=True)
+    out = args.out or str(Path(__file__).parent / "results" / "run_against.md")
+    Path(out).write_text("\n".join(lines) + "\n")
+    print("wrote", out)
 
 
 def main():
@@ -106,8 +167,13 @@ def main():
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--own", action="store_true",
                     help="each version on its own default tank, settled by itself (see the module text)")
+    ap.add_argument("--case", default=None, help="whole runs of this case instead of one step (see the module text)")
+    ap.add_argument("--l0", type=float, default=0.005, help="--case: the particle spacing, m")
+    ap.add_argument("--steps", type=int, default=300, help="--case: steps per run")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    if args.case is not None and "--repeats" not in sys.argv:
+        args.repeats = 2
     out = args.out or str(Path(__file__).parent / "results" / ("step_against_own.md" if args.own else "step_against.md"))
     versions = [*args.commits, "worktree"]
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -116,6 +182,8 @@ def main():
     with tempfile.TemporaryDirectory(prefix="jaxmps-versions-") as tmp:
         sys.path.insert(0, tmp)
         names = {v: package(v, Path(tmp)) for v in versions}
+        if args.case is not None:
+            return main_runs(args, versions, names, head)
         for label, extent, depth, l0, dt in SCENES[:1] if args.quick else SCENES:
             first = version_step(names[versions[0]], extent, depth, l0, dt, own_packing=args.own)
             built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt,

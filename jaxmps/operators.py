@@ -1,8 +1,8 @@
 """MPS particle operators (eqs. 4-7, 9) over a Dense (N x K) neighbour layout.
 
 `pairs` computes what every operator needs once per step: the neighbour index (padding
-mapped onto the particle itself, with zero weight), r_j - r_i, |r_ij|^2 and the kernel
-weights at both radii. Every operator is then a gather and a row sum.
+mapped onto the particle itself, with zero weight), r_j - r_i, |r_ij|^2, the kernel
+weights at both radii and W / r^2 at the density radius. Every operator is then a gather and a row sum.
 
 Rows are a prefix of the particles: a `Pairs` built from the first M rows of the neighbour
 index evaluates operators at particles 0..M-1 only, gathering neighbour values from the
@@ -24,6 +24,10 @@ class Pairs(NamedTuple):
     distance: jnp.ndarray  # (N, K) |r_ij|, the root of distance2
     w_density: jnp.ndarray  # (N, K) W(r_ij) at re_density, 0 for padding
     w_laplacian: jnp.ndarray  # (N, K) W(r_ij) at re_laplacian, 0 for padding
+    # (N, K) W(r_ij) / |r_ij|^2 at re_density: the pair factor of eqs. 5-6 and the corrective
+    # matrix, formed once here rather than by each of them (the divergence's rows and the
+    # gradient's fluid rows are slices of one array)
+    w_density_r2: jnp.ndarray
 
 
 def gather(values, index):
@@ -45,7 +49,7 @@ def pairs(position, neighbor_index, l0, re_density, re_laplacian, kernel) -> Pai
     r = jnp.sqrt(d2)
     w_d = jnp.where(valid, weight(r, re_density, kernel, jnp), 0.0)
     w_l = jnp.where(valid, weight(r, re_laplacian, kernel, jnp), 0.0)
-    return Pairs(j, offset, d2, r, w_d, w_l)
+    return Pairs(j, offset, d2, r, w_d, w_l, w_d / d2)
 
 
 def listed(neighbor_index, n: int):
@@ -99,7 +103,7 @@ def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
     adjoint to the corrected divergence, D/n0 sum (phi_i A_i + phi_j A_j) r_ij / |r_ij|^2 W,
     which is eq. 5 where A = I. Exact for a linear field wherever A = M^-1, apart from the
     repulsion 2 phi_i A_i sum r_ij W / r^2 that keeps eq. 5 stable (zero on a regular lattice)."""
-    f = p.w_density / p.distance2
+    f = p.w_density_r2
     if correction is None:
         s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * f
         return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
@@ -115,7 +119,7 @@ def correction_matrix(p: Pairs, ref: ReferenceValues, dimension: int):
     lattice with a full neighbourhood, off it by O(strain) wherever the particles are deformed,
     which eqs. 5-6 turn into an O(1) error in a wave's restoring force [choice:
     docs/method-choices.md, "The corrective matrix"]."""
-    f = p.w_density / p.distance2
+    f = p.w_density_r2
     outer = p.offset[..., :, None] * p.offset[..., None, :]
     return dimension / ref.n0 * jnp.sum(f[..., None, None] * outer, axis=1)
 
@@ -156,7 +160,7 @@ def gradient_classic(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     pj = gather(phi, p.index)
     inside = p.w_density > 0
     phi_min = jnp.minimum(_rows(phi, p), jnp.min(jnp.where(inside, pj, jnp.inf), axis=1))
-    s = (pj - phi_min[:, None]) * p.w_density / p.distance2
+    s = (pj - phi_min[:, None]) * p.w_density_r2
     return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
 
 
@@ -165,7 +169,7 @@ def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
     each row's pair vectors are mapped by A_i, exact for a linear field wherever A_i = M_i^-1."""
     du = gather(u, p.index) - _rows(u, p)[:, None, :]
     e = p.offset if correction is None else _apply(correction[: p.index.shape[0], None], p.offset)
-    s = jnp.sum(du * e, axis=-1) * p.w_density / p.distance2
+    s = jnp.sum(du * e, axis=-1) * p.w_density_r2
     return dimension / ref.n0 * jnp.sum(s, axis=1)
 
 
