@@ -51,7 +51,11 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     # a settling run that stops (float32 cannot reach the tolerance on the largest systems) is
     # timed from its last good state and says so
     settle_note = "" if r.ok else r.message.split(";")[0]
-    state, nbrs = r.state, r.neighbors
+    state = r.state
+    # a list built at these positions: the timed step is one between rebuilds (what a step costs
+    # most of the time; the rebuild, and what the step forms at it, is the `rebuild` column and
+    # benchmarks/step_against.py --case)
+    nbrs = sim.builder.allocate(state.position)
     b = sim.builder
     phys = model.physics()
     l0, D = scene.l0, scene.dimension
@@ -118,7 +122,9 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     if coarse is not None:
         system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
     n_agg = 0 if coarse is None else coarse.size
-    solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg), ynn_fusions=ynn)
+    # with the coarse inverse the settled state carries, as the step between rebuilds solves
+    solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg, None, state.coarse),
+                ynn_fusions=ynn)
     x0 = state.pressure[:m] / p_ref
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
     _, info = solve(rhs, x0)
@@ -175,6 +181,9 @@ def main():
         f"Made by `.venv/bin/python benchmarks/step_cost.py{' --large' if args.large else ''}"
         f"{''.join(f' --set {x}' for x in args.set)}` on {platform.processor() or platform.machine()}, "
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
+        "Each tank is settled 40 steps and its step timed from there with a list built at those positions, so",
+        "the step timed is one between rebuilds (the two-level solve's coarse inverse is then the one the state",
+        "carries: `step.State.coarse`; a whole flowing run, rebuilds included, is benchmarks/step_against.py --case).",
         "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
         "call minus one run (the persistent compilation cache off). `update` is the neighbour update (the default sorted cell-list build) without a rebuild, `rebuild` with one;",
         "`operators` is the pair geometry at both radii, number density, surface detection, the corrective",
@@ -188,7 +197,8 @@ def main():
         "comes within the Laplacian radius), and `all-slot solve ms` the same step on all K there (the step",
         "before the Laplacian slots), timed in turn with it too;",
         "`solve` is the pressure solve from the previous pressure (tol "
-        f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi);",
+        f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi,",
+        "with the state's coarse inverse; the system assembled with the flag closure, not the stable scheme's ramp);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",
         "",
