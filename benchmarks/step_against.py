@@ -164,7 +164,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("commits", nargs="+", help="commits to time against the working tree (the first is the baseline)")
     ap.add_argument("--quick", action="store_true", help="the 6,002-particle tank only")
-    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--repeats", type=int, default=None, help="rounds (default 15; --case: 2)")
     ap.add_argument("--own", action="store_true",
                     help="each version on its own default tank, settled by itself (see the module text)")
     ap.add_argument("--case", default=None, help="whole runs of this case instead of one step (see the module text)")
@@ -172,8 +172,8 @@ def main():
     ap.add_argument("--steps", type=int, default=300, help="--case: steps per run")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    if args.case is not None and "--repeats" not in sys.argv:
-        args.repeats = 2
+    if args.repeats is None:
+        args.repeats = 2 if args.case is not None else 15
     out = args.out or str(Path(__file__).parent / "results" / ("step_against_own.md" if args.own else "step_against.md"))
     versions = [*args.commits, "worktree"]
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
