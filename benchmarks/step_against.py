@@ -95,7 +95,7 @@ def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False
     sim = simulate.Simulation(model, 40)
     if start is None:
         state = sim.run(n_steps=40).state
-    else:  # the same fields in this version's own types (`start` carries no coarse inverse)
+    else:  # the same fields in this version's own types (`start` carries no coarse inverse or space)
         template = sim.init_fn()
         template = template._replace(coarse=None) if hasattr(template, "coarse") else template
         state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), start)
@@ -103,7 +103,7 @@ def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False
     physics = model.physics()
     fn = compile_.jit(lambda st, nb: sim.step_fn(st, nb, physics))
     if start is not None and hasattr(state, "coarse"):
-        # the coarse inverse this version's step forms from the shared start, so that the timed
+        # the coarse inverse (space) this version's step forms from the shared start, so that the timed
         # step is one between rebuilds, as a settled run's is
         state = state._replace(coarse=fn(state, nbrs)[0].coarse)
     _, compile_s = timing.timed(lambda: fn(state, nbrs)[0].position, 1)

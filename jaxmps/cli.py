@@ -259,6 +259,7 @@ def cmd_run(args) -> int:
     from .plots import plot_run
     from .simulate import Simulation
     from .step import Diagnostics, State
+    from . import pressure as ppe
 
     if args.resume:
         try:
@@ -278,9 +279,11 @@ def cmd_run(args) -> int:
                       jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32),
                       # files written before escape handling have no mask: nothing had escaped
                       jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))),
-                      # the coarse inverse the next step would use (None: files from before it was
-                      # carried, or a Jacobi solve; the step then forms it afresh)
-                      None if "coarse" not in restart else jnp.asarray(restart["coarse"]))
+                      # the coarse space the next step would use (None: a Jacobi solve, or a file
+                      # from before it was carried whole; the step then forms it afresh)
+                      None if "coarse_inverse" not in restart else ppe.CoarseSpace(
+                          *(None if f"coarse_{k}" not in restart else jnp.asarray(restart[f"coarse_{k}"])
+                            for k in ppe.CoarseSpace._fields)))
         nbrs = sim.builder.restore(state.position, restart["neighbors"])
     else:
         scene, model, probes, excitation = case.build()

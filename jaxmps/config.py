@@ -12,6 +12,7 @@ GRADIENTS = ("symmetric", "classic", "corrected")
 PRECISIONS = ("float32", "float64")
 GHOST_PRESSURES = ("hydrostatic", "copy")
 PRECONDITIONERS = ("auto", "two-level", "jacobi")
+COARSE_CORRECTIONS = ("deflation", "additive")
 NEIGHBOR_LISTS = ("sorted", "jax-md")
 RESIDUAL_PRECISIONS = ("working", "float64")
 SCHEMES = ("stable", "paper")
@@ -88,6 +89,11 @@ class Solver:
     # than a per-solve Cholesky could afford: fewer CG iterations [choice: docs/method-choices.md]
     coarse_unknowns: float = 16.0
     coarse_max_cells: int = 1024
+    # how the two-level coarse part meets Jacobi: "deflation" (coarse first, Jacobi on what it
+    # left, balanced to stay symmetric: a third fewer CG iterations, each with a second coarse
+    # product) or "additive" (their sum, as until 2026-12-18) [choice: docs/method-choices.md,
+    # "Deflation"]
+    coarse_correction: str = "deflation"
     re_density: float = 2.1  # number density, gradient, surface detection
     re_laplacian: float = 4.01  # Laplacian (pressure equation, viscosity)
     kernel: str = "improved"  # eq. 3, or "classic" re/r - 1
@@ -136,7 +142,8 @@ class Solver:
             raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 4096] "
                              "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per neighbour-list rebuild)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
-                           ("preconditioner", PRECONDITIONERS), ("residual_precision", RESIDUAL_PRECISIONS),
+                           ("preconditioner", PRECONDITIONERS), ("coarse_correction", COARSE_CORRECTIONS),
+                           ("residual_precision", RESIDUAL_PRECISIONS),
                            ("ghost_pressure", GHOST_PRESSURES), ("neighbor_list", NEIGHBOR_LISTS),
                            ("packing", PACKINGS), ("surface_closure", SURFACE_CLOSURES),
                            ("surface_virtual_excess", SURFACE_VIRTUAL_EXCESS),

@@ -140,9 +140,12 @@ class RunWriter:
         if "restart" in self.f:
             del self.f["restart"]
         g = self.f.create_group("restart")
-        for name in ("position", "velocity", "pressure", "surface", "time", "step", "escaped", "coarse"):
-            if getattr(state, name) is not None:  # coarse: only where the solve is two-level
-                g.create_dataset(name, data=np.asarray(getattr(state, name)))
+        for name in ("position", "velocity", "pressure", "surface", "time", "step", "escaped"):
+            g.create_dataset(name, data=np.asarray(getattr(state, name)))
+        if state.coarse is not None:  # only where the solve is two-level: coarse_inverse, ...
+            for name, value in state.coarse._asdict().items():
+                if value is not None:
+                    g.create_dataset(f"coarse_{name}", data=np.asarray(value))
         from .neighbors import snapshot
         for key, value in snapshot(neighbors).items():
             g.create_dataset(f"neighbors_{key}", data=value)

@@ -6,7 +6,7 @@ aggregates: the unknowns inside one cell of a regular grid over the domain). Jac
 iterations in proportion to the system's width in particles, which makes a step's cost per
 particle grow with N; the coarse correction removes the smooth error CG is slow on, at the price
 of one small dense Cholesky, which the step forms at each neighbour-list rebuild and keeps in
-between (any SPD coarse matrix makes a valid preconditioner) [choice:
+between (`CoarseSpace`), applied by deflation (the default) or added to Jacobi [choice:
 benchmarks/results/solver_speed.md, docs/method-choices.md].
 
 With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
@@ -62,6 +62,10 @@ class CoarseGrid:
     @property
     def size(self) -> int:
         return math.prod(self.shape)
+
+    def reach(self, radius: float) -> int:
+        """How many cells a pair at most `radius` apart can lie apart along an axis."""
+        return max(1, math.ceil(radius / self.cell))
 
     def aggregate(self, position):
         """(M,) int32 cell of each position (clipped into the grid)."""
@@ -173,22 +177,91 @@ def coarse_inverse(system: PressureSystem, n_aggregates: int):
     return jnp.where(usable, l_inverse.T @ l_inverse, 0.0)
 
 
-def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse=None):
-    """z = M^-1 r: Jacobi, plus the coarse correction P C^-1 P^T r when the system carries
-    aggregates (additive two-level). `coarse` is C^-1; None: `coarse_inverse(system)`, the
-    Galerkin matrix P^T A P of this very system. Any SPD C serves: the sum of an SPD and a PSD
-    term is SPD, so a C^-1 formed from an earlier system (the step keeps the one of the last
-    neighbour-list rebuild) changes how many iterations CG takes, not where it stops."""
-    inv_diag = 1.0 / system.diagonal
-    if system.aggregate is None or n_aggregates == 0:
-        return lambda r: inv_diag * r
+class CoarseSpace(NamedTuple):
+    """The two-level preconditioner's coarse space, formed from one system (`coarse_space`; the
+    step forms it at each neighbour-list rebuild and keeps it until the next): the aggregation P,
+    the coarse inverse (P^T A P)^-1 and, for the deflation correction, A P."""
+
+    inverse: jnp.ndarray  # (C, C) symmetric; zeros: not formed, or its Cholesky failed
+    aggregate: jnp.ndarray  # (M,) int32: the coarse cell of each unknown (the 0/1 P)
+    # deflation only (else None): A P in the cell-offset layout, (A P)_{i, cells_oi} = coupling_oi,
+    # with `cells` ((2 s + 1)^D, M) int32 the cells within s of row i's own (s: `CoarseGrid.reach`;
+    # offset-major, so that each offset is one contiguous pass)
+    cells: jnp.ndarray | None = None
+    coupling: jnp.ndarray | None = None
+
+
+def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int | None = None) -> CoarseSpace:
+    """The coarse space of `system`, whose `aggregate` holds the cells of `grid`. With `reach`
+    (deflation), also A P, in the layout of the cells within `reach` cells of each row's own,
+    which holds every coupling of a row when `reach` is `grid.reach(radius)`, the radius the
+    system's couplings end at; None: the additive correction's, without A P."""
     agg = system.aggregate
-    inverse = coarse_inverse(system, n_aggregates) if coarse is None else coarse
+    inverse = coarse_inverse(system, grid.size)
+    if reach is None:
+        return CoarseSpace(inverse, agg)
+    shape = np.asarray(grid.shape)
+    dim = len(shape)
+    strides = np.array([math.prod(grid.shape[d + 1:]) for d in range(dim)], np.int32)
+    side = 2 * reach + 1
+    offsets = np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * dim, indexing="ij"), -1).reshape(-1, dim)
+    code_strides = np.array([side ** (dim - 1 - d) for d in range(dim)], np.int32)
+    at = jnp.stack([(agg // strides[d]) % shape[d] for d in range(dim)], -1)  # (M, D) cell coordinates
+    # each pair's offset code (0 .. side^D - 1) from its row's cell; its couplings summed by code
+    relative = jnp.clip(at[system.index] - at[:, None, :], -reach, reach) + reach
+    code = jnp.sum(relative * code_strides, -1)
+    m, width = system.index.shape[0], side**dim
+    flat = (jnp.arange(m, dtype=jnp.int32)[:, None] * width + code).ravel()
+    by_offset = jax.ops.segment_sum(system.weight.ravel(), flat, m * width).reshape(m, width)
+    centre = (width - 1) // 2
+    # (A P)_{i,c} = diagonal_i [a_i = c] - sum_k w_ik [a_jk = c]
+    coupling = (-by_offset).at[:, centre].add(system.diagonal)
+    neighbour = at[:, None, :] + offsets[None]
+    inside = jnp.all((neighbour >= 0) & (neighbour < shape), -1)
+    cells = jnp.where(inside, jnp.sum(jnp.clip(neighbour, 0, shape - 1) * strides, -1), agg[:, None])
+    return CoarseSpace(inverse, agg, cells.astype(jnp.int32).T, jnp.where(inside, coupling, 0.0).T)
 
-    def apply(r):
-        return inv_diag * r + (inverse @ jax.ops.segment_sum(r, agg, n_aggregates))[agg]
 
-    return apply
+def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse: CoarseSpace | None = None):
+    """z = M^-1 r: Jacobi, plus a coarse correction when the system carries aggregates or
+    `coarse` is given (None: the additive correction on this very system's coarse space).
+
+    Additive: z = D^-1 r + P C^-1 P^T r. Any SPD C serves (the sum of an SPD and a PSD term is
+    SPD), so a C formed from an earlier system (the step keeps the one of the last neighbour-list
+    rebuild) changes how many iterations CG takes, not where it stops.
+    Deflation (`coarse` carries A P; the balancing form "BNN" of Tang, Nabben, Vuik & Erlangga,
+    J. Sci. Comput. 39, 2009): z = (I - Q A) D^-1 (I - A Q) r + Q r, Q = P C^-1 P^T: the coarse
+    part first, Jacobi on the residual it leaves, and that Jacobi step's coarse part taken back
+    out. It is symmetric for any symmetric C and A (here both from the last rebuild) and
+    positive definite for any SPD C, so CG keeps its guarantee with a kept coarse space (the
+    cheaper one-sided forms are not symmetric; with a kept space they stalled CG at tight
+    tolerances). It removes the smooth error rather than damping it: about a third fewer
+    iterations, at two coarse products per iteration [choice: docs/method-choices.md,
+    "Deflation"]."""
+    inv_diag = 1.0 / system.diagonal
+    if coarse is None:
+        if system.aggregate is None or n_aggregates == 0:
+            return lambda r: inv_diag * r
+        coarse = CoarseSpace(coarse_inverse(system, n_aggregates), system.aggregate)
+    agg, inverse = coarse.aggregate, coarse.inverse
+    n_cells = inverse.shape[0]
+
+    def coarse_part(r):
+        return inverse @ jax.ops.segment_sum(r, agg, n_cells)
+
+    if coarse.coupling is None:
+        return lambda r: inv_diag * r + coarse_part(r)[agg]
+
+    def deflated(r):
+        y = coarse_part(r)  # C^-1 P^T r
+        # A P y, and below P^T A z = (A P)^T z, from the cell-offset layout, one offset at a time
+        # (a sum over the short offset axis vectorises badly on the CPU)
+        a_py = sum(coarse.coupling[o] * y[coarse.cells[o]] for o in range(coarse.cells.shape[0]))
+        z = inv_diag * (r - a_py)
+        transposed = jax.ops.segment_sum((coarse.coupling * z).ravel(), coarse.cells.ravel(), n_cells)
+        return z + (y - inverse @ transposed)[agg]
+
+    return deflated
 
 
 def _pcg(system: PressureSystem, b, x0, tol, maxiter, restarts: int = 3, n_aggregates: int = 0,
@@ -275,8 +348,8 @@ def solve(system: PressureSystem, b, x0, tol: float, maxiter: int, n_aggregates:
 
     `n_aggregates` (static) is the coarse grid's size when the system carries aggregates;
     `accumulate` (static) the precision of the refinement's residual and solution (`_pcg`);
-    `coarse` the coarse inverse of the two-level preconditioner (`preconditioner`), None: this
-    system's own.
+    `coarse` the two-level preconditioner's `CoarseSpace` (`preconditioner`), None: the
+    additive one of this system.
 
     The warm start x0 only changes where CG starts; it carries no derivative. The same solve
     serves the tangent and the adjoint (transpose) systems, whose right-hand sides have other

@@ -33,10 +33,11 @@ class State(NamedTuple):
     # (N,) bool: fluid particles that left the domain (a splash above the head-room): frozen
     # where they last were inside, at rest, and out of every pair, probe and pressure row
     escaped: jnp.ndarray
-    # (C, C) the two-level preconditioner's coarse inverse, formed at the last neighbour-list
-    # rebuild and kept until the next (zeros: not formed yet); None where the scene's solve is
-    # Jacobi alone [choice: docs/method-choices.md, "The coarse matrix between rebuilds"]
-    coarse: jnp.ndarray | None = None
+    # the two-level preconditioner's coarse space (pressure.CoarseSpace: aggregates, coarse
+    # inverse, A P), formed at the last neighbour-list rebuild and kept until the next (a zero
+    # inverse: not formed yet); None where the scene's solve is Jacobi alone [choice:
+    # docs/method-choices.md, "The coarse matrix between rebuilds"]
+    coarse: ppe.CoarseSpace | None = None
 
 
 class Diagnostics(NamedTuple):
@@ -136,14 +137,30 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
 
 
 def with_carried(model: Model, state: State) -> State:
-    """`state` with the fields `model`'s step carries: a coarse inverse not formed yet where the
+    """`state` with the fields `model`'s step carries: a coarse space not formed yet where the
     scene's solve is two-level and the state has none (a state built by hand, or read from a file
     written before it was carried), so that a run's carry keeps one structure from its start."""
     grid = ppe.coarse_grid_for(model.scene, model.solver)
     if grid is None or state.coarse is not None:
         return state
     # a batch's state (leading member axis on every field) gets one per member
-    return state._replace(coarse=jnp.zeros((*jnp.shape(state.step), grid.size, grid.size), model.solver.dtype))
+    lead, m = jnp.shape(state.step), model.scene.n_rows
+    inverse = jnp.zeros((*lead, grid.size, grid.size), model.solver.dtype)
+    aggregate = jnp.zeros((*lead, m), jnp.int32)
+    reach = coarse_reach(model, grid)
+    if reach is None:
+        return state._replace(coarse=ppe.CoarseSpace(inverse, aggregate))
+    width = (2 * reach + 1) ** model.scene.dimension
+    return state._replace(coarse=ppe.CoarseSpace(inverse, aggregate, jnp.zeros((*lead, width, m), jnp.int32),
+                                                 jnp.zeros((*lead, width, m), model.solver.dtype)))
+
+
+def coarse_reach(model: Model, grid) -> int | None:
+    """The reach of A P's cell-offset layout for the deflation correction (pressure.coarse_space);
+    None for the additive correction, which keeps no A P."""
+    if model.solver.coarse_correction != "deflation":
+        return None
+    return grid.reach(model.solver.re_laplacian * model.scene.l0)
 
 
 def stepper(model: Model, builder):
@@ -167,6 +184,7 @@ def stepper(model: Model, builder):
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
     coarse = ppe.coarse_grid_for(scene, solver)
+    reach = None if coarse is None else coarse_reach(model, coarse)
     accumulate = jnp.float64 if solver.residual_precision == "float64" else None
 
     def init_fn(position=None, velocity=None, pressure=None) -> State:
@@ -179,18 +197,19 @@ def stepper(model: Model, builder):
         return with_carried(model, State(r, u, p, jnp.zeros(n, bool), jnp.asarray(0.0, dtype),
                                          jnp.asarray(0, jnp.int32), jnp.zeros(n, bool)))
 
-    def coarse_inverse(system, rebuilt, previous):
-        """The coarse inverse the solve uses: `previous`, formed afresh where the neighbour list
+    def coarse_space(system, rebuilt, previous):
+        """The coarse space the solve uses: `previous`, formed afresh where the neighbour list
         was rebuilt this step or none was formed yet (a valid inverse has a positive diagonal).
         A batch (the builder's `batch_axis`) asks once whether any member needs it, as the
         list's update does, so that a step in which no member needs it forms none; each member
         still takes the one it would take alone."""
-        fresh = rebuilt | ~(previous[0, 0] > 0)
-        form = lambda: ppe.coarse_inverse(lax.stop_gradient(system), coarse.size)
+        fresh = rebuilt | ~(previous.inverse[0, 0] > 0)
+        form = lambda: ppe.coarse_space(lax.stop_gradient(system), coarse, reach)
         if builder.batch_axis is None:
             return lax.cond(fresh, form, lambda: previous)
         any_member = lax.psum(fresh.astype(jnp.int32), builder.batch_axis) > 0
-        return lax.cond(any_member, lambda: jnp.where(fresh, form(), previous), lambda: previous)
+        pick = lambda: jax.tree_util.tree_map(lambda a, b: jnp.where(fresh, a, b), form(), previous)
+        return lax.cond(any_member, pick, lambda: previous)
 
     def effective_gravity(t, physics, excitation):
         g = physics.gravity
@@ -267,12 +286,12 @@ def stepper(model: Model, builder):
             b = b + (solver.virtual_weight - 1.0) * share * ppe.missing_neighbours(n_lap, lref.n0) * x0
         if dry is not None:
             b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
-        inverse = None
+        space = None
         if coarse is not None:
             rebuilt = jnp.any(neighbors.reference_position != listed_at)
-            inverse = coarse_inverse(system, rebuilt, state.coarse)
+            space = coarse_space(system, rebuilt, state.coarse)
         p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
-                                0 if coarse is None else coarse.size, accumulate, inverse)
+                                0 if coarse is None else coarse.size, accumulate, space)
         if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
             p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref
@@ -311,7 +330,7 @@ def stepper(model: Model, builder):
                            jnp.sum(surface[:n_fluid] & active[:n_fluid]).astype(jnp.int32), finite,
                            jnp.sum(escaped).astype(jnp.int32))
         new = State(r_new, u_new, p, surface_all, (state.step + 1).astype(dtype) * dt, state.step + 1, escaped,
-                    inverse)
+                    space)
         return new, neighbors, diag
 
     return init_fn, step_fn

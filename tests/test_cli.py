@@ -18,7 +18,7 @@ from jaxmps import casefile
 JAXMPS = [sys.executable, "-m", "jaxmps"]
 # 80 fluid particles, 5 ms steps, 10-step chunks: each run is mostly the compile (about 8 s)
 # the two-level solve forced (the tank is only 20 spacings wide), so that a resumed run must carry
-# the coarse inverse its uninterrupted twin kept between rebuilds (step.State.coarse)
+# the coarse space its uninterrupted twin kept between rebuilds (step.State.coarse)
 TINY = ["--set", "scene.l0=0.05", "--set", "time.dt=0.005", "--set", "time.chunk_steps=10",
         "--set", 'solver.preconditioner="two-level"']
 
@@ -110,7 +110,8 @@ def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
     with h5py.File(d / "full/run.h5") as a, h5py.File(d / "cut/run.h5") as b:
         for k in ("probes/time", "probes/bottom-centre", "probes/centre", "diagnostics/cg_iterations",
                   "diagnostics/cg_residual", "restart/position", "restart/velocity", "restart/pressure",
-                  "restart/coarse"):
+                  "restart/coarse_inverse", "restart/coarse_aggregate", "restart/coarse_cells",
+                  "restart/coarse_coupling"):
             assert np.array_equal(a[k][()], b[k][()]), k  # bit for bit (same machine, same build)
         assert b.attrs["status_code"] == 0
         # the frames cut back on resume took their ParaView views along; the index names each once

@@ -96,6 +96,31 @@ def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
     assert int(info_t.iterations) < 0.8 * int(info_j.iterations), (int(info_t.iterations), int(info_j.iterations))
 
 
+def test_the_deflation_correction_holds_a_p_and_saves_iterations(rng):
+    """The coarse space's A P (cell-offset layout, `pressure.coarse_space`) equals the dense
+    product A P, and the deflation correction reaches the same residual in fewer iterations
+    than the additive one (this small tank: measured 17 against 21 at tol 1e-6 from zero; 13 against 20 from a step's warm start at 5,897 and 16,519 unknowns,
+    docs/method-choices.md, "Deflation"). float64: the products agree to round-off."""
+    s, two, _ = system_of("still-water-2d", "float64", "two-level")
+    grid = _grid(s)
+    reach = grid.reach(4.01 * s.l0)
+    space = ppe.coarse_space(two, grid, reach)
+    A = np.asarray(ppe.dense_matrix(two), float)
+    P = np.zeros((s.n_rows, grid.size))
+    P[np.arange(s.n_rows), np.asarray(two.aggregate)] = 1.0
+    AP = np.zeros_like(P)
+    np.add.at(AP, (np.arange(s.n_rows)[None, :], np.asarray(space.cells)), np.asarray(space.coupling))
+    np.testing.assert_allclose(AP, A @ P, rtol=0, atol=1e-12 * np.abs(A).max())
+    b = jnp.asarray(A @ rng.standard_normal(s.n_rows) + rng.standard_normal(s.n_rows))
+    _, additive = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, grid.size, coarse=ppe.coarse_space(two, grid))
+    x, deflated = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, grid.size, coarse=space)
+    assert float(deflated.residual) <= 1e-6 and float(additive.residual) <= 1e-6
+    np.testing.assert_allclose(np.asarray(x), np.linalg.solve(A, np.asarray(b)), rtol=0,
+                               atol=1e-6 * 2e3 * np.abs(np.linalg.solve(A, np.asarray(b))).max())
+    assert int(deflated.iterations) < 0.9 * int(additive.iterations), (int(deflated.iterations),
+                                                                      int(additive.iterations))
+
+
 def test_a_run_is_the_same_with_either_preconditioner():
     """The preconditioner changes where CG goes, not where it stops: 50 steps of the still-water
     tank with the two-level and with the Jacobi preconditioner agree to the spread that cg_tol
@@ -203,12 +228,12 @@ def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
     assert np.asarray(r.diagnostics["cg_residual"]).max() <= 1e-7
 
 
-def test_the_step_keeps_its_coarse_inverse_until_the_list_is_rebuilt():
-    """The two-level solve's coarse inverse (step.State.coarse) is formed at the first step and
-    at every step whose neighbour list was rebuilt, and carried unchanged otherwise; a stale
-    one is still a preconditioner, so every step's solve still meets cg_tol. A collapsing dam
-    break at l0 = 0.02 m (the two-level solve forced: the tank is 50 spacings wide) rebuilds its
-    list every few tens of steps: 150 steps see both kinds."""
+def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
+    """The two-level solve's coarse space (step.State.coarse: aggregates, coarse inverse, A P) is
+    formed at the first step and at every step whose neighbour list was rebuilt, and carried
+    unchanged otherwise; a stale one is still a preconditioner, so every step's solve still
+    meets cg_tol. A collapsing dam break at l0 = 0.02 m (the two-level solve forced: the tank is
+    50 spacings wide) rebuilds its list every few tens of steps: 150 steps see both kinds."""
     c = cases.get("dam-break-2d").at_resolution(0.02)
     c = c.override({"solver.preconditioner": "two-level"})
     scene, model, _, _ = c.build()
@@ -216,19 +241,23 @@ def test_the_step_keeps_its_coarse_inverse_until_the_list_is_rebuilt():
     step = jax.jit(lambda st, nb: sim.step_fn(st, nb, model.physics()))
     state = sim.initial_state()
     grid = ppe.coarse_grid_for(scene, model.solver)
-    assert state.coarse.shape == (grid.size, grid.size) and not np.any(np.asarray(state.coarse))
+    width = 3 ** scene.dimension  # cells at least the Laplacian radius wide: reach 1
+    assert grid.reach(model.solver.re_laplacian * scene.l0) == 1
+    assert state.coarse.inverse.shape == (grid.size, grid.size) and not np.any(np.asarray(state.coarse.inverse))
+    assert state.coarse.coupling.shape == state.coarse.cells.shape == (width, scene.n_rows)
     nbrs = sim.builder.allocate(state.position)
     kept = formed = 0
     for k in range(150):
         new, new_nbrs, diag = step(state, nbrs)
         assert float(diag.cg_residual) <= model.solver.cg_tol, k
         rebuilt = bool(jnp.any(new_nbrs.reference_position != nbrs.reference_position))
-        same = bool(jnp.array_equal(new.coarse, state.coarse))
+        same = [bool(jnp.array_equal(a, b)) for a, b in zip(new.coarse, state.coarse)]
         if k == 0 or rebuilt:
-            assert not same and np.all(np.diag(np.asarray(new.coarse)) > 0), k
+            # the inverse and A P are new (the aggregates may not be: few particles change cells)
+            assert not same[0] and not same[3] and np.all(np.diag(np.asarray(new.coarse.inverse)) > 0), k
             formed += 1
         else:
-            assert same, k
+            assert all(same), k
             kept += 1
         state, nbrs = new, new_nbrs
     assert formed >= 3 and kept >= 10, (formed, kept)

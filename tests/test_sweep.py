@@ -56,9 +56,10 @@ def test_a_batch_of_four_equals_four_separate_runs(batch):
         single = c.override({"motion.heave_omega": omega}).run(T_END)
         assert single.ok
         assert_same_probes(c, single.probes, {k: v[m] for k, v in r.batch.probes.items()})
-        # the coarse inverse it ended with was formed at the member's own last rebuild, not at
+        # the coarse space it ended with was formed at the member's own last rebuild, not at
         # another member's (a batch forms it only when some member needs it, for those that do)
-        assert np.array_equal(np.asarray(single.state.coarse), np.asarray(r.batch.state.coarse[m])), m
+        for name, alone in single.state.coarse._asdict().items():
+            assert np.array_equal(np.asarray(alone), np.asarray(getattr(r.batch.state.coarse, name)[m])), (m, name)
     # the members did respond differently: the batch is not one run copied four times
     assert np.ptp([r.batch.probes["side"][m][-1] for m in range(4)]) > 1e-4
 
