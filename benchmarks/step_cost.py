@@ -122,7 +122,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     if coarse is not None:
         system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
     n_agg = 0 if coarse is None else coarse.size
-    # with the coarse inverse the settled state carries, as the step between rebuilds solves
+    # with the coarse space the settled state carries, as the step between rebuilds solves
     solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg, None, state.coarse),
                 ynn_fusions=ynn)
     x0 = state.pressure[:m] / p_ref
@@ -198,7 +198,7 @@ def main():
         "before the Laplacian slots), timed in turn with it too;",
         "`solve` is the pressure solve from the previous pressure (tol "
         f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi,",
-        "with the state's coarse inverse; the system assembled with the flag closure, not the stable scheme's ramp);",
+        "with the state's coarse space; the system assembled with the flag closure, not the stable scheme's ramp);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",
         "",

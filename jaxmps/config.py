@@ -91,7 +91,7 @@ class Solver:
     coarse_max_cells: int = 1024
     # how the two-level coarse part meets Jacobi: "deflation" (coarse first, Jacobi on what it
     # left, balanced to stay symmetric: a third fewer CG iterations, each with a second coarse
-    # product) or "additive" (their sum, as until 2026-12-18) [choice: docs/method-choices.md,
+    # product) or "additive" (their sum, the earlier default) [choice: docs/method-choices.md,
     # "Deflation"]
     coarse_correction: str = "deflation"
     re_density: float = 2.1  # number density, gradient, surface detection

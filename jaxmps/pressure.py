@@ -222,6 +222,18 @@ def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int | None = N
     return CoarseSpace(inverse, agg, cells.astype(jnp.int32).T, jnp.where(inside, coupling, 0.0).T)
 
 
+def unformed_space(grid: CoarseGrid, n_unknowns: int, reach: int | None, dtype, lead=()) -> CoarseSpace:
+    """A coarse space of `coarse_space`'s shapes (with leading axes `lead`, one per batch member)
+    not formed yet: a zero inverse, which the step replaces at its first solve."""
+    inverse = jnp.zeros((*lead, grid.size, grid.size), dtype)
+    aggregate = jnp.zeros((*lead, n_unknowns), jnp.int32)
+    if reach is None:
+        return CoarseSpace(inverse, aggregate)
+    width = (2 * reach + 1) ** len(grid.shape)
+    return CoarseSpace(inverse, aggregate, jnp.zeros((*lead, width, n_unknowns), jnp.int32),
+                       jnp.zeros((*lead, width, n_unknowns), dtype))
+
+
 def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse: CoarseSpace | None = None):
     """z = M^-1 r: Jacobi, plus a coarse correction when the system carries aggregates or
     `coarse` is given (None: the additive correction on this very system's coarse space).

@@ -144,15 +144,8 @@ def with_carried(model: Model, state: State) -> State:
     if grid is None or state.coarse is not None:
         return state
     # a batch's state (leading member axis on every field) gets one per member
-    lead, m = jnp.shape(state.step), model.scene.n_rows
-    inverse = jnp.zeros((*lead, grid.size, grid.size), model.solver.dtype)
-    aggregate = jnp.zeros((*lead, m), jnp.int32)
-    reach = coarse_reach(model, grid)
-    if reach is None:
-        return state._replace(coarse=ppe.CoarseSpace(inverse, aggregate))
-    width = (2 * reach + 1) ** model.scene.dimension
-    return state._replace(coarse=ppe.CoarseSpace(inverse, aggregate, jnp.zeros((*lead, width, m), jnp.int32),
-                                                 jnp.zeros((*lead, width, m), model.solver.dtype)))
+    return state._replace(coarse=ppe.unformed_space(grid, model.scene.n_rows, coarse_reach(model, grid),
+                                                    model.solver.dtype, jnp.shape(state.step)))
 
 
 def coarse_reach(model: Model, grid) -> int | None:

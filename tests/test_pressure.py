@@ -99,7 +99,8 @@ def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
 def test_the_deflation_correction_holds_a_p_and_saves_iterations(rng):
     """The coarse space's A P (cell-offset layout, `pressure.coarse_space`) equals the dense
     product A P, and the deflation correction reaches the same residual in fewer iterations
-    than the additive one (this small tank: measured 17 against 21 at tol 1e-6 from zero; 13 against 20 from a step's warm start at 5,897 and 16,519 unknowns,
+    than the additive one (this small tank: measured 17 against 21 at tol 1e-6 from zero; 13-14
+    against 20 from a step's warm start in the 5,897- and 16,519-particle tanks,
     docs/method-choices.md, "Deflation"). float64: the products agree to round-off."""
     s, two, _ = system_of("still-water-2d", "float64", "two-level")
     grid = _grid(s)

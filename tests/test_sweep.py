@@ -15,7 +15,7 @@ from jaxmps.simulate import COURANT, ESCAPED, NONFINITE, OK
 
 # 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test; float64
 # with the pressure solved to 1e-12, so that "equal" can be checked tightly; the two-level solve
-# forced (the tank is 20 spacings wide), whose coarse inverse each member forms at its own rebuilds
+# forced (the tank is 20 spacings wide), whose coarse space each member forms at its own rebuilds
 TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0", 'solver.precision="float64"',
         "solver.cg_tol=1e-12", 'solver.preconditioner="two-level"']
 OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
