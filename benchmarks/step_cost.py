@@ -182,7 +182,7 @@ def main():
         f"{''.join(f' --set {x}' for x in args.set)}` on {platform.processor() or platform.machine()}, "
         f"{jax.devices()[0].device_kind}, jax {jax.__version__}, Python {sys.version.split()[0]}.",
         "Each tank is settled 40 steps and its step timed from there with a list built at those positions, so",
-        "the step timed is one between rebuilds (the two-level solve's coarse inverse is then the one the state",
+        "the step timed is one between rebuilds (the two-level solve's coarse space is then the one the state",
         "carries: `step.State.coarse`; a whole flowing run, rebuilds included, is benchmarks/step_against.py --case).",
         "Medians of 10 runs (3 above 50,000 particles) after warm-up (block_until_ready); compile time is the first",
         "call minus one run (the persistent compilation cache off). `update` is the neighbour update (the default sorted cell-list build) without a rebuild, `rebuild` with one;",

@@ -280,8 +280,9 @@ def cmd_run(args) -> int:
                       # files written before escape handling have no mask: nothing had escaped
                       jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))),
                       # the coarse space the next step would use (None: a Jacobi solve, or a file
-                      # from before it was carried whole; the step then forms it afresh)
-                      None if "coarse_inverse" not in restart else ppe.CoarseSpace(
+                      # from before it was carried whole and factored by slabs; the step then
+                      # forms it afresh)
+                      None if "coarse_lower" not in restart else ppe.CoarseSpace(
                           *(None if f"coarse_{k}" not in restart else jnp.asarray(restart[f"coarse_{k}"])
                             for k in ppe.CoarseSpace._fields)))
         nbrs = sim.builder.restore(state.position, restart["neighbors"])

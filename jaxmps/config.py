@@ -85,10 +85,12 @@ class Solver:
     # which grows with that width, makes it pay), else Jacobi [choice: benchmarks/solver_speed.py]
     preconditioner: str = "auto"
     coarse_from: float = 80.0
-    # formed at each neighbour-list rebuild, not each solve (step.State.coarse), so finer cells
-    # than a per-solve Cholesky could afford: fewer CG iterations [choice: docs/method-choices.md]
+    # formed at each neighbour-list rebuild, not each solve (step.State.coarse), and factored by
+    # slabs (pressure.coarse_factor, work in proportion to the cells), so the cells keep about
+    # `coarse_unknowns` unknowns up to large N: CG's iterations stay nearly flat in N
+    # [choice: docs/method-choices.md, "Coarse matrix by slabs"]
     coarse_unknowns: float = 16.0
-    coarse_max_cells: int = 1024
+    coarse_max_cells: int = 16384
     # how the two-level coarse part meets Jacobi: "deflation" (coarse first, Jacobi on what it
     # left, balanced to stay symmetric: a third fewer CG iterations, each with a second coarse
     # product) or "additive" (their sum, the earlier default) [choice: docs/method-choices.md,
@@ -138,9 +140,10 @@ class Solver:
             raise ValueError(f"solver.cpu_ynn_fusions: {self.cpu_ynn_fusions!r} must be True or False")
         if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):
             raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
-        if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 4096):
-            raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 4096] "
-                             "(the coarse matrix is dense: its Cholesky costs cells^3 / 3 per neighbour-list rebuild)")
+        if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 262144):
+            raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 262144] "
+                             "(the coarse factors hold 2 x cells x cells-a-slab numbers, formed at each "
+                             "neighbour-list rebuild)")
         for f, allowed in (("kernel", KERNELS), ("gradient", GRADIENTS), ("precision", PRECISIONS),
                            ("preconditioner", PRECONDITIONERS), ("coarse_correction", COARSE_CORRECTIONS),
                            ("residual_precision", RESIDUAL_PRECISIONS),

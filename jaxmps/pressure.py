@@ -4,10 +4,11 @@ solved matrix-free by preconditioned conjugate gradient.
 Two preconditioners: Jacobi, and a two-level one (Jacobi plus a coarse-grid correction on
 aggregates: the unknowns inside one cell of a regular grid over the domain). Jacobi's CG needs
 iterations in proportion to the system's width in particles, which makes a step's cost per
-particle grow with N; the coarse correction removes the smooth error CG is slow on, at the price
-of one small dense Cholesky, which the step forms at each neighbour-list rebuild and keeps in
-between (`CoarseSpace`), applied by deflation (the default) or added to Jacobi [choice:
-benchmarks/results/solver_speed.md, docs/method-choices.md].
+particle grow with N; the coarse correction removes the smooth error CG is slow on. Its coarse
+matrix is block tridiagonal over slabs of the grid, factored block by block (`coarse_factor`)
+at each neighbour-list rebuild and kept in between (`CoarseSpace`), so its cost grows with the
+number of cells, not their square; it is applied by deflation (the default) or added to Jacobi
+[choice: benchmarks/results/solver_speed.md, docs/method-choices.md].
 
 With the sign flipped the MPS Laplacian is symmetric; the virtual atmospheric particles of a
 surface row add to its diagonal only, which makes every connected cluster holding a surface
@@ -67,6 +68,13 @@ class CoarseGrid:
         """How many cells a pair at most `radius` apart can lie apart along an axis."""
         return max(1, math.ceil(radius / self.cell))
 
+    def slabs(self, reach: int) -> tuple[int, int]:
+        """(slabs, cells a slab): the grid cut across its first axis into slabs `reach` cells
+        thick (the last one padded with empty cells), so that cells coupled within `reach` lie
+        in the same or adjacent slabs and the coarse matrix is block tridiagonal. Cells are
+        numbered first axis major (`aggregate`), so slab s holds cells s B .. (s + 1) B - 1."""
+        return math.ceil(self.shape[0] / reach), reach * math.prod(self.shape[1:])
+
     def aggregate(self, position):
         """(M,) int32 cell of each position (clipped into the grid)."""
         c = jnp.floor((position - jnp.asarray(self.origin, position.dtype)) / self.cell).astype(jnp.int32)
@@ -77,7 +85,8 @@ class CoarseGrid:
 
 def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int) -> CoarseGrid:
     """Cells of about `unknowns_per_cell` unknowns (averaged over the whole domain, head-room
-    included), at most `max_cells` of them: the coarse Cholesky costs max_cells^3 / 3 per solve."""
+    included), at most `max_cells` of them (fewer cells than that keep more unknowns each, and CG
+    then needs more iterations)."""
     lo, hi = np.asarray(domain_lo, float), np.asarray(domain_hi, float)
     extent = hi - lo
     cell = float((np.prod(extent) * unknowns_per_cell / max(n_unknowns, 1)) ** (1.0 / len(extent)))
@@ -151,38 +160,87 @@ def matvec(system: PressureSystem, x):
     return jnp.sum(system.weight * (x[:, None] - gather(x, system.index)), axis=1) + system.virtual * x
 
 
-def galerkin(system: PressureSystem, n_aggregates: int):
-    """The coarse matrix P^T A P (n_aggregates^2, dense), P the 0/1 aggregation; an empty cell
-    gets a unit diagonal (it decouples)."""
+def coarse_blocks(system: PressureSystem, n_slabs: int, slab_cells: int):
+    """The coarse matrix P^T A P (P the 0/1 aggregation) as its blocks over slabs of
+    `slab_cells` cells (`CoarseGrid.slabs`): the diagonal blocks C_ss and those below them,
+    C_s,s-1 (each (n_slabs, B, B); the first slab's is zero). The blocks above are their
+    transposes (A is symmetric), and no cells two slabs apart are coupled. An empty cell (the
+    padding of the last slab too) gets a unit diagonal: it decouples."""
     agg = system.aggregate
-    nc = n_aggregates
-    rows = jnp.broadcast_to(agg[:, None], system.index.shape)
-    flat = (rows * nc + agg[system.index]).ravel()
-    a = jnp.zeros(nc * nc, system.weight.dtype).at[flat].add(-system.weight.ravel()).reshape(nc, nc)
-    diagonal = jax.ops.segment_sum(system.diagonal, agg, nc)
-    empty = jax.ops.segment_sum(jnp.ones_like(system.virtual), agg, nc) == 0
-    return a + jnp.diag(diagonal + jnp.where(empty, 1.0, 0.0))
+    b = slab_cells
+    size = n_slabs * b * b
+    row = jnp.broadcast_to(agg[:, None], system.index.shape)
+    col = agg[system.index]
+    rs, rl, cs, cl = row // b, row % b, col // b, col % b
+    at = (rs * b + rl) * b + cl
+    weight = -system.weight
+    # a pair in the slab before its row's goes below the diagonal; one in the slab after is
+    # the transpose of its partner's, and left out (out of range: dropped)
+    diagonal = jnp.zeros(size, weight.dtype).at[jnp.where(cs == rs, at, size)].add(weight, mode="drop")
+    below = jnp.zeros(size, weight.dtype).at[jnp.where(cs == rs - 1, at, size)].add(weight, mode="drop")
+    on_diagonal = jax.ops.segment_sum(system.diagonal, agg, n_slabs * b)
+    empty = jax.ops.segment_sum(jnp.ones_like(system.virtual), agg, n_slabs * b) == 0
+    on_diagonal = (on_diagonal + jnp.where(empty, 1.0, 0.0)).reshape(n_slabs, b)
+    diagonal = diagonal.reshape(n_slabs, b, b) + on_diagonal[:, :, None] * jnp.eye(b, dtype=weight.dtype)
+    return diagonal, below.reshape(n_slabs, b, b)
 
 
-def coarse_inverse(system: PressureSystem, n_aggregates: int):
-    """(P^T A P)^-1 (n_aggregates^2, dense, symmetric), the coarse part of the two-level
-    preconditioner; zeros where the coarse matrix's Cholesky fails in the working precision
-    (the preconditioner is then Jacobi alone). Formed as L^-T L^-1 from one triangular solve and
-    a product, so that each application is one small dense product instead of two triangular
-    solves, which XLA's CPU runs slowly (benchmarks/results/step_profile.md)."""
-    chol = jnp.linalg.cholesky(galerkin(system, n_aggregates))
-    usable = jnp.all(jnp.isfinite(chol))
-    eye = jnp.eye(n_aggregates, dtype=chol.dtype)
-    l_inverse = solve_triangular(jnp.where(usable, chol, eye), eye, lower=True)
-    return jnp.where(usable, l_inverse.T @ l_inverse, 0.0)
+def coarse_factor(system: PressureSystem, n_slabs: int, slab_cells: int):
+    """The block LDL^T factors of the coarse matrix (`coarse_blocks`): for each slab s the
+    inverse of its Schur complement S_s = C_ss - G_s C_s,s-1^T and G_s = C_s,s-1 S_s-1^-1, from
+    one pass over the slabs. `coarse_solve` applies C^-1 from them in two passes of small dense
+    products: n_slabs B^2 work against the (n_slabs B)^2 of a dense inverse, and n_slabs B^3 to
+    form against (n_slabs B)^3 / 3. One slab is the dense inverse. Zeros where a block's
+    Cholesky fails in the working precision (the preconditioner is then Jacobi alone). Each
+    inverse is formed as L^-T L^-1 from one triangular solve and a product, so that applying it
+    is a product, not two triangular solves, which XLA's CPU runs slowly
+    (benchmarks/results/step_profile.md)."""
+    diagonal, below = coarse_blocks(system, n_slabs, slab_cells)
+    eye = jnp.eye(slab_cells, dtype=diagonal.dtype)
+
+    def slab(carry, blocks):
+        previous_inverse, usable = carry
+        d, e = blocks
+        g = e @ previous_inverse
+        chol = jnp.linalg.cholesky(d - g @ e.T)
+        ok = jnp.all(jnp.isfinite(chol))
+        l_inverse = solve_triangular(jnp.where(ok, chol, eye), eye, lower=True)
+        inverse = l_inverse.T @ l_inverse
+        return (inverse, usable & ok), (inverse, g)
+
+    (_, usable), (inverse, lower) = lax.scan(slab, (jnp.zeros_like(eye), jnp.bool_(True)), (diagonal, below))
+    return jnp.where(usable, inverse, 0.0), jnp.where(usable, lower, 0.0)
+
+
+def coarse_solve(inverse, lower, r):
+    """C^-1 r from `coarse_factor`'s factors ((n_slabs, B, B) each) for r of n_slabs B cells:
+    y_s = r_s - G_s y_s-1 forward, x_s = S_s^-1 y_s - G_s+1^T x_s+1 back."""
+    n_slabs, b = inverse.shape[:2]
+
+    def forward(y, slab):
+        g, r_s = slab
+        y = r_s - g @ y
+        return y, y
+
+    _, y = lax.scan(forward, jnp.zeros(b, r.dtype), (lower, r.reshape(n_slabs, b)))
+
+    def back(carried, slab):  # carried: G_s+1^T x_s+1
+        s_inverse, g, y_s = slab
+        x = s_inverse @ y_s - carried
+        return x @ g, x
+
+    _, x = lax.scan(back, jnp.zeros(b, r.dtype), (inverse, lower, y), reverse=True)
+    return x.reshape(-1)
 
 
 class CoarseSpace(NamedTuple):
     """The two-level preconditioner's coarse space, formed from one system (`coarse_space`; the
     step forms it at each neighbour-list rebuild and keeps it until the next): the aggregation P,
-    the coarse inverse (P^T A P)^-1 and, for the deflation correction, A P."""
+    the factors of the coarse matrix P^T A P (`coarse_factor`) and, for the deflation
+    correction, A P."""
 
-    inverse: jnp.ndarray  # (C, C) symmetric; zeros: not formed, or its Cholesky failed
+    inverse: jnp.ndarray  # (slabs, B, B): each slab's S_s^-1; zeros: not formed, or a Cholesky failed
+    lower: jnp.ndarray  # (slabs, B, B): G_s of the block factorization
     aggregate: jnp.ndarray  # (M,) int32: the coarse cell of each unknown (the 0/1 P)
     # deflation only (else None): A P in the cell-offset layout, (A P)_{i, cells_oi} = coupling_oi,
     # with `cells` ((2 s + 1)^D, M) int32 the cells within s of row i's own (s: `CoarseGrid.reach`;
@@ -191,15 +249,15 @@ class CoarseSpace(NamedTuple):
     coupling: jnp.ndarray | None = None
 
 
-def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int | None = None) -> CoarseSpace:
-    """The coarse space of `system`, whose `aggregate` holds the cells of `grid`. With `reach`
-    (deflation), also A P, in the layout of the cells within `reach` cells of each row's own,
-    which holds every coupling of a row when `reach` is `grid.reach(radius)`, the radius the
-    system's couplings end at; None: the additive correction's, without A P."""
+def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int, deflation: bool = True) -> CoarseSpace:
+    """The coarse space of `system`, whose `aggregate` holds the cells of `grid`, and whose
+    couplings end within `reach` cells (`grid.reach(radius)`). With `deflation`, also A P, in
+    the layout of the cells within `reach` cells of each row's own; without, the additive
+    correction's space, without A P."""
     agg = system.aggregate
-    inverse = coarse_inverse(system, grid.size)
-    if reach is None:
-        return CoarseSpace(inverse, agg)
+    inverse, lower = coarse_factor(system, *grid.slabs(reach))
+    if not deflation:
+        return CoarseSpace(inverse, lower, agg)
     shape = np.asarray(grid.shape)
     dim = len(shape)
     strides = np.array([math.prod(grid.shape[d + 1:]) for d in range(dim)], np.int32)
@@ -219,18 +277,19 @@ def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int | None = N
     neighbour = at[:, None, :] + offsets[None]
     inside = jnp.all((neighbour >= 0) & (neighbour < shape), -1)
     cells = jnp.where(inside, jnp.sum(jnp.clip(neighbour, 0, shape - 1) * strides, -1), agg[:, None])
-    return CoarseSpace(inverse, agg, cells.astype(jnp.int32).T, jnp.where(inside, coupling, 0.0).T)
+    return CoarseSpace(inverse, lower, agg, cells.astype(jnp.int32).T, jnp.where(inside, coupling, 0.0).T)
 
 
-def unformed_space(grid: CoarseGrid, n_unknowns: int, reach: int | None, dtype, lead=()) -> CoarseSpace:
+def unformed_space(grid: CoarseGrid, n_unknowns: int, reach: int, deflation: bool, dtype, lead=()) -> CoarseSpace:
     """A coarse space of `coarse_space`'s shapes (with leading axes `lead`, one per batch member)
-    not formed yet: a zero inverse, which the step replaces at its first solve."""
-    inverse = jnp.zeros((*lead, grid.size, grid.size), dtype)
+    not formed yet: zero factors, which the step replaces at its first solve."""
+    n_slabs, b = grid.slabs(reach)
+    inverse = jnp.zeros((*lead, n_slabs, b, b), dtype)
     aggregate = jnp.zeros((*lead, n_unknowns), jnp.int32)
-    if reach is None:
-        return CoarseSpace(inverse, aggregate)
+    if not deflation:
+        return CoarseSpace(inverse, inverse, aggregate)
     width = (2 * reach + 1) ** len(grid.shape)
-    return CoarseSpace(inverse, aggregate, jnp.zeros((*lead, width, n_unknowns), jnp.int32),
+    return CoarseSpace(inverse, inverse, aggregate, jnp.zeros((*lead, width, n_unknowns), jnp.int32),
                        jnp.zeros((*lead, width, n_unknowns), dtype))
 
 
@@ -254,12 +313,16 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse: Coarse
     if coarse is None:
         if system.aggregate is None or n_aggregates == 0:
             return lambda r: inv_diag * r
-        coarse = CoarseSpace(coarse_inverse(system, n_aggregates), system.aggregate)
-    agg, inverse = coarse.aggregate, coarse.inverse
-    n_cells = inverse.shape[0]
+        # this system's own coarse matrix, as one slab (a dense inverse)
+        coarse = CoarseSpace(*coarse_factor(system, 1, n_aggregates), system.aggregate)
+    agg = coarse.aggregate
+    n_cells = coarse.inverse.shape[0] * coarse.inverse.shape[1]
+
+    def coarse_inverse(r_cells):
+        return coarse_solve(coarse.inverse, coarse.lower, r_cells)
 
     def coarse_part(r):
-        return inverse @ jax.ops.segment_sum(r, agg, n_cells)
+        return coarse_inverse(jax.ops.segment_sum(r, agg, n_cells))
 
     if coarse.coupling is None:
         return lambda r: inv_diag * r + coarse_part(r)[agg]
@@ -271,7 +334,7 @@ def preconditioner(system: PressureSystem, n_aggregates: int = 0, coarse: Coarse
         a_py = sum(coarse.coupling[o] * y[coarse.cells[o]] for o in range(coarse.cells.shape[0]))
         z = inv_diag * (r - a_py)
         transposed = jax.ops.segment_sum((coarse.coupling * z).ravel(), coarse.cells.ravel(), n_cells)
-        return z + (y - inverse @ transposed)[agg]
+        return z + (y - coarse_inverse(transposed))[agg]
 
     return deflated
 

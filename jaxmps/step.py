@@ -145,14 +145,14 @@ def with_carried(model: Model, state: State) -> State:
         return state
     # a batch's state (leading member axis on every field) gets one per member
     return state._replace(coarse=ppe.unformed_space(grid, model.scene.n_rows, coarse_reach(model, grid),
+                                                    model.solver.coarse_correction == "deflation",
                                                     model.solver.dtype, jnp.shape(state.step)))
 
 
-def coarse_reach(model: Model, grid) -> int | None:
-    """The reach of A P's cell-offset layout for the deflation correction (pressure.coarse_space);
-    None for the additive correction, which keeps no A P."""
-    if model.solver.coarse_correction != "deflation":
-        return None
+def coarse_reach(model: Model, grid) -> int:
+    """How many cells of `grid` the pressure equation's couplings reach (the Laplacian radius):
+    the thickness of the coarse matrix's slabs and of A P's cell-offset layout
+    (pressure.coarse_space)."""
     return grid.reach(model.solver.re_laplacian * model.scene.l0)
 
 
@@ -178,6 +178,7 @@ def stepper(model: Model, builder):
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
     coarse = ppe.coarse_grid_for(scene, solver)
     reach = None if coarse is None else coarse_reach(model, coarse)
+    deflation = solver.coarse_correction == "deflation"
     accumulate = jnp.float64 if solver.residual_precision == "float64" else None
 
     def init_fn(position=None, velocity=None, pressure=None) -> State:
@@ -192,12 +193,12 @@ def stepper(model: Model, builder):
 
     def coarse_space(system, rebuilt, previous):
         """The coarse space the solve uses: `previous`, formed afresh where the neighbour list
-        was rebuilt this step or none was formed yet (a valid inverse has a positive diagonal).
+        was rebuilt this step or none was formed yet (valid factors have a positive diagonal).
         A batch (the builder's `batch_axis`) asks once whether any member needs it, as the
         list's update does, so that a step in which no member needs it forms none; each member
         still takes the one it would take alone."""
-        fresh = rebuilt | ~(previous.inverse[0, 0] > 0)
-        form = lambda: ppe.coarse_space(lax.stop_gradient(system), coarse, reach)
+        fresh = rebuilt | ~(previous.inverse[0, 0, 0] > 0)
+        form = lambda: ppe.coarse_space(lax.stop_gradient(system), coarse, reach, deflation)
         if builder.batch_axis is None:
             return lax.cond(fresh, form, lambda: previous)
         any_member = lax.psum(fresh.astype(jnp.int32), builder.batch_axis) > 0

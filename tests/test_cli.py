@@ -110,7 +110,7 @@ def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
     with h5py.File(d / "full/run.h5") as a, h5py.File(d / "cut/run.h5") as b:
         for k in ("probes/time", "probes/bottom-centre", "probes/centre", "diagnostics/cg_iterations",
                   "diagnostics/cg_residual", "restart/position", "restart/velocity", "restart/pressure",
-                  "restart/coarse_inverse", "restart/coarse_aggregate", "restart/coarse_cells",
+                  "restart/coarse_inverse", "restart/coarse_lower", "restart/coarse_aggregate", "restart/coarse_cells",
                   "restart/coarse_coupling"):
             assert np.array_equal(a[k][()], b[k][()]), k  # bit for bit (same machine, same build)
         assert b.attrs["status_code"] == 0

@@ -76,18 +76,33 @@ def test_cg_matches_dense_solve(precision, tol, preconditioner, rng):
 
 
 def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
-    """P^T A P assembled from pairs equals the dense product with the 0/1 aggregation P, and the
-    two-level preconditioner reaches the same residual in fewer iterations than Jacobi (this
-    small tank, 20 cells: measured 27 against 39 iterations at tol 1e-6; 25 against 120 at 8,362
-    unknowns, benchmarks/results/solver_speed.md)."""
+    """P^T A P assembled from pairs as blocks over slabs (`pressure.coarse_blocks`) equals the
+    dense product with the 0/1 aggregation P, the slab factors solve it as a dense solve does
+    (float64: to round-off), and the two-level preconditioner reaches the same residual in fewer
+    iterations than Jacobi (this small tank, 20 cells: measured 27 against 39 iterations at tol
+    1e-6; 25 against 120 at 8,362 unknowns, benchmarks/results/solver_speed.md)."""
     s, two, _ = system_of("still-water-2d", "float64", "two-level")
-    nc = coarse_size(s, two)
+    grid = _grid(s)
+    n_slabs, b = grid.slabs(grid.reach(4.01 * s.l0))
+    assert n_slabs >= 3  # more than one slab: the blocks below the diagonal are exercised
+    nc = n_slabs * b  # the grid's cells and the last slab's padding
     A = np.asarray(ppe.dense_matrix(two), float)
     P = np.zeros((s.n_rows, nc))
     P[np.arange(s.n_rows), np.asarray(two.aggregate)] = 1.0
     expect = P.T @ A @ P
     expect[np.diag_indices(nc)] += P.sum(axis=0) == 0  # empty cells: unit diagonal
-    np.testing.assert_allclose(np.asarray(ppe.galerkin(two, nc)), expect, rtol=0, atol=1e-10 * np.abs(A).max())
+    diagonal, below = (np.asarray(x) for x in ppe.coarse_blocks(two, n_slabs, b))
+    C = np.zeros((nc, nc))
+    for k in range(n_slabs):
+        C[k * b:(k + 1) * b, k * b:(k + 1) * b] = diagonal[k]
+        if k:
+            C[k * b:(k + 1) * b, (k - 1) * b:k * b] = below[k]
+            C[(k - 1) * b:k * b, k * b:(k + 1) * b] = below[k].T
+    assert not np.any(below[0])
+    np.testing.assert_allclose(C, expect, rtol=0, atol=1e-10 * np.abs(A).max())
+    r = rng.standard_normal(nc)
+    x = np.asarray(ppe.coarse_solve(*ppe.coarse_factor(two, n_slabs, b), jnp.asarray(r)))
+    np.testing.assert_allclose(x, np.linalg.solve(expect, r), rtol=0, atol=1e-10 * np.abs(np.linalg.solve(expect, r)).max())
     jac = two._replace(aggregate=None)
     b = jnp.asarray(A @ rng.standard_normal(s.n_rows) + rng.standard_normal(s.n_rows))
     _, info_j = ppe.solve(jac, b, jnp.zeros_like(b), 1e-6, 2000)
@@ -113,7 +128,8 @@ def test_the_deflation_correction_holds_a_p_and_saves_iterations(rng):
     np.add.at(AP, (np.arange(s.n_rows)[None, :], np.asarray(space.cells)), np.asarray(space.coupling))
     np.testing.assert_allclose(AP, A @ P, rtol=0, atol=1e-12 * np.abs(A).max())
     b = jnp.asarray(A @ rng.standard_normal(s.n_rows) + rng.standard_normal(s.n_rows))
-    _, additive = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, grid.size, coarse=ppe.coarse_space(two, grid))
+    _, additive = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, grid.size,
+                            coarse=ppe.coarse_space(two, grid, reach, deflation=False))
     x, deflated = ppe.solve(two, b, jnp.zeros_like(b), 1e-6, 2000, grid.size, coarse=space)
     assert float(deflated.residual) <= 1e-6 and float(additive.residual) <= 1e-6
     np.testing.assert_allclose(np.asarray(x), np.linalg.solve(A, np.asarray(b)), rtol=0,
@@ -244,7 +260,9 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     grid = ppe.coarse_grid_for(scene, model.solver)
     width = 3 ** scene.dimension  # cells at least the Laplacian radius wide: reach 1
     assert grid.reach(model.solver.re_laplacian * scene.l0) == 1
-    assert state.coarse.inverse.shape == (grid.size, grid.size) and not np.any(np.asarray(state.coarse.inverse))
+    slabs = grid.slabs(1)
+    assert state.coarse.inverse.shape == state.coarse.lower.shape == (slabs[0], slabs[1], slabs[1])
+    assert not np.any(np.asarray(state.coarse.inverse))
     assert state.coarse.coupling.shape == state.coarse.cells.shape == (width, scene.n_rows)
     nbrs = sim.builder.allocate(state.position)
     kept = formed = 0
@@ -254,8 +272,9 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
         rebuilt = bool(jnp.any(new_nbrs.reference_position != nbrs.reference_position))
         same = [bool(jnp.array_equal(a, b)) for a, b in zip(new.coarse, state.coarse)]
         if k == 0 or rebuilt:
-            # the inverse and A P are new (the aggregates may not be: few particles change cells)
-            assert not same[0] and not same[3] and np.all(np.diag(np.asarray(new.coarse.inverse)) > 0), k
+            # the factors and A P are new (the aggregates may not be: few particles change cells)
+            assert not same[0] and not same[1] and not same[4], k
+            assert np.all(np.diagonal(np.asarray(new.coarse.inverse), axis1=1, axis2=2) > 0), k
             formed += 1
         else:
             assert all(same), k
