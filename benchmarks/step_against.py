@@ -18,6 +18,8 @@ only), which every version steps with its own default scheme.
 scheme's 2D tank is hexagonal: 5,897 and 16,519 particles), and settles it 40 steps itself, so
 that a version whose default scheme changed is timed on the scene it runs (`max dp` is then
 not a comparison and reads "-").
+--l0s L [L ...]: 2D still-water tanks (1.0 m wide, 0.2 m deep, dt = l0 / 10) at these spacings
+instead of the scenes above (fractions allowed: 1/275), for how the step grows with N.
 --case NAME --l0 L --steps N: whole runs instead of one step, for a scene that flows (its list
 rebuilt every few tens of steps, whatever the step keeps between rebuilds paid with it): every
 version runs case NAME at spacing L for N steps from its start, the versions in turn, `--repeats`
@@ -35,6 +37,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable, NamedTuple
 
@@ -170,6 +173,8 @@ def main():
     ap.add_argument("--case", default=None, help="whole runs of this case instead of one step (see the module text)")
     ap.add_argument("--l0", type=float, default=0.005, help="--case: the particle spacing, m")
     ap.add_argument("--steps", type=int, default=300, help="--case: steps per run")
+    ap.add_argument("--l0s", nargs="+", default=None, metavar="L",
+                    help="2D still tanks at these spacings (m; 1/275 allowed) instead of the default scenes")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.repeats is None:
@@ -184,7 +189,10 @@ def main():
         names = {v: package(v, Path(tmp)) for v in versions}
         if args.case is not None:
             return main_runs(args, versions, names, head)
-        for label, extent, depth, l0, dt in SCENES[:1] if args.quick else SCENES:
+        scenes = SCENES[:1] if args.quick else SCENES
+        if args.l0s:
+            scenes = [(f"2D l0={x}", (1.0, 0.4), 0.2, float(Fraction(x)), float(Fraction(x)) / 10) for x in args.l0s]
+        for label, extent, depth, l0, dt in scenes:
             first = version_step(names[versions[0]], extent, depth, l0, dt, own_packing=args.own)
             built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt,
                                                             None if args.own else first.state, args.own)
@@ -201,7 +209,8 @@ def main():
     lines = [
         "# The step against earlier commits (still-water tank, float32, CPU, solver defaults)",
         "",
-        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)}{' --own' if args.own else ''}` on "
+        f"Made by `.venv/bin/python benchmarks/step_against.py {' '.join(args.commits)}{' --own' if args.own else ''}"
+        f"{' --l0s ' + ' '.join(args.l0s) if args.l0s else ''}` on "
         f"{platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, jax {jax.__version__}, "
         f"Python {sys.version.split()[0]}; `worktree` is the working tree (HEAD {head}).",
         (f"Every version steps from its own default tank (packed as its default scheme packs it), settled 40 steps "
@@ -211,11 +220,12 @@ def main():
         f"{versions[0]}; `max dp`: the largest difference of the step's pressure from {versions[0]}'s, over the largest "
         "pressure. `compile s`: the first call minus one run, persistent cache off.",
         "",
-        "| scene | version | particles | step ms | ratio | CG iterations | max dp | compile s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scene | version | particles | step ms | us/particle-step | ratio | CG iterations | max dp | compile s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['scene']} | {r['version']} | {r['particles']} | {r['ms']:.1f} | {r['ratio']:.2f} | "
+        lines.append(f"| {r['scene']} | {r['version']} | {r['particles']} | {r['ms']:.1f} | "
+                     f"{r['ms'] * 1e3 / r['particles']:.2f} | {r['ratio']:.2f} | "
                      f"{r['iters']} | {'-' if r['dp'] is None else format(r['dp'], '.1e')} | {r['compile']:.1f} |")
     Path(out).write_text("\n".join(lines) + "\n")
     print("wrote", out)
