@@ -33,6 +33,20 @@ CAUSES = {
 }
 
 
+def _solve_hint(solver, iterations: int) -> str:
+    """What to change when a pressure solve stopped above cg_tol: a solve that ended before
+    cg_maxiter stopped at the working precision's floor (the float32 rounding of the solution
+    leaves a residual that grows with the system's size: benchmarks/results/float32_floor.md),
+    which more iterations cannot pass."""
+    if iterations >= solver.cg_maxiter:
+        return f"; CG used all of solver.cg_maxiter = {solver.cg_maxiter}"
+    if solver.precision == "float32" and solver.residual_precision == "working":
+        return ("; CG stopped at float32's floor for this system (it grows with the particle count): "
+                "solver.residual_precision = \"float64\" reaches any cg_tol with float32 iterations, "
+                "or loosen solver.cg_tol")
+    return "; CG stopped at the working precision's floor for this system: loosen solver.cg_tol"
+
+
 class RunFailed(RuntimeError):
     def __init__(self, result):
         super().__init__(result.message)
@@ -344,6 +358,8 @@ class Simulation:
                               f"(bound {model.solver.courant_max}), CG {int(values['cg_iterations'])} iterations "
                               f"to residual {values['cg_residual']:.3g} (tol {model.solver.cg_tol}); "
                               f"the last good state is t = {float(lead(state.time)[m]):.6g} s")
+                if code[m] == CG_FAILED:
+                    message[m] += _solve_hint(model.solver, int(values["cg_iterations"]))
         escaped = lead(jnp.sum(state.escaped, axis=-1))
         for m in range(b):
             if escaped[m]:

@@ -179,6 +179,7 @@ def test_run_stops_when_cg_does_not_converge():
     r = Simulation(m, 10).run(n_steps=20)
     assert r.status == CG_FAILED
     assert "pressure solve did not converge" in r.message and "step 1 " in r.message
+    assert "CG used all of solver.cg_maxiter = 2" in r.message, r.message
     assert int(r.state.step) == 0  # the last good state is the initial one
     np.testing.assert_array_equal(np.asarray(r.state.position), s.position.astype(np.float32))
 
@@ -237,6 +238,8 @@ def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
     s = c.build_scene()
     plain = Simulation(make_model(s, c.fluid, Solver(cg_tol=1e-7), c.time.dt), 10).run(n_steps=10)
     assert plain.status == CG_FAILED, plain.message
+    # at the floor, not out of iterations: the message names the setting that passes it
+    assert 'residual_precision = "float64"' in plain.message, plain.message
     m = make_model(s, c.fluid, Solver(cg_tol=1e-7, residual_precision="float64"), c.time.dt)
     assert m.terms["residual_precision"] == "float64" and m.terms["precision"] == "float32"
     r = Simulation(m, 10).run(n_steps=20)
