@@ -165,7 +165,7 @@ def main():
               ("3D l0=0.0125", tank3(0.0125), 1.25e-3),
               ("3D l0=0.01", tank3(0.01), 1e-3)]
     if args.large:
-        scenes.insert(4, ("2D l0=0.00125", tank2(0.00125), 1.25e-4))
+        scenes.insert(6, ("2D l0=0.00125", tank2(0.00125), 1.25e-4))  # after 0.0025 m
         scenes.append(("3D l0=1/120", tank3(1 / 120), 1 / 1200))
     if args.quick:
         scenes = [scenes[0], next(s for s in scenes if s[0].startswith("3D"))]
