@@ -75,6 +75,7 @@ FIELDS = {
     "solver.coarse_from": ("l0", "auto: two-level from this domain width on (its largest extent)"),
     "solver.coarse_unknowns": ("", "two-level: unknowns per coarse cell, averaged over the domain"),
     "solver.coarse_max_cells": ("", "two-level: most coarse cells (factored by slabs across the first axis at each neighbour-list rebuild)"),
+    "solver.coarse_face_cells": ("", "two-level: most coarse cells across the first axis (a slab's face; bounds the factors' cost in 3D)"),
     "solver.coarse_correction": ("", "two-level: deflation (the coarse part first, Jacobi on what it left, balanced: symmetric) | additive (their sum)"),
     "solver.re_density": ("l0", "radius of number density, gradient and surface detection"),
     "solver.re_laplacian": ("l0", "radius of the Laplacian (pressure equation, viscosity)"),

@@ -91,6 +91,9 @@ class Solver:
     # [choice: docs/method-choices.md, "Coarse matrix by slabs"]
     coarse_unknowns: float = 16.0
     coarse_max_cells: int = 16384
+    # at most this many cells across the grid's first axis (a slab's face): bounds the slab
+    # factors' cost in 3D (2D grids stay below it up to about 100,000 cells)
+    coarse_face_cells: int = 256
     # how the two-level coarse part meets Jacobi: "deflation" (coarse first, Jacobi on what it
     # left, balanced to stay symmetric: a third fewer CG iterations, each with a second coarse
     # product) or "additive" (their sum, the earlier default) [choice: docs/method-choices.md,
@@ -140,6 +143,9 @@ class Solver:
             raise ValueError(f"solver.cpu_ynn_fusions: {self.cpu_ynn_fusions!r} must be True or False")
         if not (isinstance(self.cg_maxiter, int) and self.cg_maxiter >= 1):
             raise ValueError(f"solver.cg_maxiter: {self.cg_maxiter!r} must be an integer >= 1")
+        if not (isinstance(self.coarse_face_cells, int) and 1 <= self.coarse_face_cells <= 4096):
+            raise ValueError(f"solver.coarse_face_cells: {self.coarse_face_cells!r} must be an integer in [1, 4096] "
+                             "(each slab's factors cost its cells cubed to form at each neighbour-list rebuild)")
         if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 262144):
             raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 262144] "
                              "(the coarse factors hold 2 x cells x cells-a-slab numbers, formed at each "

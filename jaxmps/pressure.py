@@ -83,10 +83,13 @@ class CoarseGrid:
         return jnp.sum(c * strides, axis=-1).astype(jnp.int32)
 
 
-def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int) -> CoarseGrid:
+def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int,
+                max_face_cells: int | None = None) -> CoarseGrid:
     """Cells of about `unknowns_per_cell` unknowns (averaged over the whole domain, head-room
-    included), at most `max_cells` of them (fewer cells than that keep more unknowns each, and CG
-    then needs more iterations)."""
+    included), at most `max_cells` of them and at most `max_face_cells` across the first axis
+    (a slab's cells per cell of thickness, `CoarseGrid.slabs`: forming the factors costs about
+    cells x slab cells^2, which in 3D would grow as cells^7/3). Cells larger than asked keep
+    more unknowns each, and CG then needs more iterations."""
     lo, hi = np.asarray(domain_lo, float), np.asarray(domain_hi, float)
     extent = hi - lo
     cell = float((np.prod(extent) * unknowns_per_cell / max(n_unknowns, 1)) ** (1.0 / len(extent)))
@@ -94,7 +97,10 @@ def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float,
     def shape(h):
         return tuple(int(max(1, math.ceil(e / h))) for e in extent)
 
-    while math.prod(shape(cell)) > max_cells:
+    def too_many(s):
+        return math.prod(s) > max_cells or (max_face_cells is not None and math.prod(s[1:]) > max_face_cells)
+
+    while too_many(shape(cell)):
         cell *= 1.05
     return CoarseGrid(tuple(float(v) for v in lo), cell, shape(cell))
 
@@ -104,7 +110,8 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     width = float(np.max(np.asarray(scene.domain_hi) - np.asarray(scene.domain_lo))) / scene.l0
     if not solver.two_level(width):
         return None
-    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells)
+    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells,
+                       solver.coarse_face_cells)
 
 
 def dry_wall_rows(index, w_laplacian, n_fluid: int):

@@ -111,6 +111,51 @@ def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
     assert int(info_t.iterations) < 0.8 * int(info_j.iterations), (int(info_t.iterations), int(info_j.iterations))
 
 
+def test_the_slab_factors_solve_a_3d_coarse_matrix_whose_cells_are_narrower_than_the_radius(rng):
+    """In 3D, with cells narrower than the coupling radius (reach 2: slabs two cells thick, and
+    couplings two cells apart within a slab's neighbour), the slab blocks still hold all of
+    P^T A P and the factors solve it as a dense solve does (float64, to 1e-10): the layout
+    `CoarseGrid.slabs` promises is general, not the 2D grids' reach of 1. A random SPD system
+    on scattered points: weights (1 - r / radius) within the radius, a positive diagonal excess."""
+    jax.config.update("jax_enable_x64", True)  # as make_model does for a float64 run
+    n, radius = 400, 0.25
+    points = rng.uniform(0.0, 1.0, (n, 3))
+    dist = np.linalg.norm(points[:, None] - points[None], axis=-1)
+    near = (dist < radius) & ~np.eye(n, dtype=bool)
+    k = int(near.sum(1).max())
+    index = np.full((n, k), n, np.int32)
+    weight = np.zeros((n, k))
+    for i in range(n):
+        j = np.nonzero(near[i])[0]
+        index[i, :len(j)], weight[i, :len(j)] = j, 1.0 - dist[i, j] / radius
+    grid = ppe.CoarseGrid((0.0, 0.0, 0.0), 0.2, (5, 5, 5))
+    reach = grid.reach(radius)
+    n_slabs, b = grid.slabs(reach)
+    assert reach == 2 and (n_slabs, b) == (3, 50)  # the last slab padded with 25 empty cells
+    system = ppe.PressureSystem(jnp.asarray(index), jnp.asarray(weight), jnp.asarray(rng.uniform(0.1, 1.0, n)),
+                                grid.aggregate(jnp.asarray(points)))
+    # pairs beyond the list's padding are the row itself with weight 0 (as assemble leaves them)
+    system = system._replace(index=jnp.where(system.index < n, system.index, jnp.arange(n)[:, None]))
+    A = np.asarray(ppe.dense_matrix(system), float)
+    nc = n_slabs * b
+    P = np.zeros((n, nc))
+    P[np.arange(n), np.asarray(system.aggregate)] = 1.0
+    C = P.T @ A @ P
+    C[np.diag_indices(nc)] += P.sum(axis=0) == 0
+    diagonal, below = (np.asarray(x) for x in ppe.coarse_blocks(system, n_slabs, b))
+    blocks = np.zeros((nc, nc))
+    for s in range(n_slabs):
+        blocks[s * b:(s + 1) * b, s * b:(s + 1) * b] = diagonal[s]
+        if s:
+            blocks[s * b:(s + 1) * b, (s - 1) * b:s * b] = below[s]
+            blocks[(s - 1) * b:s * b, s * b:(s + 1) * b] = below[s].T
+    np.testing.assert_allclose(blocks, C, rtol=0, atol=1e-12 * np.abs(C).max())
+    r = rng.standard_normal(nc)
+    x = np.asarray(ppe.coarse_solve(*ppe.coarse_factor(system, n_slabs, b), jnp.asarray(r)))
+    exact = np.linalg.solve(C, r)
+    np.testing.assert_allclose(x, exact, rtol=0, atol=1e-10 * np.abs(exact).max())
+
+
 def test_the_deflation_correction_holds_a_p_and_saves_iterations(rng):
     """The coarse space's A P (cell-offset layout, `pressure.coarse_space`) equals the dense
     product A P, and the deflation correction reaches the same residual in fewer iterations
