@@ -75,6 +75,26 @@ def test_cg_matches_dense_solve(precision, tol, preconditioner, rng):
     assert 0 < int(info.iterations) < 2000
 
 
+def _coarse_matrix_and_blocks(system, n_slabs, b):
+    """(P^T A P with a unit diagonal on empty cells, dense; the same assembled from
+    `pressure.coarse_blocks`' slab blocks, the blocks above the diagonal as the transposes of
+    those below; the blocks below) for `n_slabs` slabs of `b` cells."""
+    nc = n_slabs * b
+    n = system.virtual.shape[0]
+    P = np.zeros((n, nc))
+    P[np.arange(n), np.asarray(system.aggregate)] = 1.0
+    expect = P.T @ np.asarray(ppe.dense_matrix(system), float) @ P
+    expect[np.diag_indices(nc)] += P.sum(axis=0) == 0
+    diagonal, below = (np.asarray(x) for x in ppe.coarse_blocks(system, n_slabs, b))
+    blocks = np.zeros((nc, nc))
+    for k in range(n_slabs):
+        blocks[k * b:(k + 1) * b, k * b:(k + 1) * b] = diagonal[k]
+        if k:
+            blocks[k * b:(k + 1) * b, (k - 1) * b:k * b] = below[k]
+            blocks[(k - 1) * b:k * b, k * b:(k + 1) * b] = below[k].T
+    return expect, blocks, below
+
+
 def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
     """P^T A P assembled from pairs as blocks over slabs (`pressure.coarse_blocks`) equals the
     dense product with the 0/1 aggregation P, the slab factors solve it as a dense solve does
@@ -87,17 +107,7 @@ def test_coarse_matrix_is_the_galerkin_product_and_saves_iterations(rng):
     assert n_slabs >= 3  # more than one slab: the blocks below the diagonal are exercised
     nc = n_slabs * b  # the grid's cells and the last slab's padding
     A = np.asarray(ppe.dense_matrix(two), float)
-    P = np.zeros((s.n_rows, nc))
-    P[np.arange(s.n_rows), np.asarray(two.aggregate)] = 1.0
-    expect = P.T @ A @ P
-    expect[np.diag_indices(nc)] += P.sum(axis=0) == 0  # empty cells: unit diagonal
-    diagonal, below = (np.asarray(x) for x in ppe.coarse_blocks(two, n_slabs, b))
-    C = np.zeros((nc, nc))
-    for k in range(n_slabs):
-        C[k * b:(k + 1) * b, k * b:(k + 1) * b] = diagonal[k]
-        if k:
-            C[k * b:(k + 1) * b, (k - 1) * b:k * b] = below[k]
-            C[(k - 1) * b:k * b, k * b:(k + 1) * b] = below[k].T
+    expect, C, below = _coarse_matrix_and_blocks(two, n_slabs, b)
     assert not np.any(below[0])
     np.testing.assert_allclose(C, expect, rtol=0, atol=1e-10 * np.abs(A).max())
     r = rng.standard_normal(nc)
@@ -136,19 +146,8 @@ def test_the_slab_factors_solve_a_3d_coarse_matrix_whose_cells_are_narrower_than
                                 grid.aggregate(jnp.asarray(points)))
     # pairs beyond the list's padding are the row itself with weight 0 (as assemble leaves them)
     system = system._replace(index=jnp.where(system.index < n, system.index, jnp.arange(n)[:, None]))
-    A = np.asarray(ppe.dense_matrix(system), float)
     nc = n_slabs * b
-    P = np.zeros((n, nc))
-    P[np.arange(n), np.asarray(system.aggregate)] = 1.0
-    C = P.T @ A @ P
-    C[np.diag_indices(nc)] += P.sum(axis=0) == 0
-    diagonal, below = (np.asarray(x) for x in ppe.coarse_blocks(system, n_slabs, b))
-    blocks = np.zeros((nc, nc))
-    for s in range(n_slabs):
-        blocks[s * b:(s + 1) * b, s * b:(s + 1) * b] = diagonal[s]
-        if s:
-            blocks[s * b:(s + 1) * b, (s - 1) * b:s * b] = below[s]
-            blocks[(s - 1) * b:s * b, s * b:(s + 1) * b] = below[s].T
+    C, blocks, _ = _coarse_matrix_and_blocks(system, n_slabs, b)
     np.testing.assert_allclose(blocks, C, rtol=0, atol=1e-12 * np.abs(C).max())
     r = rng.standard_normal(nc)
     x = np.asarray(ppe.coarse_solve(*ppe.coarse_factor(system, n_slabs, b), jnp.asarray(r)))
