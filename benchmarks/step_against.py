@@ -106,7 +106,7 @@ def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False
     physics = model.physics()
     fn = compile_.jit(lambda st, nb: sim.step_fn(st, nb, physics))
     if start is not None and hasattr(state, "coarse"):
-        # the coarse inverse (space) this version's step forms from the shared start, so that the timed
+        # the coarse inverse or space this version's step forms from the shared start, so that the timed
         # step is one between rebuilds, as a settled run's is
         state = state._replace(coarse=fn(state, nbrs)[0].coarse)
     _, compile_s = timing.timed(lambda: fn(state, nbrs)[0].position, 1)
@@ -191,7 +191,8 @@ def main():
             return main_runs(args, versions, names, head)
         scenes = SCENES[:1] if args.quick else SCENES
         if args.l0s:
-            scenes = [(f"2D l0={x}", (1.0, 0.4), 0.2, float(Fraction(x)), float(Fraction(x)) / 10) for x in args.l0s]
+            spacings = {x: float(Fraction(x)) for x in args.l0s}
+            scenes = [(f"2D l0={x}", (1.0, 0.4), 0.2, l0, l0 / 10) for x, l0 in spacings.items()]
         for label, extent, depth, l0, dt in scenes:
             first = version_step(names[versions[0]], extent, depth, l0, dt, own_packing=args.own)
             built = {versions[0]: first, **{v: version_step(names[v], extent, depth, l0, dt,

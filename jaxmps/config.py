@@ -92,7 +92,8 @@ class Solver:
     coarse_unknowns: float = 16.0
     coarse_max_cells: int = 16384
     # at most this many cells across the grid's first axis (a slab's face): bounds the slab
-    # factors' cost in 3D (2D grids stay below it up to about 100,000 cells)
+    # factors' cost in 3D (a 2D grid meets it only 256 cells high: about 80,000 cells in the
+    # 2D tanks' proportions)
     coarse_face_cells: int = 256
     # how the two-level coarse part meets Jacobi: "deflation" (coarse first, Jacobi on what it
     # left, balanced to stay symmetric: a third fewer CG iterations, each with a second coarse

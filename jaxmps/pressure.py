@@ -75,12 +75,20 @@ class CoarseGrid:
         numbered first axis major (`aggregate`), so slab s holds cells s B .. (s + 1) B - 1."""
         return math.ceil(self.shape[0] / reach), reach * math.prod(self.shape[1:])
 
+    @property
+    def strides(self) -> np.ndarray:
+        """(D,) int32: cells are numbered first axis major, cell (c_0, .., c_D-1) is sum c_d strides_d."""
+        return np.array([math.prod(self.shape[d + 1:]) for d in range(len(self.shape))], np.int32)
+
     def aggregate(self, position):
         """(M,) int32 cell of each position (clipped into the grid)."""
         c = jnp.floor((position - jnp.asarray(self.origin, position.dtype)) / self.cell).astype(jnp.int32)
         c = jnp.clip(c, 0, jnp.asarray(self.shape, jnp.int32) - 1)
-        strides = np.array([math.prod(self.shape[d + 1:]) for d in range(len(self.shape))], np.int32)
-        return jnp.sum(c * strides, axis=-1).astype(jnp.int32)
+        return jnp.sum(c * self.strides, axis=-1).astype(jnp.int32)
+
+    def coordinates(self, cell):
+        """(..., D) int32 grid coordinates of cell numbers `cell` (`aggregate`'s inverse)."""
+        return jnp.stack([(cell // s) % n for s, n in zip(self.strides, self.shape)], -1)
 
 
 def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int,
@@ -267,11 +275,10 @@ def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int, deflation
         return CoarseSpace(inverse, lower, agg)
     shape = np.asarray(grid.shape)
     dim = len(shape)
-    strides = np.array([math.prod(grid.shape[d + 1:]) for d in range(dim)], np.int32)
     side = 2 * reach + 1
     offsets = np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * dim, indexing="ij"), -1).reshape(-1, dim)
     code_strides = np.array([side ** (dim - 1 - d) for d in range(dim)], np.int32)
-    at = jnp.stack([(agg // strides[d]) % shape[d] for d in range(dim)], -1)  # (M, D) cell coordinates
+    at = grid.coordinates(agg)  # (M, D)
     # each pair's offset code (0 .. side^D - 1) from its row's cell; its couplings summed by code
     relative = jnp.clip(at[system.index] - at[:, None, :], -reach, reach) + reach
     code = jnp.sum(relative * code_strides, -1)
@@ -283,7 +290,7 @@ def coarse_space(system: PressureSystem, grid: CoarseGrid, reach: int, deflation
     coupling = (-by_offset).at[:, centre].add(system.diagonal)
     neighbour = at[:, None, :] + offsets[None]
     inside = jnp.all((neighbour >= 0) & (neighbour < shape), -1)
-    cells = jnp.where(inside, jnp.sum(jnp.clip(neighbour, 0, shape - 1) * strides, -1), agg[:, None])
+    cells = jnp.where(inside, jnp.sum(jnp.clip(neighbour, 0, shape - 1) * grid.strides, -1), agg[:, None])
     return CoarseSpace(inverse, lower, agg, cells.astype(jnp.int32).T, jnp.where(inside, coupling, 0.0).T)
 
 

@@ -33,10 +33,10 @@ class State(NamedTuple):
     # (N,) bool: fluid particles that left the domain (a splash above the head-room): frozen
     # where they last were inside, at rest, and out of every pair, probe and pressure row
     escaped: jnp.ndarray
-    # the two-level preconditioner's coarse space (pressure.CoarseSpace: aggregates, coarse
-    # inverse, A P), formed at the last neighbour-list rebuild and kept until the next (a zero
-    # inverse: not formed yet); None where the scene's solve is Jacobi alone [choice:
-    # docs/method-choices.md, "The coarse matrix between rebuilds"]
+    # the two-level preconditioner's coarse space (pressure.CoarseSpace: aggregates, the coarse
+    # matrix's slab factors, A P), formed at the last neighbour-list rebuild and kept until the
+    # next (zero factors: not formed yet); None where the scene's solve is Jacobi alone [choice:
+    # docs/method-choices.md, "The coarse matrix between rebuilds", "Coarse matrix by slabs"]
     coarse: ppe.CoarseSpace | None = None
 
 
