@@ -223,71 +223,79 @@ def stepper(model: Model, builder):
         # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only). The list's
         # leading `laplacian_slots` hold every pair within the Laplacian radius at the positions it
         # was last updated at (cell_list.py): updated here at r^n, and below at r*
-        neighbors = builder.update(r, neighbors)
-        laplacian_slots = neighbors.laplacian_slots
-        p_n = ops.pairs(ops.out_of_reach(r, active, model.escape_reach), neighbors.idx[:n_fluid, :laplacian_slots],
-                        l0, re_d, re_l, solver.kernel)
-        acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
-        for force in model.forces:
-            acc = acc + force(r, u, p_n, state.surface, physics, model)
+        with jax.named_scope("neighbour_update"):
+            neighbors = builder.update(r, neighbors)
+            laplacian_slots = neighbors.laplacian_slots
+        with jax.named_scope("explicit_forces"):
+            p_n = ops.pairs(ops.out_of_reach(r, active, model.escape_reach), neighbors.idx[:n_fluid, :laplacian_slots],
+                            l0, re_d, re_l, solver.kernel)
+            acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
+            for force in model.forces:
+                acc = acc + force(r, u, p_n, state.surface, physics, model)
         u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
         r_star = r + dt * u_star
 
         # 2. number density and free surface at r*, for fluid and wall rows
-        neighbors = builder.update(r_star, neighbors)
+        with jax.named_scope("neighbour_update"):
+            neighbors = builder.update(r_star, neighbors)
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
-        pr = ops.pairs(ops.out_of_reach(r_star, active, model.escape_reach), neighbors.idx[:n_rows, :laplacian_slots],
-                       l0, re_d, re_l, solver.kernel)
-        # the operators at the density radius read only the slots that can hold its pairs
-        pd = ops.columns(pr, neighbors.density_slots)
-        n_star = ops.number_density(pd.w_density)
-        density_ratio = n_star / dref.n0
-        surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,
-                               dref.surface_asymmetry)
+        with jax.named_scope("number_density_and_surface"):
+            pr = ops.pairs(ops.out_of_reach(r_star, active, model.escape_reach), neighbors.idx[:n_rows, :laplacian_slots],
+                           l0, re_d, re_l, solver.kernel)
+            # the operators at the density radius read only the slots that can hold its pairs
+            pd = ops.columns(pr, neighbors.density_slots)
+            n_star = ops.number_density(pd.w_density)
+            density_ratio = n_star / dref.n0
+            surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,
+                                   dref.surface_asymmetry)
 
         # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero (by its
         # share of surface, below)
         # the corrective matrix of every row (ghosts, which have no rows, take the identity); the
         # divergence and the gradient use the same one, so the gradient stays the divergence's
         # adjoint, as eq. 5 is eq. 6's
-        correction = None
-        if corrected:
-            correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
-                                                solver.correction_det_high)
-            if has_ghosts:
-                correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
-        div = ops.divergence(u_star, pd, dref, D, correction)
-        # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
-        share = closure_share(density_ratio, surface, solver)
-        deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
-        if solver.deviation == "compression":
-            deviation = jnp.maximum(deviation, 0.0)
-        source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
-        aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
+        with jax.named_scope("source"):
+            correction = None
+            if corrected:
+                correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
+                                                    solver.correction_det_high)
+                if has_ghosts:
+                    correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
+            div = ops.divergence(u_star, pd, dref, D, correction)
+            # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
+            share = closure_share(density_ratio, surface, solver)
+            deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
+            if solver.deviation == "compression":
+                deviation = jnp.maximum(deviation, 0.0)
+            source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
+            aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
         # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
-        dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
-        n_lap = ops.number_density(pr.w_laplacian)
-        system = ppe.assemble(pr.index, pr.w_laplacian, share, n_lap, lref.n0, aggregate, dry,
-                              solver.virtual_weight)
-        b = -source / coefficient / p_ref
-        x0 = state.pressure[:n_rows] / p_ref
-        if solver.reads_last_pressure:
-            # the virtual particles beyond the first weight hold the row's last pressure, not the
-            # atmosphere: (w - 1) v_i (p_i - p_i^n) on the left, so their part of the diagonal
-            # moves p_i^n to the right side; a steady pressure is eq. 13's with weight 1
-            b = b + (solver.virtual_weight - 1.0) * share * ppe.missing_neighbours(n_lap, lref.n0) * x0
-        if dry is not None:
-            b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
-        space = None
-        if coarse is not None:
-            rebuilt = jnp.any(neighbors.reference_position != listed_at)
-            space = coarse_space(system, rebuilt, state.coarse)
-        p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
-                                0 if coarse is None else coarse.size, accumulate, space)
-        if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
-            p_hat = jnp.where(dry, 0.0, p_hat)
+        with jax.named_scope("assembly"):
+            dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
+            n_lap = ops.number_density(pr.w_laplacian)
+            system = ppe.assemble(pr.index, pr.w_laplacian, share, n_lap, lref.n0, aggregate, dry,
+                                  solver.virtual_weight)
+            b = -source / coefficient / p_ref
+            x0 = state.pressure[:n_rows] / p_ref
+            if solver.reads_last_pressure:
+                # the virtual particles beyond the first weight hold the row's last pressure, not the
+                # atmosphere: (w - 1) v_i (p_i - p_i^n) on the left, so their part of the diagonal
+                # moves p_i^n to the right side; a steady pressure is eq. 13's with weight 1
+                b = b + (solver.virtual_weight - 1.0) * share * ppe.missing_neighbours(n_lap, lref.n0) * x0
+            if dry is not None:
+                b, x0 = jnp.where(dry, 0.0, b), jnp.where(dry, 0.0, x0)
+        with jax.named_scope("coarse_space"):
+            space = None
+            if coarse is not None:
+                rebuilt = jnp.any(neighbors.reference_position != listed_at)
+                space = coarse_space(system, rebuilt, state.coarse)
+        with jax.named_scope("pressure_solve"):
+            p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
+                                    0 if coarse is None else coarse.size, accumulate, space)
+            if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
+                p_hat = jnp.where(dry, 0.0, p_hat)
         p = p_hat * p_ref
 
         # ghosts take the pressure of their wall particle (section 1.6)
@@ -301,21 +309,22 @@ def stepper(model: Model, builder):
 
         # 4. correction of the fluid rows by the pressure the step applies; that pressure is
         # also what the state carries (probes, frames, the next solve's start)
-        if solver.clamp_negative_pressure:
-            p = jnp.maximum(p, 0.0)
-        grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
-                  else gradient(p, ops.rows(pd, n_fluid), dref, D))
-        u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
-        if model.relaxation:
-            u_new = u_new * (1.0 - model.relaxation)
-        r_new = r_star + dt * (u_new - u_star)
-        # a fluid particle leaving the domain is frozen at its last position inside: the cell
-        # list covers only the domain, and a thrown droplet says nothing about the tank's flow
-        fluid = jnp.arange(n) < n_fluid
-        leaving = fluid & active & ~builder.inside_domain(r_new, jnp)
-        escaped = state.escaped | leaving
-        r_new = jnp.where(escaped[:, None], r, r_new)
-        u_new = jnp.where(escaped[:, None], 0.0, u_new)
+        with jax.named_scope("correction"):
+            if solver.clamp_negative_pressure:
+                p = jnp.maximum(p, 0.0)
+            grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
+                      else gradient(p, ops.rows(pd, n_fluid), dref, D))
+            u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
+            if model.relaxation:
+                u_new = u_new * (1.0 - model.relaxation)
+            r_new = r_star + dt * (u_new - u_star)
+            # a fluid particle leaving the domain is frozen at its last position inside: the cell
+            # list covers only the domain, and a thrown droplet says nothing about the tank's flow
+            fluid = jnp.arange(n) < n_fluid
+            leaving = fluid & active & ~builder.inside_domain(r_new, jnp)
+            escaped = state.escaped | leaving
+            r_new = jnp.where(escaped[:, None], r, r_new)
+            u_new = jnp.where(escaped[:, None], 0.0, u_new)
 
         speed = jnp.sqrt(jnp.max(jnp.sum(u_new[:n_fluid] ** 2, axis=-1)))
         finite = jnp.all(jnp.isfinite(r_new)) & jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p))
