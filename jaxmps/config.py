@@ -87,9 +87,10 @@ class Solver:
     coarse_from: float = 80.0
     # formed at each neighbour-list rebuild, not each solve (step.State.coarse), and factored by
     # slabs (pressure.coarse_factor, work in proportion to the cells), so the cells keep about
-    # `coarse_unknowns` unknowns up to large N: CG's iterations stay nearly flat in N
-    # [choice: docs/method-choices.md, "Coarse matrix by slabs"]
-    coarse_unknowns: float = 16.0
+    # `coarse_unknowns` unknowns up to large N: CG's iterations stay nearly flat in N. Cells are
+    # no narrower than the Laplacian radius (which in 3D binds before 8 unknowns a cell)
+    # [choice: docs/method-choices.md, "Coarse matrix by slabs", "Finer coarse cells"]
+    coarse_unknowns: float = 8.0
     coarse_max_cells: int = 16384
     # at most this many cells across the grid's first axis (a slab's face): bounds the slab
     # factors' cost in 3D (a 2D grid meets it only 256 cells high: about 80,000 cells in the

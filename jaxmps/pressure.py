@@ -92,15 +92,18 @@ class CoarseGrid:
 
 
 def coarse_grid(domain_lo, domain_hi, n_unknowns: int, unknowns_per_cell: float, max_cells: int,
-                max_face_cells: int | None = None) -> CoarseGrid:
+                max_face_cells: int | None = None, min_cell: float = 0.0) -> CoarseGrid:
     """Cells of about `unknowns_per_cell` unknowns (averaged over the whole domain, head-room
     included), at most `max_cells` of them and at most `max_face_cells` across the first axis
     (a slab's cells per cell of thickness, `CoarseGrid.slabs`: forming the factors costs about
-    cells x slab cells^2, which in 3D would grow as cells^7/3). Cells larger than asked keep
-    more unknowns each, and CG then needs more iterations."""
+    cells x slab cells^2, which in 3D would grow as cells^7/3), and no narrower than `min_cell`
+    (the coupling radius: a narrower cell couples to cells two away, which makes the slabs
+    twice as thick and A P's cell-offset layout 5^D wide instead of 3^D). Cells larger than
+    asked keep more unknowns each, and CG then needs more iterations."""
     lo, hi = np.asarray(domain_lo, float), np.asarray(domain_hi, float)
     extent = hi - lo
     cell = float((np.prod(extent) * unknowns_per_cell / max(n_unknowns, 1)) ** (1.0 / len(extent)))
+    cell = max(cell, float(min_cell))
 
     def shape(h):
         return tuple(int(max(1, math.ceil(e / h))) for e in extent)
@@ -119,7 +122,7 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     if not solver.two_level(width):
         return None
     return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells,
-                       solver.coarse_face_cells)
+                       solver.coarse_face_cells, solver.re_laplacian * scene.l0)
 
 
 def dry_wall_rows(index, w_laplacian, n_fluid: int):
