@@ -240,10 +240,12 @@ def stepper(model: Model, builder):
             neighbors = builder.update(r_star, neighbors)
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
         with jax.named_scope("number_density_and_surface"):
-            pr = ops.pairs(ops.out_of_reach(r_star, active, model.escape_reach), neighbors.idx[:n_rows, :laplacian_slots],
-                           l0, re_d, re_l, solver.kernel)
-            # the operators at the density radius read only the slots that can hold its pairs
-            pd = ops.columns(pr, neighbors.density_slots)
+            reached = ops.out_of_reach(r_star, active, model.escape_reach)
+            pr = ops.pairs(reached, neighbors.idx[:n_rows, :laplacian_slots], l0, re_d, re_l, solver.kernel)
+            # the operators at the density radius read only the slots that can hold its pairs, and
+            # their pairs are formed on their own: as a slice of `pr` they made XLA write every pair
+            # array at all the Laplacian slots (benchmarks/results/step_against_b0dc7b1.md)
+            pd = ops.pairs(reached, neighbors.idx[:n_rows, :neighbors.density_slots], l0, re_d, re_l, solver.kernel)
             n_star = ops.number_density(pd.w_density)
             density_ratio = n_star / dref.n0
             surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,

@@ -8,6 +8,7 @@ import pytest
 from jaxmps import cases
 from jaxmps import operators as ops
 from jaxmps import pressure as ppe
+from jaxmps import scene as sc
 from jaxmps.config import Solver
 from jaxmps.neighbors import NeighborBuilder
 from jaxmps.simulate import CG_FAILED, Simulation
@@ -290,6 +291,25 @@ def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
     assert r.ok, r.message
     assert r.state.position.dtype == jnp.float32 and r.state.pressure.dtype == jnp.float32
     assert np.asarray(r.diagnostics["cg_residual"]).max() <= 1e-7
+
+
+def test_coarse_cells_are_never_narrower_than_the_coupling_radius():
+    """The grid's cells hold about `coarse_unknowns` unknowns but are no narrower than the
+    Laplacian radius, so that the coarse matrix couples adjacent cells only (reach 1). A 3D tank
+    at 8 unknowns a cell would want cells of about 3 spacings against a radius of 4.01: the floor
+    binds and the reach stays 1; a 2D tank with head-room is above it and keeps its finer grid."""
+    solver = Solver(preconditioner="two-level")
+    radius = solver.re_laplacian * 0.01
+    deep = sc.tank((0.8, 0.2, 0.3), 0.15, 0.01)
+    wanted = (np.prod(np.asarray(deep.domain_hi) - np.asarray(deep.domain_lo)) * solver.coarse_unknowns
+              / deep.n_rows) ** (1 / 3)
+    assert wanted < radius  # the case the floor is for
+    grid = ppe.coarse_grid_for(deep, solver)
+    assert grid.cell >= radius and grid.reach(radius) == 1
+    flat = sc.tank((1.0, 0.4), 0.2, 0.01, packing="hexagonal")
+    grid = ppe.coarse_grid_for(flat, solver)
+    assert grid.reach(radius) == 1
+    assert flat.n_rows / grid.size == pytest.approx(solver.coarse_unknowns, rel=0.1)
 
 
 def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
