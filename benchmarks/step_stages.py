@@ -9,7 +9,9 @@ packs it, settled 40 steps, then one step between rebuilds (the list allocated a
 positions, the coarse space the settling run kept). For each: the step's median wall time
 (block_until_ready, after warm-up), then 10 steps under `jax.profiler.trace`, each XLA op summed
 per step and assigned to the step stage whose `jax.named_scope` its op_name carries
-(jaxmps/step.py); ops inside the pressure solve's loops are the CG iterations. Op sums can exceed
+(jaxmps/step.py); ops inside the pressure solve's loops are the CG iterations. At the end all the
+sizes' steps are called in turn, each timed call right after an untimed one of the same size, so
+that the cost per particle of every size is read under the same machine load. Op sums can exceed
 the wall time (XLA runs some ops on both cores at once). The persistent compilation cache is off
 (a cached executable keeps the op names of the program it was compiled from).
 
@@ -24,7 +26,9 @@ import argparse
 import collections
 import os
 import platform
+import statistics
 import sys
+import time
 from fractions import Fraction
 from pathlib import Path
 
@@ -88,6 +92,18 @@ def solve_parts(model, sim, state, neighbors):
     return {k: v / REPEATS * 1e9 / m for k, v in medians.items()}, grid.size
 
 
+def warm_in_turn(calls: dict, rounds: int) -> dict:
+    """Median seconds of each call, the calls in turn, each timed right after an untimed call of itself."""
+    times = {k: [] for k in calls}
+    for _ in range(rounds):
+        for k, call in calls.items():
+            jax.block_until_ready(call())
+            t0 = time.perf_counter()
+            jax.block_until_ready(call())
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def measure(l0: float):
     solver = Solver()
     scene = sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
@@ -107,7 +123,8 @@ def measure(l0: float):
     parts, cells = solve_parts(model, sim, state, neighbors)
     return dict(l0=l0, particles=scene.n_particles, rows=scene.n_rows, slots=neighbors.laplacian_slots,
                 wall=wall, iterations=int(diag.cg_iterations), residual=float(diag.cg_residual), cells=cells,
-                stages={k: v * 1e3 / scene.n_rows for k, v in stages.items()}, parts=parts)
+                stages={k: v * 1e3 / scene.n_rows for k, v in stages.items()}, parts=parts,
+                call=lambda: step(state, neighbors)[0].position)
 
 
 def main():
@@ -119,7 +136,14 @@ def main():
     rows = []
     for text in args.l0s:
         rows.append(measure(float(Fraction(text))))
-        print({k: v for k, v in rows[-1].items()}, flush=True)
+        print({k: v for k, v in rows[-1].items() if k != "call"}, flush=True)
+    # the sizes' steps in turn, one size after another in each round: each tank's figure above is
+    # timed in its own minute, and this machine's load moves absolute times by up to 2x between
+    # minutes. Each timed call follows an untimed one of the same size, so that a small tank's
+    # arrays are in cache as they are in its own run, not evicted by the larger tank before it.
+    in_turn = warm_in_turn({r["particles"]: r["call"] for r in rows}, 9)
+    for r in rows:
+        r["in_turn"] = in_turn[r["particles"]] * 1e6 / r["particles"]
     first = rows[0]
     order = ["CG loop", *[s for s in STAGES if s != "pressure_solve"], "pressure_solve", "other"]
     lines = [
@@ -127,20 +151,24 @@ def main():
         "",
         f"Made by `.venv/bin/python benchmarks/step_stages.py --l0s {' '.join(args.l0s)}` on {platform.machine()}, "
         f"{jax.default_backend()}, jax {jax.__version__}, Python {platform.python_version()}; 2 cores, float32, "
-        "default solver. `step us/particle`: the step's median wall time over its particles; the stage columns: "
+        "default solver. `step us/particle`: the step's median wall time over its particles, each tank timed "
+        "in its own minute; `in turn`: the same steps in turn, one size after another in each of 9 rounds, each "
+        "timed call right after an untimed one of the same size (its arrays in cache as in its own run), so "
+        "that every size sees the same load; the stage columns: "
         "XLA's profile of 10 steps, each op's time summed per step and assigned to the step's named scope "
         "(jaxmps/step.py), in ns per pressure row (fluid and wall particles); `CG loop` is the solve's "
         "iterations, `per iteration` that over the CG iterations. Op sums can exceed wall time (XLA runs some "
         "ops on both cores at once). One run, each tank in turn.",
         "",
-        "| particles (rows) | slots | step us/particle | ratio | CG its | cells | "
+        "| particles (rows) | slots | step us/particle | ratio | in turn: us/particle | ratio | CG its | cells | "
         + " | ".join(order) + " | CG per iteration |",
-        "|---|---|---|---|---|---|" + "---|" * len(order) + "---|",
+        "|---|---|---|---|---|---|---|---|" + "---|" * len(order) + "---|",
     ]
     for r in rows:
         us = r["wall"] * 1e6 / r["particles"]
         lines.append(f"| {r['particles']:,} ({r['rows']:,}) | {r['slots']} | {us:.2f} | "
-                     f"{us / (first['wall'] * 1e6 / first['particles']):.2f} | {r['iterations']} | {r['cells']:,} | "
+                     f"{us / (first['wall'] * 1e6 / first['particles']):.2f} | {r['in_turn']:.2f} | "
+                     f"{r['in_turn'] / first['in_turn']:.2f} | {r['iterations']} | {r['cells']:,} | "
                      + " | ".join(f"{r['stages'].get(s, 0.0):.0f}" for s in order)
                      + f" | {r['stages'].get('CG loop', 0.0) / max(r['iterations'], 1):.0f} |")
     lines += ["", "## The pressure solve's parts alone (ns per row, one application)", "",
