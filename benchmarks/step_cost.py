@@ -94,7 +94,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     def operators(r, u, nb):
         # as step.py: the density-radius operators on the density slots, corrected as configured
         pr = ops.pairs(r, nb.idx[:m], l0, re_d, re_l, solver.kernel)
-        pd = ops.columns(pr, nb.density_slots)
+        pd = ops.pairs(r, nb.idx[:m, :nb.density_slots], l0, re_d, re_l, solver.kernel)
         n = ops.number_density(pd.w_density)
         surf = free_surface(n / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver, dref.surface_asymmetry)
         corr = None

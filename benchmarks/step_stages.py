@@ -15,8 +15,8 @@ that the cost per particle of every size is read under the same machine load. Op
 the wall time (XLA runs some ops on both cores at once). The persistent compilation cache is off
 (a cached executable keeps the op names of the program it was compiled from).
 
-Then the solve's parts alone, on the same system (`jax.lax.fori_loop` of 20 applications, timed in
-turn): the matrix-free product A x, the two-level preconditioner (deflated), and of the latter the
+Then the solve's parts alone, on a system of the same tank (`jax.lax.fori_loop` of 20 applications,
+timed in turn): the matrix-free product A x, the two-level preconditioner (deflated), and of the latter the
 deflation's transposed product (A P)^T z (a scatter over the cell-offset layout) and the coarse
 solve. Writes benchmarks/results/step_stages.md (or --out).
 """
@@ -62,8 +62,10 @@ def stage_of(op_name: str) -> str:
     return "other"
 
 
-def solve_parts(model, sim, state, neighbors):
-    """ns per row of one application of the product, the preconditioner, and two of its parts."""
+def solve_parts(model, state, neighbors):
+    """ns per row of one application of the product, the preconditioner, and two of its parts, on
+    the system of the settled positions (its surface rows closed by their flags: the cost of a
+    product does not depend on the closure)."""
     scene, solver = model.scene, model.solver
     l0, m = scene.l0, scene.n_rows
     r = state.position
@@ -112,19 +114,20 @@ def measure(l0: float):
     state = sim.run(n_steps=40).state
     neighbors = sim.builder.allocate(state.position)
     physics = model.physics()
-    step = jit(lambda st, nb: sim.step_fn(st, nb, physics))
+    # compiled once: the op names are read off the same executable that is timed and profiled
+    step = jit(lambda st, nb: sim.step_fn(st, nb, physics)).lower(state, neighbors).compile()
+    names = op_names(step.as_text())
+    call = lambda: step(state, neighbors)[0].position
     diag = step(state, neighbors)[2]
-    names = op_names(step.lower(state, neighbors).compile().as_text())
-    wall = timing.timed(lambda: step(state, neighbors)[0].position, 7)[0]
-    per_op = profile(lambda: step(state, neighbors)[0].position, (), 10)
+    wall = timing.timed(call, 7)[0]
+    per_op = profile(call, (), 10)
     stages = collections.Counter()
     for op, us in per_op.items():
         stages[stage_of(names.get(op, ""))] += us
-    parts, cells = solve_parts(model, sim, state, neighbors)
+    parts, cells = solve_parts(model, state, neighbors)
     return dict(l0=l0, particles=scene.n_particles, rows=scene.n_rows, slots=neighbors.laplacian_slots,
                 wall=wall, iterations=int(diag.cg_iterations), residual=float(diag.cg_residual), cells=cells,
-                stages={k: v * 1e3 / scene.n_rows for k, v in stages.items()}, parts=parts,
-                call=lambda: step(state, neighbors)[0].position)
+                stages={k: v * 1e3 / scene.n_rows for k, v in stages.items()}, parts=parts, call=call)
 
 
 def main():

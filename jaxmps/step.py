@@ -270,13 +270,13 @@ def stepper(model: Model, builder):
             if solver.deviation == "compression":
                 deviation = jnp.maximum(deviation, 0.0)
             source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
-            aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
         # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
         with jax.named_scope("assembly"):
             dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
             n_lap = ops.number_density(pr.w_laplacian)
+            aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
             system = ppe.assemble(pr.index, pr.w_laplacian, share, n_lap, lref.n0, aggregate, dry,
                                   solver.virtual_weight)
             b = -source / coefficient / p_ref
