@@ -55,7 +55,8 @@ import numpy as np
 from jaxmps import analysis, casefile, cases, theory
 from jaxmps import pressure as ppe
 from jaxmps import probes as pb
-from jaxmps.simulate import RunFailed, Simulation
+from jaxmps.results import RunFailed
+from jaxmps.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
 DATA = Path(__file__).parent / "data"
@@ -63,12 +64,13 @@ G = 9.81
 
 
 def timed_run(case, t_end, extra_probes=()):
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, [*probes, *(p(scene) for p in extra_probes)])
+    setup = case.build()
+    scene, model, probes = setup.scene, setup.model, setup.probes
+    sim = Simulation(setup, case.time.chunk_steps, [*probes, *(p(scene) for p in extra_probes)])
     t0 = time.perf_counter()
-    state = case.initial_state(sim, scene)
+    state = setup.start
     marks = []
-    result = sim.run(t_end=t_end, state=state, excitation=excitation,
+    result = sim.run(t_end=t_end, state=state,
                      on_chunk=lambda c: marks.append(time.perf_counter()))
     total = time.perf_counter() - t0
     chunk_times = np.diff(marks)

@@ -24,10 +24,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import cases  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
 
@@ -35,7 +36,7 @@ def step_and_rebuild(label, scene, dt):
     model = make_model(scene, Fluid(), Solver(), dt)
     sim = Simulation(model, 40)
     r = sim.run(n_steps=40)
-    state, nbrs, phys, b = r.state, r.neighbors, model.physics(), sim.builder
+    state, nbrs, phys, b = r.state, r.neighbors, of_model(model), sim.model.neighbors
     forced = nbrs.set(reference_position=nbrs.reference_position + 1e3)  # far away: the update rebuilds
     fns = {}
     for keep in (True, False):
@@ -52,17 +53,18 @@ def faraday_run(name="faraday-validation-probe-3d", l0=0.04, dt=0.004, chunk=50,
     runs = {}
     for keep in (True, False):
         c = cases.get(name).override({"scene.l0": l0, "time.dt": dt, "solver.cpu_ynn_fusions": keep})
-        scene, model, probes, excitation = c.build()
-        sim = Simulation(model, chunk, probes)
-        r = sim.run(state=c.initial_state(sim, scene), n_steps=chunk, excitation=excitation)  # compiles
-        runs[keep] = [sim, r, excitation]
+        setup = c.build()
+        scene, model, probes = setup.scene, setup.model, setup.probes
+        sim = Simulation(setup, chunk)
+        r = sim.run(state=setup.start, n_steps=chunk)  # compiles
+        runs[keep] = [sim, r]
     per_step = {keep: [] for keep in runs}
     rebuilt = 0  # chunks in which jaxmps's setting rebuilt the list (the other follows the same flow)
     for _ in range(chunks):
         for keep, entry in runs.items():
-            sim, r, excitation = entry
+            sim, r = entry
             t0 = time.perf_counter()
-            new = sim.run(state=r.state, neighbors=r.neighbors, n_steps=chunk, excitation=excitation)
+            new = sim.run(state=r.state, neighbors=r.neighbors, n_steps=chunk)
             jax.block_until_ready(new.state.position)
             per_step[keep].append((time.perf_counter() - t0) / chunk)
             if not keep:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxmps import cases, probes as pb
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 
 
 def main():
@@ -26,7 +26,7 @@ def main():
     ap.add_argument("--t-end", type=float, default=0.4)
     args = ap.parse_args()
     c = cases.get("dam-break-2d").at_resolution(args.l0)
-    s, m, _, _ = c.build()
+    s, m, _ = c.build_parts()
     dt = m.dt
     nf = s.n_fluid
     front = pb.Probe("front", lambda st: st.position[:nf, 0].max() + 0.5 * s.l0, "m")

@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxmps import cases, probes as pb
 from jaxmps.scene import WALL
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 
 H, RHO, G = 0.5, 1000.0, 9.81
 
@@ -38,7 +38,7 @@ def case(dimension: int, l0: float):
 
 def measure(dimension: int, l0: float, t_end: float) -> dict:
     c = case(dimension, l0)
-    scene, model, probes, _ = c.build()
+    scene, model, probes = c.build_parts()
     wall_pt = np.asarray(c.probes[0].position)
     sel = (scene.kind == WALL) & (np.linalg.norm(scene.position - wall_pt, axis=1) < 1.5 * l0)
     wall_r = scene.position[sel]

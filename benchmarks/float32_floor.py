@@ -22,11 +22,12 @@ import jax
 import jax.numpy as jnp
 
 from jaxmps import operators as ops
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps import pressure as ppe
 from jaxmps import scene as sc
 from jaxmps.compile import jit
 from jaxmps.config import Fluid, Solver
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 from jaxmps.surface import free_surface
 
@@ -48,10 +49,10 @@ def system_at(k):
     # the pressure system of the next step at this state, as step.py assembles it (its explicit part
     # without the viscous term, which is 1e-6 of gravity's here)
     nf = scene.n_fluid
-    g = model.physics().gravity
+    g = of_model(model).gravity
     u_star = state.velocity.at[:nf].add(dt * g)
     r_star = state.position + dt * u_star
-    nb = sim.builder.update(r_star, nb)
+    nb = sim.model.neighbors.update(r_star, nb)
     pr = ops.pairs(r_star, nb.idx[:m], l0, solver.re_density * l0, solver.re_laplacian * l0, solver.kernel)
     pd = ops.columns(pr, nb.density_slots)
     n = ops.number_density(pd.w_density)

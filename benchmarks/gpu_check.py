@@ -25,8 +25,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps import cases, sweep
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 SIZES_2D = (0.01, 0.005, 0.0025)
@@ -36,8 +37,8 @@ SIZES_3D = (0.02, 0.0125, 0.01)
 def step_ms(case, repeats):
     sim = Simulation(case.override({"time.settle": 0.0}), chunk_steps=10)
     warm = sim.run(n_steps=10)
-    state, nbrs, phys = warm.state, warm.neighbors, sim.model.physics()
-    step = jit(lambda st, nb: sim.step_fn(st, nb, phys, sim._excitation)[0].position)
+    state, nbrs, phys = warm.state, warm.neighbors, of_model(sim.model)
+    step = jit(lambda st, nb: sim.step_fn(st, nb, sim.params())[0].position)
     seconds, compile_s = timed(lambda: step(state, nbrs), repeats)
     return sim.model.scene.n_particles, 1e3 * seconds, compile_s
 
@@ -52,7 +53,7 @@ def batch_ms(l0, repeats, members=64, steps=10):
     states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (members, *jnp.shape(a))), state)
     nbrs = sim._allocate_batch(np.broadcast_to(np.asarray(state.position), (members, *state.position.shape)), 0)
     stops = jnp.full(members, int(state.step) + steps, jnp.int32)
-    seconds, compile_s = timed(lambda: sim.batch_chunk(states, nbrs, mem.physics, mem.excitation, stops)[0], repeats)
+    seconds, compile_s = timed(lambda: sim.batch_chunk(states, nbrs, mem.params, stops)[0], repeats)
     return 1e3 * seconds / (members * steps), compile_s
 
 

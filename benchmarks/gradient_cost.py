@@ -36,9 +36,11 @@ import variants  # benchmarks/variants.py: these scripts run from this folder
 from timing import timed
 
 from jaxmps import calibrate, casefile, cases
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.cases import ProbeSpec
 from jaxmps.compile import jit
-from jaxmps.simulate import Simulation, rollout
+from jaxmps.rollout import rollout
+from jaxmps.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
 SETS: list = []  # --set: assignments applied to every case of every section (a scheme)
@@ -55,18 +57,19 @@ def tank_case(*sets):
 class Setup:
     def __init__(self, case, probe):
         self.case = case
-        scene, self.model, probes, self.excitation = case.build()
-        self.sim = Simulation(self.model, 100, [p for p in probes if p.name == probe])
-        self.state = case.initial_state(self.sim, scene)
-        self.nbrs = self.sim.builder.allocate(self.state.position, extra_capacity=64)
-        self.physics = self.model.physics()
+        setup = case.build()
+        scene, self.model, probes = setup.scene, setup.model, setup.probes
+        self.sim = Simulation(setup, 100, [probe])
+        self.state = setup.start
+        self.nbrs = self.sim.model.neighbors.allocate(self.state.position, extra_capacity=64)
+        self.physics = setup.params
         self.probe = probe
         self.n_fluid = scene.n_fluid
         self.n_particles = scene.n_particles
 
     def readings(self, sigma, n_steps, **kw):
         ph = self.physics._replace(surface_tension=sigma)
-        return rollout(self.sim, self.state, self.nbrs, ph, self.excitation, n_steps, **kw)[1][self.probe]
+        return rollout(self.sim.step_fn, self.sim.probes, self.state, self.nbrs, ph, n_steps, **kw)[1][self.probe]
 
     def loss_fn(self, data, n_steps, **kw):
         scale = jnp.var(data)
@@ -158,10 +161,11 @@ def twin_large(quick):
         case = case_of("drop-2d", "scene.deformation=0.1", 'solver.precision="float64"', "solver.cg_tol=1e-12",
                        "time.dt=5e-4", f"time.t_end={steps * 5e-4}")
         case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
-        scene, model, probes, _ = case.build()
+        setup = case.build()
+        scene, model, probes = setup.scene, setup.model, setup.probes
         n_fluid = scene.n_fluid
-        sim = Simulation(model, steps, probes)
-        res = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
+        sim = Simulation(setup, steps)
+        res = sim.run(t_end=case.time.t_end, state=setup.start, throw=True)
         data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
         for start in (0.2, 0.03):
             r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=30 if quick else 80,

@@ -43,9 +43,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps import casefile, cases
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit
-from jaxmps.neighbors import NeighborBuilder
-from jaxmps.simulate import RunFailed, settle
+from jaxmps.neighbors import builder_for
+from jaxmps.results import RunFailed
+from jaxmps.simulation import settle
 from jaxmps.step import stepper
 
 HERE = pathlib.Path(__file__).parent
@@ -79,9 +81,9 @@ def build(assignments, l0, case="still-water-2d"):
 
 def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
     c = build(assignments, l0, case)
-    scene, model, _, _ = c.build()
-    builder = NeighborBuilder.for_scene(scene, model.solver)
-    init_fn, step_fn = stepper(model, builder)
+    scene, model, _ = c.build_parts()
+    builder = builder_for(scene, model.solver)
+    init_fn, step_fn = stepper(model)
     # linearise about the variant's own equilibrium; a variant that cannot settle (it blows up
     # within the 2 s) is linearised about the paper scheme's, and says so
     note = ""
@@ -92,7 +94,7 @@ def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
         settled = settle(build(['solver.scheme="paper"'], l0, case).build()[1], settle_s).position
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
-    physics = model.physics()
+    physics = of_model(model)
     nf, dim = scene.n_fluid, scene.dimension
     # a step that reads the last pressure has the pressure rows in its state (docstring)
     rows = scene.n_rows if model.solver.reads_last_pressure else 0

@@ -27,10 +27,11 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import cases, scene as sc  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.neighbors import NeighborBuilder  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.neighbors import builder_for  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model, stepper  # noqa: E402
 
 HERE = pathlib.Path(__file__).parent
@@ -52,11 +53,11 @@ def tank_row(label, size, depth, l0, dt, repeats):
     model = make_model(scene, Fluid(), Solver(), dt)
     r = Simulation(model, 40).run(n_steps=40)
     state = r.state
-    phys = model.physics()
+    phys = of_model(model)
     fns, sets = {}, {}
     for name in ("sorted", "jax-md"):
         solver = dataclasses.replace(Solver(), neighbor_list=name)
-        builder = NeighborBuilder.for_scene(scene, solver)
+        builder = builder_for(scene, solver)
         nb = builder.allocate(state.position)
         forced = nb.set(reference_position=nb.reference_position + 1e3)
         update = jit(lambda p, n, b=builder: b.update(p, n).idx)
@@ -65,7 +66,7 @@ def tank_row(label, size, depth, l0, dt, repeats):
         out[f"K {name}"] = int(nb.idx.shape[1])
         if name == "sorted":
             m = dataclasses.replace(model, solver=solver)
-            step = jit(lambda st, n, fn=stepper(m, builder)[1]: fn(st, n, phys)[0].position)
+            step = jit(lambda st, n, fn=stepper(m)[1]: fn(st, n, phys)[0].position)
             fns["step"] = lambda s=step, n=nb: s(state, n)
     out["same pairs"] = sets["sorted"] == sets["jax-md"]
     med = timing.paired(fns, repeats)
@@ -77,12 +78,12 @@ def dam_break_3d(l0=0.025, t_end=0.4):
     c = cases.get("dam-break-2d").at_resolution(l0)
     scene = dataclasses.replace(c.scene, dimension=3, tank=(1.0, 0.2, 0.6), blocks=(((0.0, 0.0, 0.0), (0.25, 0.2, 0.5)),))
     c = dataclasses.replace(c, scene=scene, probes=())
-    s, model, _, _ = c.build()
-    builder = NeighborBuilder.for_scene(s, model.solver)
-    init_fn, step_fn = stepper(model, builder)
+    s, model, _ = c.build_parts()
+    builder = builder_for(s, model.solver)
+    init_fn, step_fn = stepper(model)
     state = init_fn()
     nb = builder.allocate(state.position)
-    phys = model.physics()
+    phys = of_model(model)
     step = jit(lambda st, n: step_fn(st, n, phys)[:2])
     jax.block_until_ready(step(state, nb))
     steps = int(round(t_end / model.dt))

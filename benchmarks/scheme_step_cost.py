@@ -28,9 +28,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import scene as sc  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
 SCHEMES = ("paper", "stable")
@@ -57,7 +58,7 @@ def prepared(scheme, l0, settle_s) -> Prepared:
     sim = Simulation(model, min(n, 100))
     r = sim.run(n_steps=n)
     note = "" if r.ok else f"{scheme} at l0 = {l0:.5g}: {r.message.split(';')[0]}; timed from its last good state"
-    state, nbrs, phys = r.state, r.neighbors, model.physics()
+    state, nbrs, phys = r.state, r.neighbors, of_model(model)
     step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.cpu_ynn_fusions)
     _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
     iters = int(step(state, nbrs)[2].cg_iterations)

@@ -30,9 +30,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from timing import timed  # noqa: E402
 
 from jaxmps import scene as sc  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
 VARIANTS = [  # (label, Solver fields); the float64 residual and float64 come last: they switch jax
@@ -65,8 +66,8 @@ def measure(scene, dt, state, fields, repeats):
     sim = Simulation(model, 1)
     dtype = solver.dtype
     st = jax.tree_util.tree_map(lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, state)
-    nbrs = sim.builder.allocate(st.position)
-    phys = model.physics()
+    nbrs = sim.model.neighbors.allocate(st.position)
+    phys = of_model(model)
     step = jit(lambda s, nb: sim.step_fn(s, nb, phys))
     seconds, compile_s = timed(lambda: step(st, nbrs)[0].position, repeats)
     _, _, diag = step(st, nbrs)

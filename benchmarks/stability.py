@@ -32,7 +32,8 @@ import variants  # benchmarks/variants.py: these scripts run from this folder
 from jaxmps import casefile, cases, sweep
 from jaxmps import operators as ops
 from jaxmps.compile import jit
-from jaxmps.simulate import CAUSES, Simulation
+from jaxmps.checks import CAUSES
+from jaxmps.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results"
 KAPPAS = (0.3, 0.534, 0.8, 1.0, 1.2)
@@ -64,9 +65,10 @@ def envelope(t_map, sets=()):
 
 
 def long_run(case, t_end, label):
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    state = case.initial_state(sim, scene)
+    setup = case.build()
+    scene, model, probes = setup.scene, setup.model, setup.probes
+    sim = Simulation(setup, case.time.chunk_steps)
+    state = setup.start
     nf = scene.n_fluid
     l0 = scene.l0
     solver = model.solver
@@ -85,7 +87,7 @@ def long_run(case, t_end, label):
         energy = jnp.sum(jnp.where(active, 0.5 * jnp.sum(state.velocity[:nf] ** 2, -1) + g * z, 0.0)) / nf
         return volume, level, energy
 
-    nb0 = sim.builder.allocate(state.position)
+    nb0 = sim.model.neighbors.allocate(state.position)
     v0, z0, e0 = (float(x) for x in figures(state, nb0.idx))
     series = []
 
@@ -94,7 +96,7 @@ def long_run(case, t_end, label):
         series.append((float(chunk.state.time), v, z, e, int(np.sum(np.asarray(chunk.state.escaped)))))
 
     t0 = time.perf_counter()
-    r = sim.run(t_end=t_end, state=state, excitation=excitation, on_chunk=on_chunk)
+    r = sim.run(t_end=t_end, state=state, on_chunk=on_chunk)
     wall = time.perf_counter() - t0
     s = np.asarray(series)
     return {"label": label, "status": r.message, "wall": wall, "t": s[:, 0], "volume": s[:, 1] / v0,

@@ -29,12 +29,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import casefile, cases  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps import operators as ops  # noqa: E402
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 from jaxmps.surface import free_surface  # noqa: E402
 
@@ -55,9 +56,9 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     # a list built at these positions: the timed step is one between rebuilds (what a step costs
     # most of the time; the rebuild, and what the step forms at it, is the `rebuild` column and
     # benchmarks/step_against.py --case)
-    nbrs = sim.builder.allocate(state.position)
-    b = sim.builder
-    phys = model.physics()
+    nbrs = sim.model.neighbors.allocate(state.position)
+    b = sim.model.neighbors
+    phys = of_model(model)
     l0, D = scene.l0, scene.dimension
     re_d, re_l = solver.re_density * l0, solver.re_laplacian * l0
     m, nf = scene.n_rows, scene.n_fluid

@@ -43,10 +43,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import pressure as ppe  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
 SCENES = [("2D l0 = 1/150 m", 1 / 150), ("2D l0 = 1/270 m", 1 / 270)]
@@ -113,8 +114,8 @@ def measure(label, l0, variant, fields, repeats):
     settle = Simulation(make_model(scene, Fluid(), Solver(), dt), 40).run(n_steps=40)
     model = make_model(scene, Fluid(), Solver(**fields), dt)
     sim = Simulation(model, 40)
-    nbrs = sim.builder.allocate(settle.state.position)
-    phys = model.physics()
+    nbrs = sim.model.neighbors.allocate(settle.state.position)
+    phys = of_model(model)
     state = settle.state
     def one_step(st, nb):
         return sim.step_fn(st, nb, phys)

@@ -43,11 +43,12 @@ import timing  # noqa: E402
 from step_profile import op_names, profile  # noqa: E402
 
 from jaxmps import operators as ops  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
 from jaxmps.config import Fluid, Solver  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import coarse_reach, make_model  # noqa: E402
 
 STAGES = ("neighbour_update", "explicit_forces", "number_density_and_surface", "source", "assembly",
@@ -112,8 +113,8 @@ def measure(l0: float):
     model = make_model(scene, Fluid(), solver, 0.1 * l0)
     sim = Simulation(model, 40)
     state = sim.run(n_steps=40).state
-    neighbors = sim.builder.allocate(state.position)
-    physics = model.physics()
+    neighbors = sim.model.neighbors.allocate(state.position)
+    physics = of_model(model)
     # compiled once: the op names are read off the same executable that is timed and profiled
     step = jit(lambda st, nb: sim.step_fn(st, nb, physics)).lower(state, neighbors).compile()
     names = op_names(step.as_text())

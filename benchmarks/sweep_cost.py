@@ -23,8 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmps import cases, sweep
+from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation, chunk_scan
 from timing import timed  # benchmarks/timing.py: these scripts run from this folder
 
 
@@ -37,9 +38,10 @@ def main():
     args = ap.parse_args()
     case = cases.get("parametric-2d").at_resolution(args.l0).override({"time.settle": 0.0,
                                                                         "time.chunk_steps": args.steps})
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, args.steps, probes)
-    warm = sim.run(n_steps=args.steps, excitation=excitation)  # a moving state, not the lattice
+    setup = case.build()
+    scene, model = setup.scene, setup.model
+    sim = Simulation(setup, args.steps)
+    warm = sim.run(n_steps=args.steps)  # a moving state, not the lattice
     assert warm.ok, warm.message
     state = warm.state
     base = case.motion.heave_omega
@@ -51,15 +53,14 @@ def main():
         states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b, *jnp.shape(a))), state)
         nbrs = sim._allocate_batch(np.broadcast_to(np.asarray(state.position), (b, *state.position.shape)), 0)
         stops = jnp.full(b, stop)
-        batched, batched_compile = timed(lambda: sim.batch_chunk(states, nbrs, mem.physics, mem.excitation, stops)[0],
+        batched, batched_compile = timed(lambda: sim.batch_chunk(states, nbrs, mem.params, stops)[0],
                                          args.repeats)
-        before_chunk = jit(jax.vmap(functools.partial(sim._chunk, step_fn=sim.step_fn)), ynn_fusions=False)
-        before, _ = timed(lambda: before_chunk(states, nbrs, mem.physics, mem.excitation, stops)[0], args.repeats)
-        memory = _memory_per_member(sim.batch_chunk, (states, nbrs, mem.physics, mem.excitation, stops), b)
-        single_nbrs = sim.builder.allocate(state.position)
-        physics = model.physics()
-        excs = [jax.tree_util.tree_map(lambda a, m=m: a[m], mem.excitation) for m in range(b)]
-        seq, seq_compile = timed(lambda: [sim.chunk(state, single_nbrs, physics, e, stop)[0] for e in excs],
+        before_chunk = jit(jax.vmap(chunk_scan(sim.step_fn, sim.model, sim.probes, sim.chunk_steps)), ynn_fusions=False)
+        before, _ = timed(lambda: before_chunk(states, nbrs, mem.params, stops)[0], args.repeats)
+        memory = _memory_per_member(sim.batch_chunk, (states, nbrs, mem.params, stops), b)
+        single_nbrs = sim.model.neighbors.allocate(state.position)
+        each = [jax.tree_util.tree_map(lambda a, m=m: a[m], mem.params) for m in range(b)]
+        seq, seq_compile = timed(lambda: [sim.chunk(state, single_nbrs, e, stop)[0] for e in each],
                                  args.repeats)
         per = lambda t: 1e3 * t / (b * args.steps)
         rows.append((b, per(batched), per(before), per(seq), seq / batched, batched_compile, seq_compile, memory))

@@ -68,10 +68,11 @@ def nudged(state, scene, size=NUDGE):
 
 def run_nudged(case, t_end):
     """The run alone from its settled state, nudged."""
-    from jaxmps.simulate import Simulation
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    return sim.run(t_end=t_end, state=nudged(case.initial_state(sim, scene), scene), excitation=excitation)
+    from jaxmps.simulation import Simulation
+    setup = case.build()
+    scene, model, probes = setup.scene, setup.model, setup.probes
+    sim = Simulation(setup, case.time.chunk_steps)
+    return sim.run(t_end=t_end, state=nudged(setup.start, scene))
 
 
 def differences(alone, probes):

@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import casefile, cases  # noqa: E402
-from jaxmps.simulate import Simulation  # noqa: E402
+from jaxmps.params import of_model  # noqa: E402
+from jaxmps.simulation import Simulation  # noqa: E402
 
 VARIANTS = {
     "bare tank": [],
@@ -55,13 +56,14 @@ def main():
     built = {}
     for label, sets in VARIANTS.items():
         case = casefile.apply_sets(cases.get("parametric-2d"), base + sets)
-        scene, model, probes, excitation = case.build()
-        sim = Simulation(model, args.steps, probes)
-        state = case.initial_state(sim, scene)
-        nbrs = sim.builder.allocate(state.position, extra_capacity=32)
+        setup = case.build()
+        scene, model, probes = setup.scene, setup.model, setup.probes
+        sim = Simulation(setup, args.steps)
+        state = setup.start
+        nbrs = sim.model.neighbors.allocate(state.position, extra_capacity=32)
 
-        def call(sim=sim, state=state, nbrs=nbrs, physics=model.physics(), excitation=excitation):
-            return sim.chunk(state, nbrs, physics, excitation, jnp.int32(10**9))
+        def call(sim=sim, state=state, nbrs=nbrs, physics=setup.params):
+            return sim.chunk(state, nbrs, physics, jnp.int32(10**9))
         # the first call compiles (the persistent cache is off above) and gives the CG iterations
         t0 = time.perf_counter()
         out = jax.block_until_ready(call())

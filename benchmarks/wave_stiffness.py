@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxmps import casefile, cases
 from jaxmps import theory as th
-from jaxmps.simulate import Simulation, settle
+from jaxmps.simulation import Simulation, settle
 
 
 def main():
@@ -30,7 +30,7 @@ def main():
     args = ap.parse_args()
     base = cases.get("free-decay-2d").at_resolution(args.l0).override({"scene.initial_amplitude": 0.0})
     c = casefile.apply_sets(base, args.set)  # the CLI's --set: same parsing and checks
-    scene, model, _, _ = c.build()
+    scene, model, _ = c.build_parts()
     h, k, nf, dt = c.scene.depth, np.pi / c.scene.tank[0], scene.n_fluid, model.dt
     settled = np.asarray(settle(model, 2.0).position)
 

@@ -7,8 +7,10 @@
 The main names:
 
 - `cases`: the shipped cases (`cases.get(name)`, `cases.CASES`) and `Case`, a case as plain data.
-- `Simulation`: a compiled scene; `rollout(params, n_steps)` (pure), `run(t_end)` (checked,
-  chunked), `run_batch` (vmapped members).
+- `Simulation`: the host loop over a compiled scene; `rollout(params, n_steps)` (pure),
+  `run(t_end)` (checked, chunked), `run_batch` (vmapped members).
+- `stepper(model)` -> `init_fn, step_fn`, `allocate(model, state, headroom)` and the pure
+  `rollout(step_fn, probes, state, neighbours, params, n_steps)`: the functional core.
 - `Params`: the traced parameters as one pytree (tank motion, density, viscosity, surface
   tension, gravity).
 - `sweep`: batched sweeps over parameters (`sweep.run(case, {"motion.heave_omega": [...]})`).
@@ -25,8 +27,12 @@ __version__ = "0.1.0"
 _LAZY = {
     "cases": ("cases", None),
     "Case": ("cases", "Case"),
-    "Simulation": ("simulate", "Simulation"),
-    "Rollout": ("simulate", "Rollout"),
+    "Simulation": ("simulation", "Simulation"),
+    "Setup": ("simulation", "Setup"),
+    "Rollout": ("results", "Rollout"),
+    "stepper": ("step", "stepper"),
+    "rollout": ("rollout", "rollout"),
+    "allocate": ("neighbors", "allocate"),
     "Params": ("params", "Params"),
     "sweep": ("sweep", None),
     "fit": ("calibrate", "fit"),

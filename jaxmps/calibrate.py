@@ -9,7 +9,7 @@ The loss is the sum over the data's probes of mean((model - data)^2) / var(data)
 window, the model's readings interpolated linearly to the data's times. Parameters are
 optimised as theta = log(value) (they are all positive quantities: a coefficient, an amplitude,
 a frequency), which keeps them positive and makes the step sizes relative; the optimiser is
-an optax GradientTransformation (Adam by default). Gradients come from `simulate.rollout`:
+an optax GradientTransformation (Adam by default). Gradients come from `rollout.rollout`:
 reverse mode through the scan and, by its adjoint, through each pressure solve.
 
 Long horizons: the tangent of the particle dynamics grows like e^(lambda k) over k steps
@@ -27,9 +27,18 @@ import time as _time
 from pathlib import Path
 from typing import Callable, NamedTuple
 
+import h5py
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from .cases import Case
+from .case import Case
+from .compile import jit
+from .io import write_config
+from .neighbors import allocate
+from .params import CASE_FIELDS
+from .simulation import Simulation
+from .step import stepper
 from .sweep import TRACED
 
 SMOOTH_PROBE_KINDS = ("wave-column", "pressure", "fluid-pressure")
@@ -70,7 +79,6 @@ def load_data(path, probe: str | None = None) -> ProbeData:
     if not path.is_file():
         raise ValueError(f"data: {str(path)!r} is not a file")
     if path.suffix in (".h5", ".hdf5"):
-        import h5py
         with h5py.File(path, "r") as f:
             if "probes" not in f or "time" not in f["probes"]:
                 raise ValueError(f"data: {path} has no /probes/time: it is not a jaxmps run file")
@@ -167,10 +175,6 @@ def check_data(case: Case, data: ProbeData):
 def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, segment_steps=None,
               checkpoint_every=None) -> Objective:
     """The loss as a pure function of theta = log(parameter values), ready for jax.grad."""
-    import jax.numpy as jnp
-
-    from .params import CASE_FIELDS
-    from .simulate import Simulation
     check_parameters(case, parameters)
     check_data(case, data)
     case = case.override(dict(parameters))  # compiles what the start values need (surface tension on)
@@ -238,11 +242,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     a particle run is piecewise smooth (surface flags switch as a parameter moves), so near the
     minimum its pathwise gradient can point the optimiser uphill for a while (docs/calibration.md).
     on_iteration(k, values, loss) is called each iteration (a progress bar, a log)."""
-    import jax
-    import jax.numpy as jnp
     import optax
-
-    from .compile import jit
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"fit: iterations = {iterations!r} must be an integer >= 1")
     obj = objective(case, data, parameters, window=window, segment_steps=segment_steps,
@@ -298,9 +298,6 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
 
 def write(path, result: FitResult, case: Case, data: ProbeData):
     """fit.h5: /config (the fitted case as TOML), /history/*, /data/*, /model/*, attributes."""
-    import h5py
-
-    from .io import write_config
     with h5py.File(path, "w") as f:
         write_config(f, result.case(case))
         f.attrs["converged"] = result.converged
@@ -327,25 +324,19 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
     long a window's exact gradient stays informative: over k steps, particle-scale sensitivity
     is amplified by about e^(lambda k) (docs/calibration.md has lambda for the shipped scenes).
     Norm: |dr| / l0 and |du| dt / l0 together. Returns (n_steps,) log growth factors."""
-    import jax
-    import jax.numpy as jnp
-
-    from .compile import jit
-    from .simulate import Simulation
-    scene, model, _, excitation = case.build()
-    sim = Simulation(model, 1, ())
-    state = case.initial_state(sim, scene)
-    neighbors = sim.builder.allocate(state.position, extra_capacity=64)
-    physics = model.physics()
+    setup = case.build()
+    scene, model, state, params = setup.scene, setup.model, setup.start, setup.params
+    _, step_fn = stepper(model)
+    neighbors = allocate(model, state, headroom=64)
     l0, dt = scene.l0, case.time.dt
 
     # a step that reads the last pressure (Solver.reads_last_pressure) carries the pressure's
     # tangent as well; the norm stays that of the particles
     def advance(state, neighbors, tangent):
         def f(r, u, p):
-            new, _, _ = sim.step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, physics, excitation)
+            new, _, _ = step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, params)
             return new.position, new.velocity, new.pressure
-        new, nb, _ = sim.step_fn(state, neighbors, physics, excitation)
+        new, nb, _ = step_fn(state, neighbors, params)
         _, t = jax.jvp(f, (state.position, state.velocity, state.pressure), tangent)
         if not model.solver.reads_last_pressure:
             t = (t[0], t[1], jnp.zeros_like(t[2]))

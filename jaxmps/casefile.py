@@ -15,11 +15,12 @@ import math
 import tomllib
 from pathlib import Path
 
-from . import cases as _cases
-from .config import Fluid, Solver
+from . import case as _cases
+from .config import Solver
+from .params import TRACED, Fluid, MotionSpec
 
 # section -> dataclass; `probes` is an array of tables, the top level holds name, description, gravity
-SECTIONS = {"scene": _cases.SceneSpec, "fluid": Fluid, "time": _cases.TimeSpec, "motion": _cases.MotionSpec,
+SECTIONS = {"scene": _cases.SceneSpec, "fluid": Fluid, "time": _cases.TimeSpec, "motion": MotionSpec,
             "solver": Solver, "output": _cases.OutputSpec}
 TOP = ("name", "description", "gravity")
 PROBE_FIELDS = ("name", "kind", "position")
@@ -28,7 +29,6 @@ PROBE_FIELDS = ("name", "kind", "position")
 FIELDS = {
     "name": ("", "case name, used for the default output folder"),
     "description": ("", "one line saying what the case is"),
-    "gravity": ("m/s^2", "gravitational acceleration, along -z (the last axis)"),
     "scene.type": ("", "tank (open-top tank filled to depth) | box (closed box holding fluid blocks) | drop (free fluid body)"),
     "scene.dimension": ("", "2 or 3"),
     "scene.tank": ("m", "inner size [width, (length,) height] of the tank or box"),
@@ -40,18 +40,11 @@ FIELDS = {
     "scene.deformation": ("", "drop (circle): mode-2 deformation eps, r = R (1 + eps cos 2 theta) in 2D, R (1 + eps P2) in 3D"),
     "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
     "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
-    "fluid.density": ("kg/m^3", "fluid density"),
-    "fluid.viscosity": ("m^2/s", "kinematic viscosity"),
-    "fluid.surface_tension": ("N/m", "surface-tension coefficient sigma; 0 compiles no surface-tension code"),
+    **{f.key: (f.unit, f.meaning) for f in TRACED},
     "time.dt": ("s", "time step"),
     "time.t_end": ("s", "simulated end time"),
     "time.chunk_steps": ("steps", "steps per compiled chunk: checks, saving and progress happen between chunks"),
     "time.settle": ("s", "damped relaxation of the lattice start before t = 0 (0: none)"),
-    "motion.heave_amplitude": ("m", "vertical tank motion a_v: z_tank = a_v cos(omega_v t); 0: off"),
-    "motion.heave_omega": ("rad/s", "heave angular frequency omega_v"),
-    "motion.sway_amplitude": ("m", "horizontal perturbation a_h: x_tank = a_h sin(omega_h t), tapered off; 0: off"),
-    "motion.sway_omega": ("rad/s", "sway angular frequency omega_h"),
-    "motion.sway_duration": ("s", "sway duration; the last part is a smooth taper to rest"),
     "solver.scheme": ("", "stable (2D fluid packed hexagonally, surface rows closed by a ramp, eq. 13's "
                           "virtual particles weighted 4: still water linearly stable and quiet) or paper (the square lattice and eq. 13 as written)"),
     "solver.packing": ("", "fluid lattice: auto (the scheme's), square, hexagonal (2D) or fcc (3D)"),

@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .neighbors import ListGeometry
+from .list_geometry import ListGeometry
 from .operators import gather, listed
 
 # the Laplacian slots' room at allocation, in skins: pairs within the Laplacian radius plus this
@@ -221,7 +221,7 @@ class CellListBuilder(ListGeometry):
         reach = jnp.sum((gather(position, jnp.minimum(tail, n - 1)) - position[: idx.shape[0], None, :]) ** 2, axis=-1)
         return jnp.any(listed(tail, n) & (reach < self.cutoff**2))
 
-    def update(self, position, neighbors: CellNeighbors):
+    def update(self, position, neighbors: CellNeighbors, batch_axis: str | None = None):
         """Inside jit: rebuild once a particle moved half the skin since the last build (as
         jax-md) or a row's Laplacian slots no longer hold its pairs (`outgrown`), shapes kept, an
         overflow sets the sticky flag. With `batch_axis` (inside `jax.vmap`) the batch asks once,
@@ -233,9 +233,9 @@ class CellListBuilder(ListGeometry):
         def per_member(n):
             return jax.lax.cond(due, lambda m: self._rebuild(position, m), lambda m: m, n)
 
-        if self.batch_axis is None:
+        if batch_axis is None:
             return per_member(neighbors)
-        any_member = jax.lax.psum(due.astype(jnp.int32), self.batch_axis) > 0
+        any_member = jax.lax.psum(due.astype(jnp.int32), batch_axis) > 0
         return jax.lax.cond(any_member, per_member, lambda m: m, neighbors)
 
     def restore(self, position, saved: dict):

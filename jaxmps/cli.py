@@ -241,11 +241,8 @@ class _Interrupts:
 def cmd_run(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
-        scene = case.build_scene()
-        case.build_probes(scene)
-    except BadInput as e:
-        return _fail(str(e))
-    except ValueError as e:
+        case.build_probes(case.build_scene())  # a bad scene or probe answers before anything compiles
+    except (BadInput, ValueError) as e:
         return _fail(str(e))
     out = Path(args.output or f"results/{case.name}")
     path = out / "run.h5"
@@ -255,11 +252,10 @@ def cmd_run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     import jax.numpy as jnp
-    from .io import INTERRUPTED, RunWriter
+    from .io import INTERRUPTED, RunWriter, restart_state
     from .plots import plot_run
-    from .simulate import Simulation
-    from .step import Diagnostics, State
-    from . import pressure as ppe
+    from .simulation import Simulation
+    from .step import Diagnostics
 
     if args.resume:
         try:
@@ -272,25 +268,16 @@ def cmd_run(args) -> int:
             writer.close()
             return _fail(f"--resume: {str(path)!r} holds case {stored.name!r}; only time.t_end may change on resume "
                          f"(differs: {', '.join(changed) or 'name or time.dt'})")
-        scene, model, probes, excitation = case.build()
-        sim = Simulation(model, case.time.chunk_steps, probes)
-        dtype = model.solver.dtype
-        state = State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
-                      jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32),
-                      # files written before escape handling have no mask: nothing had escaped
-                      jnp.asarray(restart.get("escaped", jnp.zeros(len(restart["position"]), bool))),
-                      # the coarse space the next step would use (None: a Jacobi solve, or a file
-                      # from before it was carried whole and factored by slabs; the step then
-                      # forms it afresh)
-                      None if "coarse_lower" not in restart else ppe.CoarseSpace(
-                          *(None if f"coarse_{k}" not in restart else jnp.asarray(restart[f"coarse_{k}"])
-                            for k in ppe.CoarseSpace._fields)))
-        nbrs = sim.builder.restore(state.position, restart["neighbors"])
+        setup = case.build()
+        sim = Simulation(setup)
+        state = restart_state(restart, setup.model.solver.dtype)
+        nbrs = setup.model.neighbors.restore(state.position, restart["neighbors"])
     else:
-        scene, model, probes, excitation = case.build()
-        sim = Simulation(model, case.time.chunk_steps, probes)
-        writer = RunWriter(path, case, scene, [p.name for p in probes], Diagnostics._fields, terms=model.terms)
-        state, nbrs = case.initial_state(sim, scene), None
+        setup = case.build()
+        sim = Simulation(setup)
+        writer = RunWriter(path, case, setup.scene, [p.name for p in setup.probes], Diagnostics._fields,
+                           terms=setup.model.terms)
+        state, nbrs = setup.start, None
         writer.frame(state)
 
     dt, total = case.time.dt, case.n_steps()
@@ -313,8 +300,7 @@ def cmd_run(args) -> int:
 
     try:
         with _Interrupts() as interrupts:
-            result = sim.run(t_end=case.time.t_end, state=state, excitation=excitation, on_chunk=on_chunk,
-                             neighbors=nbrs)
+            result = sim.run(t_end=case.time.t_end, state=state, on_chunk=on_chunk, neighbors=nbrs)
     except (_StopAfterChunk, KeyboardInterrupt):
         bar.close()
         t_saved = bar.step * dt
@@ -391,15 +377,14 @@ def cmd_sweep(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
         changes, kappas = sweep_members(case, args)
-        scene = case.build_scene()
-        case.build_probes(scene)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
     from . import sweep
     from .io import INTERRUPTED, SweepWriter
     from .plots import plot_sweep
     from .step import Diagnostics
-    _, model, probes, _ = case.build()
+    scene = case.build_scene()
+    model, probes = case.build_model(scene), case.build_probes(scene)
     try:
         sweep.members(case, model, changes)  # every member checked before anything compiles
     except ValueError as e:
@@ -425,7 +410,7 @@ def cmd_sweep(args) -> int:
         batch_size = writer.batch_size
     else:
         out.mkdir(parents=True, exist_ok=True)
-        batch_size = args.batch_size or sweep.default_batch_size(case.build_scene(), model.solver, b)
+        batch_size = args.batch_size or sweep.default_batch_size(scene, model.solver, b)
         writer = new_writer(path, batch_size)
     dt, total = case.time.dt, case.n_steps()
     bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)

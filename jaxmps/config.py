@@ -1,9 +1,8 @@
-"""Configuration: small frozen objects. Static choices (resolved at trace time) live in
-`Solver`; physical values that may be vmapped or differentiated live in `Physics`."""
+"""The solver's static choices (`Solver`): resolved at trace time, so changing one recompiles.
+The traced physical values (which may be vmapped or differentiated) are `params.Params`."""
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
 
 from .kernels import KERNELS
 from .lattice import PACKINGS as LATTICES
@@ -220,26 +219,3 @@ class Solver:
     def dtype(self):
         import jax.numpy as jnp
         return jnp.float64 if self.precision == "float64" else jnp.float32
-
-
-@dataclasses.dataclass(frozen=True)
-class Fluid:
-    density: float = 1000.0  # kg/m^3
-    viscosity: float = 1.0e-6  # kinematic, m^2/s
-    surface_tension: float = 0.0  # N/m; 0 compiles no surface-tension code
-
-    def __post_init__(self):
-        _positive("fluid.density", self.density)
-        if self.viscosity < 0:
-            raise ValueError(f"fluid.viscosity: {self.viscosity!r} must be >= 0")
-        if self.surface_tension < 0:
-            raise ValueError(f"fluid.surface_tension: {self.surface_tension!r} must be >= 0")
-
-
-class Physics(NamedTuple):
-    """Traced physical parameters: vmap over them, differentiate with respect to them."""
-
-    density: object
-    viscosity: object
-    gravity: object  # (D,) m/s^2 in the tank frame, before tank acceleration
-    surface_tension: object

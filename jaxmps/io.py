@@ -191,6 +191,23 @@ class RunWriter:
         return writer, case, restart
 
 
+def restart_state(restart: dict, dtype):
+    """The `step.State` a run's restart point holds (`RunWriter.resume`), with the coarse space
+    the next step would use (None where the solve is Jacobi alone: the step forms it then)."""
+    import jax.numpy as jnp
+
+    from .pressure import CoarseSpace
+    from .step import State
+    coarse = None
+    if "coarse_lower" in restart:
+        coarse = CoarseSpace(*(jnp.asarray(restart[f"coarse_{k}"]) if f"coarse_{k}" in restart else None
+                               for k in CoarseSpace._fields))
+    escaped = restart.get("escaped", np.zeros(len(restart["position"]), bool))  # older files: none escaped
+    return State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
+                 jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32), jnp.asarray(escaped),
+                 coarse)
+
+
 # what run.xdmf calls each array, its HDF5 source, number type and unit
 _XDMF_ARRAYS = (("velocity", "Vector", "Float", 4, "m/s"), ("pressure", "Scalar", "Float", 4, "Pa"),
                 ("surface", "Scalar", "Char", 1, "1 free surface, 0 not"))
@@ -365,7 +382,7 @@ class SweepWriter:
     def batch_result(self):
         """Every member's record as a BatchResult (no state), read back from the file: what the
         summary of a resumed sweep is computed from."""
-        from .simulate import BatchResult
+        from .results import BatchResult
         steps = self.f["steps"][:]
         t = self.f["probes/time"][:]
         series = {(g, n): ds[:] for (g, n), ds in self._series.items()}

@@ -1,8 +1,8 @@
 """Tank motion as a body force in the tank frame: g_eff(t) = g - a_tank(t).
 
-The excitation parameters are traced values (an `Excitation` pytree), so a run can be vmapped
-over them and differentiated with respect to them; which motions exist at all is static (a
-`Motion`), so a scene without sway compiles no sway code. Accelerations are the exact second
+The excitation parameters are traced fields of the run's `params.Params`, so a run can be
+vmapped over them and differentiated with respect to them; which motions exist at all is static
+(a `Motion`), so a scene without sway compiles no sway code. Accelerations are the exact second
 time derivatives of the displacements, taken with jax.grad.
 
 Sign and phase conventions (docs/method.md, "Tank motion"):
@@ -12,37 +12,33 @@ Sign and phase conventions (docs/method.md, "Tank motion"):
 - sway (the paper's initial perturbation): x_tank(t) = a_h s(t) sin(omega_h t), with s = 1 up
   to sway_duration - taper and a quintic taper to 0 over the last `taper` (one sway period by
   default), so the sway switches off with continuous velocity and acceleration.
-- history: a prescribed translation, sampled acceleration (times, (T, D)) interpolated linearly;
-  `history_from_displacement` turns sampled displacements into accelerations.
+- history: a prescribed translation, sampled acceleration (times, (T, D)) interpolated linearly,
+  held by the `Motion` as constants; `history_from_displacement` turns sampled displacements
+  into accelerations.
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
 
-class Excitation(NamedTuple):
-    heave_amplitude: object = 0.0  # a_v, m
-    heave_omega: object = 0.0  # omega_v, rad/s
-    sway_amplitude: object = 0.0  # a_h, m
-    sway_omega: object = 0.0  # omega_h, rad/s
-    sway_duration: object = 0.0  # s
-    history_time: object = None  # (T,) s
-    history_acceleration: object = None  # (T, D) m/s^2
-
-
 @dataclasses.dataclass(frozen=True)
 class Motion:
-    """Which tank motions a scene has (static). `tank_acceleration(t, excitation) -> (D,)`."""
+    """Which tank motions a scene has (static). `tank_acceleration(t, params) -> (D,)` reads the
+    motion fields of `params` (a `params.Params`, or anything with those fields)."""
 
     dimension: int
     heave: bool = False
     sway: bool = False
-    history: bool = False
     sway_taper_periods: float = 1.0
+    # a prescribed translation: sample times (T,) s and accelerations (T, D) m/s^2; None: none
+    history_time: object = None
+    history_acceleration: object = None
+
+    @property
+    def history(self) -> bool:
+        return self.history_time is not None
 
     def __post_init__(self):
         if self.dimension not in (2, 3):
@@ -52,7 +48,7 @@ class Motion:
     def active(self) -> bool:
         return self.heave or self.sway or self.history
 
-    def tank_acceleration(self, t, e: Excitation):
+    def tank_acceleration(self, t, e):
         a = jnp.zeros(self.dimension, jnp.result_type(t))
         if self.heave:
             z = lambda s: e.heave_amplitude * jnp.cos(e.heave_omega * s)
@@ -62,8 +58,8 @@ class Motion:
                                                     / jnp.maximum(e.sway_omega, 1e-12)) * jnp.sin(e.sway_omega * s)
             a = a.at[0].add(jax.grad(jax.grad(x))(t))
         if self.history:
-            a = a + jax.vmap(lambda col: jnp.interp(t, e.history_time, col, left=0.0, right=0.0),
-                             in_axes=1)(e.history_acceleration)
+            times, acceleration = jnp.asarray(self.history_time), jnp.asarray(self.history_acceleration)
+            a = a + jax.vmap(lambda col: jnp.interp(t, times, col, left=0.0, right=0.0), in_axes=1)(acceleration)
         return a
 
 

@@ -1,4 +1,6 @@
-"""The traced parameters of a run as one pytree: what `jax.grad`, `jax.jvp` and `jax.vmap` act on.
+"""The traced parameters of a run, declared once: `TRACED` is the one list, and `Params` (the
+pytree the step reads), the case's `fluid` and `motion` sections (`Fluid`, `MotionSpec`) and
+the case-file keys (`CASE_FIELDS`, with units and meanings) are all made from it.
 
     sim = Simulation(case)
     params = sim.params()                       # the case's values
@@ -8,57 +10,113 @@
 Each field is a scalar (or, for a batch, an array of one common leading shape). Which terms exist
 at all stays static and comes from the case: a case without heave compiles no heave code, so
 changing `heave_amplitude` there has no effect, and a case without surface tension compiles none
-(give it a positive `fluid.surface_tension` to fit one). The solver reads them split into its two
-internal pytrees, `config.Physics` (fluid and gravity) and `motion.Excitation` (tank motion).
+(give it a positive `fluid.surface_tension` to fit one).
 """
 from __future__ import annotations
 
+import collections
+import dataclasses
 from typing import NamedTuple
 
-MOTION = ("heave_amplitude", "heave_omega", "sway_amplitude", "sway_omega", "sway_duration")
-FLUID = ("density", "viscosity", "surface_tension")
+import numpy as np
 
 
-class Params(NamedTuple):
-    heave_amplitude: object = 0.0  # a_v, m
-    heave_omega: object = 0.0  # omega_v, rad/s
-    sway_amplitude: object = 0.0  # a_h, m
-    sway_omega: object = 0.0  # omega_h, rad/s
-    sway_duration: object = 0.0  # s
-    density: object = 1000.0  # kg/m^3
-    viscosity: object = 1.0e-6  # kinematic, m^2/s
-    surface_tension: object = 0.0  # N/m
-    gravity: object = 9.81  # m/s^2, its magnitude; it points along -e_last
+class Field(NamedTuple):
+    """One traced parameter: its name, the case section it is written in ("" for the top level),
+    its default, unit and meaning, and the smallest value allowed (`strict`: the bound excluded)."""
 
-    # the case-file name of each field (the names `sweep` and `jaxmps fit` take)
-    @staticmethod
-    def case_field(name: str) -> str:
-        return f"motion.{name}" if name in MOTION else f"fluid.{name}" if name in FLUID else name
+    name: str
+    section: str
+    default: float
+    unit: str
+    meaning: str
+    lower: float = 0.0
+    strict: bool = False
+
+    @property
+    def key(self) -> str:
+        """The case-file key: "motion.heave_omega", "fluid.density", "gravity"."""
+        return f"{self.section}.{self.name}" if self.section else self.name
 
 
-FIELDS = Params._fields
-CASE_FIELDS = {Params.case_field(n): n for n in FIELDS}  # "motion.heave_omega" -> "heave_omega"
+TRACED = (
+    Field("heave_amplitude", "motion", 0.0, "m", "vertical tank motion a_v: z_tank = a_v cos(omega_v t); 0: off"),
+    Field("heave_omega", "motion", 0.0, "rad/s", "heave angular frequency omega_v"),
+    Field("sway_amplitude", "motion", 0.0, "m",
+          "horizontal perturbation a_h: x_tank = a_h sin(omega_h t), tapered off; 0: off"),
+    Field("sway_omega", "motion", 0.0, "rad/s", "sway angular frequency omega_h"),
+    Field("sway_duration", "motion", 0.0, "s", "sway duration; the last part is a smooth taper to rest"),
+    Field("density", "fluid", 1000.0, "kg/m^3", "fluid density", strict=True),
+    Field("viscosity", "fluid", 1.0e-6, "m^2/s", "kinematic viscosity"),
+    Field("surface_tension", "fluid", 0.0, "N/m",
+          "surface-tension coefficient sigma; 0 compiles no surface-tension code"),
+    Field("gravity", "", 9.81, "m/s^2", "gravitational acceleration, along -z (the last axis)"),
+)
+BY_NAME = {f.name: f for f in TRACED}
+FIELDS = tuple(BY_NAME)
+CASE_FIELDS = {f.key: f.name for f in TRACED}  # "motion.heave_omega" -> "heave_omega"
+MOTION = tuple(f.name for f in TRACED if f.section == "motion")
+
+Params = collections.namedtuple("Params", FIELDS, defaults=[f.default for f in TRACED])
+Params.__doc__ = ("The traced parameters as one pytree (jax.grad, jax.jvp and jax.vmap act on it): "
+                  + "; ".join(f"{f.name} ({f.unit})" for f in TRACED) + ".")
+
+
+def check(field: Field, value):
+    """Raise a ValueError naming the case key, the value and what is allowed."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    ok = ok and (value > field.lower if field.strict else value >= field.lower)
+    if not ok:
+        bound = f"> {field.lower:g}" if field.strict else f">= {field.lower:g}"
+        raise ValueError(f"{field.key}: {value!r} must be a number {bound} ({field.unit})")
+
+
+def _section(cls_name: str, section: str, doc: str, post_init=None):
+    """A frozen dataclass of one case section's traced fields, each checked by `check`."""
+    fields = [(f.name, float, dataclasses.field(default=f.default)) for f in TRACED if f.section == section]
+
+    def __post_init__(self):
+        for f in TRACED:
+            if f.section == section:
+                check(f, getattr(self, f.name))
+        if post_init is not None:
+            post_init(self)
+
+    cls = dataclasses.make_dataclass(cls_name, fields, frozen=True, namespace={"__post_init__": __post_init__})
+    cls.__doc__ = doc
+    cls.__module__ = __name__
+    return cls
+
+
+def _motion_checks(m):
+    if m.heave_amplitude > 0 and m.heave_omega <= 0:
+        raise ValueError(f"motion.heave_omega: {m.heave_omega!r} must be > 0 when heave_amplitude > 0")
+    if m.sway_amplitude > 0 and (m.sway_omega <= 0 or m.sway_duration <= 0):
+        raise ValueError("motion.sway_omega / sway_duration: must be > 0 when sway_amplitude > 0")
+
+
+Fluid = _section("Fluid", "fluid", "The fluid's traced properties (a case's [fluid] section).")
+MotionSpec = _section("MotionSpec", "motion", "Tank motion (a case's [motion] section; jaxmps.motion has the signs "
+                      "and phases). Zero amplitude: that motion is off and compiles no code.", _motion_checks)
 
 
 def of_case(case, dtype) -> Params:
     """The case's values, as arrays of the solver's precision."""
     import jax.numpy as jnp
-    value = lambda n: getattr(case.motion, n) if n in MOTION else getattr(case.fluid, n) if n in FLUID else case.gravity
-    return Params(*(jnp.asarray(value(n), dtype) for n in FIELDS))
+    section = {"motion": case.motion, "fluid": case.fluid}
+    value = lambda f: getattr(section[f.section], f.name) if f.section else getattr(case, f.name)
+    return Params(*(jnp.asarray(value(f), dtype) for f in TRACED))
 
 
-def split(params: Params, model):
-    """(Physics, Excitation or None): the solver's own pytrees, for any common leading shape S of
-    the fields (gravity becomes an S + (D,) vector along -e_last). Excitation is None where the
-    model has no tank motion."""
+def as_arrays(params: Params, dtype) -> Params:
+    """Every field as an array of `dtype`, all broadcast to one common leading shape (a batch's)."""
     import jax.numpy as jnp
-
-    from .config import Physics
-    from .motion import Excitation
-    dtype = model.solver.dtype
     shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in params))
-    leaf = lambda n: jnp.broadcast_to(jnp.asarray(getattr(params, n), dtype), shape)
-    gravity = jnp.zeros((*shape, model.dimension), dtype).at[..., -1].set(-leaf("gravity"))
-    physics = Physics(leaf("density"), leaf("viscosity"), gravity, leaf("surface_tension"))
-    excitation = Excitation(*(leaf(n) for n in MOTION)) if model.tank_acceleration is not None else None
-    return physics, excitation
+    return Params(*(jnp.broadcast_to(jnp.asarray(v, dtype), shape) for v in params))
+
+
+def of_model(model) -> Params:
+    """A model's own values (its fluid and gravity, no tank motion), as arrays of its precision."""
+    f = model.fluid
+    return as_arrays(Params(density=f.density, viscosity=f.viscosity, surface_tension=f.surface_tension,
+                            gravity=model.gravity), model.solver.dtype)

@@ -15,8 +15,11 @@ from jax import lax
 
 from . import operators as ops
 from . import pressure as ppe
-from .config import Fluid, Physics, Solver
+from .config import Solver
 from .kernels import ReferenceValues, reference_values
+from .list_geometry import ListGeometry
+from .neighbors import builder_for
+from .params import Fluid
 from .scene import Scene
 from .surface import closure_share, free_surface
 
@@ -54,7 +57,8 @@ class Diagnostics(NamedTuple):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Model:
-    """Everything static about a scene's step: arrays that never change and the references."""
+    """Everything static about a scene's step: arrays that never change, the references, and
+    the neighbour list's build (its radii and box, `neighbors.builder_for`)."""
 
     scene: Scene
     fluid: Fluid
@@ -62,11 +66,12 @@ class Model:
     dt: float
     density_ref: ReferenceValues
     laplacian_ref: ReferenceValues
-    # extra accelerations: f(position, velocity, pairs, surface, physics, model) -> (N, D); the
+    neighbors: ListGeometry
+    # extra accelerations: f(position, velocity, pairs, surface, params, model) -> (N, D); the
     # surface-tension slot. A scene without them compiles none of their code.
     forces: tuple = ()
-    gravity: float = 9.81  # m/s^2 along -e_last; the default of `physics()`
-    # tank acceleration a_tank(t, excitation) -> (D,); None compiles no motion code.
+    gravity: float = 9.81  # m/s^2 along -e_last; the case's value (the traced one is Params.gravity)
+    # tank acceleration a_tank(t, params) -> (D,); None compiles no motion code.
     tank_acceleration: Callable | None = None
     # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none, and no
     # code). `simulate.settle` uses it to relax a lattice start to hydrostatic equilibrium.
@@ -110,14 +115,6 @@ class Model:
         extent = float(np.max(np.asarray(self.scene.domain_hi) - np.asarray(self.scene.domain_lo)))
         return extent + max(self.solver.re_density, self.solver.re_laplacian) * self.scene.l0
 
-    def physics(self) -> Physics:
-        """Default traced parameters of this model (gravity along -e_last)."""
-        dt = self.solver.dtype
-        g = np.zeros(self.dimension)
-        g[-1] = -self.gravity
-        return Physics(jnp.asarray(self.fluid.density, dt), jnp.asarray(self.fluid.viscosity, dt),
-                       jnp.asarray(g, dt), jnp.asarray(self.fluid.surface_tension, dt))
-
 
 def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), dt: float = 1e-3,
                forces: Sequence = (), tank_acceleration=None, gravity: float = 9.81) -> Model:
@@ -133,7 +130,8 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         from .surface_tension import make_force
         forces = (make_force(scene, solver, lref), *forces)
-    return Model(scene, fluid, solver, float(dt), dref, lref, forces, float(gravity), tank_acceleration)
+    return Model(scene, fluid, solver, float(dt), dref, lref, builder_for(scene, solver), forces, float(gravity),
+                 tank_acceleration)
 
 
 def with_carried(model: Model, state: State) -> State:
@@ -156,12 +154,17 @@ def coarse_reach(model: Model, grid) -> int:
     return grid.reach(model.solver.re_laplacian * model.scene.l0)
 
 
-def stepper(model: Model, builder):
+def stepper(model: Model, batch_axis: str | None = None):
     """Return `(init_fn, step_fn)`.
 
     init_fn(position=None, velocity=None, pressure=None) -> State
-    step_fn(state, neighbors, physics, excitation=None) -> (State, neighbors, Diagnostics)
-    """
+    step_fn(state, neighbors, params) -> (State, neighbors, Diagnostics), `params` a
+      `params.Params` of arrays in the solver's precision (`params.as_arrays`)
+
+    `batch_axis`: the name of the `jax.vmap` axis the step runs under in a batch, so that the
+    members take the neighbour-list rebuild and the coarse space's forming as one decision
+    (each member still gets what it would alone); None for a single run."""
+    builder = model.neighbors
     scene, solver, dt = model.scene, model.solver, model.dt
     dtype = solver.dtype
     D, l0 = scene.dimension, scene.l0
@@ -194,50 +197,51 @@ def stepper(model: Model, builder):
     def coarse_space(system, rebuilt, previous):
         """The coarse space the solve uses: `previous`, formed afresh where the neighbour list
         was rebuilt this step or none was formed yet (valid factors have a positive diagonal).
-        A batch (the builder's `batch_axis`) asks once whether any member needs it, as the
+        A batch (`batch_axis`) asks once whether any member needs it, as the
         list's update does, so that a step in which no member needs it forms none; each member
         still takes the one it would take alone."""
         fresh = rebuilt | ~(previous.inverse[0, 0, 0] > 0)
         form = lambda: ppe.coarse_space(lax.stop_gradient(system), coarse, reach, deflation)
-        if builder.batch_axis is None:
+        if batch_axis is None:
             return lax.cond(fresh, form, lambda: previous)
-        any_member = lax.psum(fresh.astype(jnp.int32), builder.batch_axis) > 0
+        any_member = lax.psum(fresh.astype(jnp.int32), batch_axis) > 0
         pick = lambda: jax.tree_util.tree_map(lambda a, b: jnp.where(fresh, a, b), form(), previous)
         return lax.cond(any_member, pick, lambda: previous)
 
-    def effective_gravity(t, physics, excitation):
-        g = physics.gravity
+    def effective_gravity(t, params):
+        """g_eff = g - a_tank(t): gravity along -e_last, less the tank's acceleration."""
+        g = jnp.zeros(D, dtype).at[-1].set(-params.gravity)
         if model.tank_acceleration is not None:
-            g = g - model.tank_acceleration(t, excitation)
+            g = g - model.tank_acceleration(t, params)
         return g
 
-    def step_fn(state: State, neighbors, physics: Physics, excitation=None):
+    def step_fn(state: State, neighbors, params):
         state = with_carried(model, state)
         r, u = state.position, state.velocity
         active = ~state.escaped
         listed_at = neighbors.reference_position
         t = state.step.astype(dtype) * dt  # not an accumulated sum: exact restarts, no drift
-        rho = physics.density
-        g_eff = effective_gravity(t, physics, excitation)
+        rho = params.density
+        g_eff = effective_gravity(t, params)
 
         # 1. explicit part at r^n: viscosity, body force, extra forces (fluid rows only). The list's
         # leading `laplacian_slots` hold every pair within the Laplacian radius at the positions it
         # was last updated at (cell_list.py): updated here at r^n, and below at r*
         with jax.named_scope("neighbour_update"):
-            neighbors = builder.update(r, neighbors)
+            neighbors = builder.update(r, neighbors, batch_axis)
             laplacian_slots = neighbors.laplacian_slots
         with jax.named_scope("explicit_forces"):
             p_n = ops.pairs(ops.out_of_reach(r, active, model.escape_reach), neighbors.idx[:n_fluid, :laplacian_slots],
                             l0, re_d, re_l, solver.kernel)
-            acc = physics.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
+            acc = params.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
             for force in model.forces:
-                acc = acc + force(r, u, p_n, state.surface, physics, model)
+                acc = acc + force(r, u, p_n, state.surface, params, model)
         u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
         r_star = r + dt * u_star
 
         # 2. number density and free surface at r*, for fluid and wall rows
         with jax.named_scope("neighbour_update"):
-            neighbors = builder.update(r_star, neighbors)
+            neighbors = builder.update(r_star, neighbors, batch_axis)
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
         with jax.named_scope("number_density_and_surface"):
             reached = ops.out_of_reach(r_star, active, model.escape_reach)

@@ -16,26 +16,31 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import os
 from typing import Callable, NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import analysis
-from .cases import Case, MotionSpec
-from .config import Fluid
-from .params import CASE_FIELDS, of_case as params_of_case, split
+from .case import Case
+from .params import CASE_FIELDS, Fluid, MotionSpec, Params, as_arrays, of_case
+from .results import BatchResult
+from .simulation import Simulation
+from .theory import omega_n
 
 MOTION_FIELDS = tuple(f.name for f in dataclasses.fields(MotionSpec))
-FLUID_FIELDS = ("density", "viscosity", "surface_tension")
+FLUID_FIELDS = tuple(f.name for f in dataclasses.fields(Fluid))
 TRACED = tuple(CASE_FIELDS)  # the fields of `Params` by their case-file names
 
 
 class Members(NamedTuple):
-    """The batch: per-member values of the varied fields, and the traced pytrees they make."""
+    """The batch: per-member values of the varied fields, and the parameter pytree they make."""
 
     values: dict  # "section.field" -> (B,) array
-    physics: object  # Physics with (B, ...) leaves
-    excitation: object  # Excitation with (B,) leaves, or None for a case without tank motion
+    params: Params  # (B,) leaves
     size: int
 
 
@@ -48,7 +53,7 @@ def grid(**axes) -> dict:
 
 
 def members(case: Case, model, changes: dict) -> Members:
-    """Validate the members' values and build the batched Physics and Excitation."""
+    """Validate the members' values and build the batched parameter pytree."""
     if not changes:
         raise ValueError("sweep: give at least one field to vary, e.g. {'motion.heave_omega': [...]}")
     sizes = set()
@@ -82,26 +87,22 @@ def members(case: Case, model, changes: dict) -> Members:
         if ((case.fluid.surface_tension > 0) != (fluid["surface_tension"] > 0)) and "fluid.surface_tension" in values:
             raise ValueError(f"sweep member {m}: fluid.surface_tension = {fluid['surface_tension']}: surface tension "
                              "on or off is compiled in; vary it within > 0 for a case with surface tension")
-    physics, excitation = traced(case, model, {k: np.asarray(v) for k, v in values.items()})
-    return Members(values, physics, excitation, b)
+    return Members(values, traced(case, model, {k: np.asarray(v) for k, v in values.items()}), b)
 
 
-def traced(case: Case, model, values: dict):
-    """The solver's traced pytrees (Physics, Excitation or None) of the case with the given fields
-    replaced: `values` maps "section.field" names of TRACED to arrays of one common shape S (a
-    batch (B,), or () for one run, traced values included); the other fields take the case's
-    value (`jaxmps.params`: the one parameter pytree, split for the solver)."""
-    base = params_of_case(case, model.solver.dtype)
-    return split(base._replace(**{CASE_FIELDS[k]: v for k, v in values.items()}), model)
+def traced(case: Case, model, values: dict) -> Params:
+    """The case's parameter pytree with the given fields replaced: `values` maps "section.field"
+    names of TRACED to arrays of one common shape S (a batch (B,), or () for one run, traced
+    values included); the other fields take the case's value, broadcast to S."""
+    base = of_case(case, model.solver.dtype)
+    return as_arrays(base._replace(**{CASE_FIELDS[k]: v for k, v in values.items()}), model.solver.dtype)
 
 
 def default_sharding(size: int):
     """The batch axis over all devices when there are several and they divide the batch; else None."""
-    import jax
     devices = jax.devices()
     if len(devices) < 2 or size % len(devices):
         return None
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
     return NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
 
 
@@ -154,7 +155,6 @@ def summarise(case, batch, omega_1: float, response: str | None = None) -> dict:
 
 
 def _slice(tree, lo, hi):
-    import jax
     return None if tree is None else jax.tree_util.tree_map(lambda a: a[lo:hi], tree)
 
 
@@ -164,7 +164,6 @@ def member_bytes(scene, solver) -> int:
     about 128 bytes per slot in float32, twice that in float64, plus the state: 9.5 MiB at 848
     particles in 2D, where XLA's memory analysis of the compiled batch gives 6.6 MiB per member
     (benchmarks/results/sweep_cost.md), so the estimate errs on the safe side."""
-    import math
     slots = math.ceil(solver.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
                       solver.re_laplacian ** scene.dimension * 1.3) + 8
     width = 8 if solver.precision == "float64" else 4
@@ -174,9 +173,6 @@ def member_bytes(scene, solver) -> int:
 def available_bytes() -> int:
     """Memory a batch may use: half of what the device reports free (an accelerator's memory
     statistics, the host's available pages on a CPU), 2 GiB where neither is known."""
-    import os
-
-    import jax
     try:
         stats = jax.devices()[0].memory_stats() or {}
         if "bytes_limit" in stats:
@@ -191,7 +187,6 @@ def default_batch_size(scene, solver, size: int) -> int:
     (0.6-0.9 of their throughput at 1-16 members: a batch's gathers carry a batch dimension and
     its working set leaves the cache; benchmarks/results/sweep_cost.md, batch_gather.md). On an
     accelerator, as many members as fit in `available_bytes()` by `member_bytes`, at most all."""
-    import jax
     if jax.devices()[0].platform == "cpu":
         return 1
     return int(max(1, min(size, available_bytes() // max(member_bytes(scene, solver), 1))))
@@ -215,16 +210,15 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
     as each batch ends, with its BatchResult (the sweep file records it). A process of a sweep
     spread over several (`jaxmps.distributed`) skips the batches of the others."""
-    from .simulate import Simulation
-    from .theory import omega_n
-    scene, model, probes, _ = case.build()
+    setup = case.build()
+    model = setup.model
     batch_members = members(case, model, changes)
     b = batch_members.size
-    batch_size = default_batch_size(scene, model.solver, b) if batch_size is None else batch_size
+    batch_size = default_batch_size(setup.scene, model.solver, b) if batch_size is None else batch_size
     if not (isinstance(batch_size, int) and batch_size >= 1):
         raise ValueError(f"sweep: batch_size = {batch_size!r} must be an integer >= 1")
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    state = case.initial_state(sim, scene)
+    sim = Simulation(setup)
+    state = setup.start
     t_end = case.time.t_end if t_end is None else t_end
     parts = []
     for part in batches(b, batch_size):
@@ -233,8 +227,7 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
         size = part.stop - part.start
         shard = default_sharding(size) if sharding == "auto" else sharding
         forward = None if on_chunk is None else (lambda chunk, part=part: on_chunk(chunk._replace(members=part)))
-        parts.append((part, sim.run_batch(_slice(batch_members.physics, part.start, part.stop),
-                                          _slice(batch_members.excitation, part.start, part.stop), t_end=t_end,
+        parts.append((part, sim.run_batch(_slice(batch_members.params, part.start, part.stop), t_end=t_end,
                                           state=state, on_chunk=forward, sharding=shard)))
         if on_batch is not None:
             on_batch(part, parts[-1][1])
@@ -246,10 +239,6 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
 def _merge(parts, size: int):
     """One BatchResult of `size` members from the batches that ran; members of skipped batches
     have status -2 ("not run here"), no steps and no state."""
-    import jax
-    import jax.numpy as jnp
-
-    from .simulate import BatchResult
     if len(parts) == 1 and parts[0][0] == slice(0, size):
         return parts[0][1]
     status = np.full(size, -2)

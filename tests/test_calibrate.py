@@ -16,7 +16,7 @@ import pytest
 
 from jaxmps import calibrate, cases
 from jaxmps.cases import ProbeSpec
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 
 TRUE_SIGMA = 0.0728
 
@@ -24,9 +24,7 @@ TRUE_SIGMA = 0.0728
 @pytest.fixture(scope="module")
 def twin():
     case = cases.get("drop-coarse-2d")
-    scene, model, probes, _ = case.build()
-    sim = Simulation(model, case.time.chunk_steps, probes)
-    result = sim.run(t_end=case.time.t_end, state=case.initial_state(sim, scene), throw=True)
+    result = Simulation(case).run(t_end=case.time.t_end, throw=True)
     return case, calibrate.data_from_arrays(result.time, {"column": result.probes["column"]})
 
 

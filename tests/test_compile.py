@@ -44,14 +44,14 @@ def test_the_setting_is_a_boolean():
 def test_a_simulation_compiles_as_its_solver_says():
     from jaxmps import scene as sc
     from jaxmps.config import Solver
-    from jaxmps.simulate import Simulation
+    from jaxmps.simulation import Simulation
     from jaxmps.step import make_model
     s = sc.tank((0.2, 0.2), 0.1, 0.02)
     for keep in (False, True):
         sim = Simulation(make_model(s, solver=Solver(cpu_ynn_fusions=keep)), 2)
         state = sim.init_fn()
-        nbrs = sim.builder.allocate(state.position)
-        args = (state, nbrs, sim.model.physics(), None, jnp.int32(2))
+        nbrs = sim.model.neighbors.allocate(state.position)
+        args = (state, nbrs, sim.params(), jnp.int32(2))
         text = sim.chunk.lower(*args).compile().as_text()
         assert (YNN in text) == keep
 

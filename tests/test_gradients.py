@@ -1,4 +1,4 @@
-"""Gradients through a whole run (`simulate.rollout`), in float64: reverse mode equals forward
+"""Gradients through a whole run (`rollout.rollout`), in float64: reverse mode equals forward
 mode, and both equal central finite differences, for each traced parameter.
 
 Loss: the mean square of a smooth probe over 40 steps, over its first value. Tolerances: grad
@@ -16,18 +16,17 @@ import numpy as np
 import pytest
 
 from jaxmps import casefile, cases
-from jaxmps.simulate import Simulation, rollout
+from jaxmps.rollout import rollout
+from jaxmps.neighbors import allocate
+from jaxmps.step import stepper
 
 F64 = ['solver.precision="float64"', "solver.cg_tol=1e-13"]
 STEPS = 40
 
 
 def tank(*extra):
-    c = casefile.apply_sets(cases.get("parametric-2d"), ["scene.l0=0.05", "time.dt=0.005", "time.settle=0.0",
-                                                          "scene.initial_amplitude=0.005", *F64, *extra])
-    scene, model, _, excitation = c.build()
-    probes = [p for p in c.build_probes(scene) if p.name == "side-column"]
-    return c, scene, model, probes, excitation
+    return casefile.apply_sets(cases.get("parametric-2d"), ["scene.l0=0.05", "time.dt=0.005", "time.settle=0.0",
+                                                            "scene.initial_amplitude=0.005", *F64, *extra])
 
 
 def tank_with_surface_tension():
@@ -35,28 +34,24 @@ def tank_with_surface_tension():
 
 
 def prepared(build):
-    """(simulation, start state, neighbour list with head-room, physics, excitation, probe name)."""
-    c, scene, model, probes, excitation = build()
-    sim = Simulation(model, STEPS, probes)
-    state = c.initial_state(sim, scene)
-    nbrs = sim.builder.allocate(state.position, extra_capacity=32)
-    return sim, state, nbrs, model.physics(), excitation, probes[0].name
+    """(step_fn, probes, start state, neighbour list with head-room, params, probe name): the
+    functional core of the case's set-up."""
+    setup = build().build()
+    probes = [p for p in setup.probes if p.name == "side-column"]
+    _, step_fn = stepper(setup.model)
+    nbrs = allocate(setup.model, setup.start, headroom=32)
+    return step_fn, probes, setup.start, nbrs, setup.params, probes[0].name
 
 
 def loss_of(build, parameter):
-    sim, state, nbrs, physics, excitation, name = prepared(build)
+    step_fn, probes, state, nbrs, params, name = prepared(build)
 
     def loss(value):
-        ph, ex = physics, excitation
-        if parameter in ("heave_amplitude", "heave_omega"):
-            ex = ex._replace(**{parameter: value})
-        else:
-            ph = ph._replace(**{parameter: value})
-        _, readings, diags, overflow = rollout(sim, state, nbrs, ph, ex, STEPS)
+        _, readings, diags, overflow = rollout(step_fn, probes, state, nbrs, params._replace(**{parameter: value}),
+                                               STEPS)
         return jnp.mean(readings[name] ** 2) / jnp.mean(readings[name][:1] ** 2 + 1e-30), overflow, diags
 
-    x0 = (excitation if parameter.startswith("heave") else physics)._asdict()[parameter]
-    return loss, x0
+    return loss, getattr(params, parameter)
 
 
 # heave: a relative step of 1e-7, because with the corrected operators the loss has a kink (a
@@ -92,12 +87,12 @@ def test_rematerialisation_and_segments_keep_values():
     round-off). segment_steps cuts the derivative's path through the state: same readings,
     a segment as long as the run changes nothing, shorter ones give another (truncated)
     gradient."""
-    sim, state, nbrs, physics, excitation, name = prepared(tank)
+    step_fn, probes, state, nbrs, params, name = prepared(tank)
 
     def readings(a, **kw):
-        return rollout(sim, state, nbrs, physics, excitation._replace(heave_amplitude=a), STEPS, **kw)[1][name]
+        return rollout(step_fn, probes, state, nbrs, params._replace(heave_amplitude=a), STEPS, **kw)[1][name]
 
-    a0 = excitation.heave_amplitude
+    a0 = params.heave_amplitude
     base = np.asarray(jax.jit(readings)(a0))
     grads = {}
     for label, kw in {"plain": {}, "remat": {"checkpoint_every": 7}, "long segment": {"segment_steps": STEPS},
@@ -110,4 +105,4 @@ def test_rematerialisation_and_segments_keep_values():
     assert grads["long segment"] == pytest.approx(grads["plain"], rel=1e-9)
     assert abs(grads["segments"] - grads["plain"]) > 1e-3 * abs(grads["plain"])
     with pytest.raises(ValueError, match="checkpoint_every"):
-        rollout(sim, state, nbrs, physics, excitation, STEPS, checkpoint_every=0)
+        rollout(step_fn, probes, state, nbrs, params, STEPS, checkpoint_every=0)

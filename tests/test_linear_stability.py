@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from jaxmps import cases
+from jaxmps.params import of_model
 from jaxmps.config import Solver
 
 
@@ -76,7 +77,7 @@ def test_compression_only_density_source_leaves_an_expansion_unsourced():
     # source (gamma 1) eq. 8 as written pulls it together (suction), the compression-only source
     # sees nothing to correct: the pressure is exactly 0 (the solve of b = 0 from 0).
     from jaxmps import casefile, cases
-    from jaxmps.neighbors import NeighborBuilder
+    from jaxmps.neighbors import allocate
     from jaxmps.step import stepper
     base = cases.get("still-water-2d").override({"scene.l0": 0.04})
 
@@ -84,10 +85,9 @@ def test_compression_only_density_source_leaves_an_expansion_unsourced():
         sets = ['solver.scheme="stable"', "solver.gamma=1.0", "solver.clamp_negative_pressure=false",
                 "gravity=0.0", f'solver.density_deviation="{deviation}"']
         scene, model, _, _ = casefile.apply_sets(base, sets).build()
-        builder = NeighborBuilder.for_scene(scene, model.solver)
-        init_fn, step_fn = stepper(model, builder)
+        init_fn, step_fn = stepper(model)
         state = init_fn(position=scene.position * 1.02)
-        new, _, _ = jax.jit(step_fn)(state, builder.allocate(state.position), model.physics())
+        new, _, _ = jax.jit(step_fn)(state, allocate(model, state), of_model(model))
         return np.asarray(new.pressure[:scene.n_rows])
 
     assert pressure("signed").min() < -1.0  # Pa: suction
@@ -100,7 +100,7 @@ def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
     # weight-1 solution it is the solution again, whatever w (float64, cg_tol 1e-12: equal to
     # 1e-9 of the largest pressure). The same weight at the atmosphere moves it (the check can fail).
     from jaxmps import casefile, cases
-    from jaxmps.neighbors import NeighborBuilder
+    from jaxmps.neighbors import allocate
     from jaxmps.step import stepper
     jax.config.update("jax_enable_x64", True)
     base = cases.get("still-water-2d").override({"scene.l0": 0.04})
@@ -109,12 +109,11 @@ def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
 
     def pressure(sets, previous=None):
         scene, model, _, _ = casefile.apply_sets(base, [*common, *sets]).build()
-        builder = NeighborBuilder.for_scene(scene, model.solver)
-        init_fn, step_fn = stepper(model, builder)
+        init_fn, step_fn = stepper(model)
         state = init_fn()
         if previous is not None:
             state = state._replace(pressure=previous)
-        new, _, _ = jax.jit(step_fn)(state, builder.allocate(state.position), model.physics())
+        new, _, _ = jax.jit(step_fn)(state, allocate(model, state), of_model(model))
         return new.pressure[:scene.n_rows], new.pressure, model.solver.virtual_weight
 
     p1, full, _ = pressure(["solver.surface_virtual=1"])
@@ -148,16 +147,16 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     # (its first difference above 1e-9 m at step 189). After this test's 1 s of settling the paper's
     # reads 6e-6 m: the check fails on it. Bounds 1e-12 m and 1e-10: about a thousand times round-off.
     from jaxmps import casefile
-    from jaxmps.simulate import Simulation
+    from jaxmps.simulation import Simulation
     jax.config.update("jax_enable_x64", True)
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d"),
                                ['solver.scheme="stable"', 'solver.precision="float64"', "solver.cg_tol=1e-12",
                                 "time.settle=1.0"])
-    scene, model, probes, excitation = case.build()
-    sim = Simulation(model, 125, probes)
-    state = case.initial_state(sim, scene)
-    a = sim.run(t_end=1.0, state=state, excitation=excitation)
-    b = sim.run(t_end=1.0, state=sweep_equality.nudged(state, scene, 1e-14), excitation=excitation)
+    setup = case.build()
+    sim = Simulation(setup, 125)
+    state = setup.start
+    a = sim.run(t_end=1.0, state=state)
+    b = sim.run(t_end=1.0, state=sweep_equality.nudged(state, setup.scene, 1e-14))
     assert a.ok and b.ok and len(a.time) == 500
     for name in ("probe-1-column", "side-column"):
         assert np.abs(np.asarray(a.probes[name]) - np.asarray(b.probes[name])).max() < 1e-12, name

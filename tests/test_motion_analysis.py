@@ -7,13 +7,14 @@ import pytest
 
 from jaxmps import analysis as an
 from jaxmps import cases
-from jaxmps.motion import Excitation, Motion, history_from_displacement
+from jaxmps.motion import Motion, history_from_displacement
+from jaxmps.params import Params, of_case
 from jaxmps.theory import damped_mathieu, mathieu_floquet_rate
 
 
 def test_heave_gives_the_modulated_gravity():
     m = Motion(2, heave=True)
-    e = Excitation(heave_amplitude=0.02, heave_omega=8.0)
+    e = Params(heave_amplitude=0.02, heave_omega=8.0)
     for t in (0.0, 0.1, 0.37):
         a = m.tank_acceleration(jnp.asarray(t), e)
         # g_eff,z = -g (1 - kappa cos(omega t)) means a_tank,z = -a_v omega^2 cos(omega t)
@@ -24,7 +25,7 @@ def test_heave_gives_the_modulated_gravity():
 def test_sway_switches_off_smoothly_and_stays_off():
     m = Motion(3, sway=True)
     w = 4.14
-    e = Excitation(sway_amplitude=2e-4, sway_omega=w, sway_duration=2.0)
+    e = Params(sway_amplitude=2e-4, sway_omega=w, sway_duration=2.0)
     acc = jax.vmap(lambda t: m.tank_acceleration(t, e))(jnp.linspace(0.0, 3.0, 3001))
     ax = np.asarray(acc[:, 0])
     assert np.abs(ax[:450]).max() == pytest.approx(2e-4 * w * w, rel=0.02)  # full amplitude before the taper (t < 0.48 s)
@@ -37,15 +38,14 @@ def test_history_interpolates_and_matches_the_displacement():
     t = np.linspace(0.0, 2.0, 401)
     x = np.stack([0.01 * np.sin(3 * t), np.zeros_like(t)], axis=1)
     acc = history_from_displacement(t, x)
-    m = Motion(2, history=True)
-    e = Excitation(history_time=jnp.asarray(t), history_acceleration=acc)
-    got = float(m.tank_acceleration(jnp.asarray(1.234), e)[0])
+    m = Motion(2, history_time=t, history_acceleration=acc)
+    got = float(m.tank_acceleration(jnp.asarray(1.234), Params())[0])
     assert got == pytest.approx(-0.09 * np.sin(3 * 1.234), rel=1e-3)
 
 
 def test_excitation_is_differentiable():
     m = Motion(2, heave=True)
-    f = lambda av: m.tank_acceleration(jnp.asarray(0.3), Excitation(heave_amplitude=av, heave_omega=8.0))[1]
+    f = lambda av: m.tank_acceleration(jnp.asarray(0.3), Params(heave_amplitude=av, heave_omega=8.0))[1]
     assert float(jax.grad(f)(0.02)) == pytest.approx(-64.0 * np.cos(2.4), rel=1e-5)
 
 
@@ -68,7 +68,8 @@ def test_named_cases_exist_and_build():
         assert n in names
     c = cases.get("faraday-amplitude-large-2d")
     assert c.motion.heave_amplitude == 0.025 and c.motion.sway_amplitude == 0.0002
-    scene, model, probes, e = c.build()
+    scene, model, probes = c.build_parts()
+    e = of_case(c, model.solver.dtype)
     assert model.tank_acceleration is not None and float(e.heave_amplitude) == pytest.approx(0.025)
     with pytest.raises(KeyError, match="did you mean 'dam-break-2d'"):
         cases.get("dam-brake-2d")

@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 
 from jaxmps import scene as sc
+from jaxmps.params import of_model
 from jaxmps.cell_list import CellNeighbors
 from jaxmps.config import Fluid, Solver
-from jaxmps.neighbors import Neighbors, NeighborBuilder
-from jaxmps.simulate import Simulation
+from jaxmps.jaxmd_list import Neighbors
+from jaxmps.neighbors import builder_for
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 
 
@@ -37,7 +39,7 @@ def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
     within 1e-5 l0 of either radius may fall either side in float32."""
     s, r = disordered(dimension, l0)
     solver = Solver()
-    b = NeighborBuilder.for_scene(s, solver)
+    b = builder_for(s, solver)
     assert b.__class__.__name__ == "CellListBuilder"
     nb = b.allocate(r)
     assert isinstance(nb, CellNeighbors) and not bool(nb.did_buffer_overflow)
@@ -62,7 +64,7 @@ def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
     edge = [frozenset(j for j in (e ^ f) if abs(np.linalg.norm(rr[j] - rr[i]) - rc) > 1e-5 * l0)
             for i, (e, f) in enumerate(zip(expected, found))]
     assert not any(edge)
-    jm = NeighborBuilder.for_scene(s, dataclasses.replace(solver, neighbor_list="jax-md"))
+    jm = builder_for(s, dataclasses.replace(solver, neighbor_list="jax-md"))
     other = jm.allocate(r)
     assert isinstance(other, Neighbors)
     assert [frozenset(row[row < n].tolist()) for row in np.asarray(other.idx)] == found
@@ -72,7 +74,7 @@ def test_sorted_update_rebuilds_at_half_the_skin_and_flags_overflow():
     """The list is kept while every particle moved less than half the skin and rebuilt past it
     (as jax-md's); a rebuild whose rows or windows no longer fit sets the sticky overflow flag."""
     s, r = disordered(2, 0.01)
-    b = NeighborBuilder.for_scene(s, Solver())
+    b = builder_for(s, Solver())
     nb = b.allocate(r)
     small = r.at[0].add(jnp.asarray([0.45 * b.skin, 0.0], r.dtype))
     kept = b.update(small, nb)
@@ -132,10 +134,10 @@ def test_the_step_on_the_laplacian_slots_is_the_step_on_all():
     m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11), 5e-4)
     sim = Simulation(m, 20)
     state = sim.init_fn()
-    nb = sim.builder.allocate(state.position)
+    nb = sim.model.neighbors.allocate(state.position)
     k = int(nb.idx.shape[1])
     assert nb.density_slots < nb.laplacian_slots < k  # 25 / 62 / 85 slots at this spacing
-    physics = m.physics()
+    physics = of_model(m)
     step = jax.jit(lambda st, n: sim.step_fn(st, n, physics)[:2])
     runs = {}
     for name, slots in (("leading", nb.laplacian_slots), ("all", k)):

@@ -14,7 +14,7 @@ from jaxmps import operators as ops
 from jaxmps import scene as sc
 from jaxmps.config import Solver
 from jaxmps.kernels import reference_values
-from jaxmps.neighbors import NeighborBuilder
+from jaxmps.neighbors import builder_for
 
 
 def block(dimension, l0, half=0.05, jitter=0.0, rng=None):
@@ -23,7 +23,7 @@ def block(dimension, l0, half=0.05, jitter=0.0, rng=None):
     if jitter:
         r = r + rng.uniform(-jitter, jitter, r.shape) * l0
     solver = Solver()
-    b = NeighborBuilder.for_scene(s, solver)
+    b = builder_for(s, solver)
     R = jnp.asarray(r, jnp.float32)
     nb = b.allocate(R)
     p = ops.pairs(R, nb.idx, l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
@@ -100,7 +100,7 @@ def _strained(dimension, l0, strain):
     r = s.position @ (np.eye(dimension) + e).T
     solver = Solver()
     R = jnp.asarray(r, jnp.float32)
-    nb = NeighborBuilder.for_scene(s, solver).allocate(R)
+    nb = builder_for(s, solver).allocate(R)
     p = ops.pairs(R, nb.idx, l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
     dref = reference_values(dimension, l0, solver.re_density * l0)
     a = ops.corrective_inverse(ops.correction_matrix(p, dref, dimension), solver.correction_det_low,
@@ -171,7 +171,7 @@ def test_a_particle_out_of_reach_is_in_no_pair_and_the_others_keep_theirs():
     solver = Solver()
     s = sc.free_body(lambda x: np.all(np.abs(x) < 0.05, axis=1), ((-0.05,) * 2, (0.05,) * 2), l0)
     R = jnp.asarray(s.position, jnp.float32)
-    nb = NeighborBuilder.for_scene(s, solver).allocate(R)
+    nb = builder_for(s, solver).allocate(R)
     centre = int(np.argmin(np.sum(s.position**2, axis=1)))
     beside = int(np.argsort(np.sum((s.position - s.position[centre]) ** 2, axis=1))[1])
     active = np.ones(len(R), bool)

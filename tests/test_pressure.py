@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 
 from jaxmps import cases
+from jaxmps.params import of_model
 from jaxmps import operators as ops
 from jaxmps import pressure as ppe
 from jaxmps import scene as sc
 from jaxmps.config import Solver
-from jaxmps.neighbors import NeighborBuilder
-from jaxmps.simulate import CG_FAILED, Simulation
+from jaxmps.neighbors import builder_for
+from jaxmps.checks import CG_FAILED
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 from jaxmps.surface import free_surface
 
@@ -23,7 +25,7 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
     s = c.build_scene()
     m = make_model(s, c.fluid, Solver(precision=precision), c.time.dt)
     dtype = m.solver.dtype
-    b = NeighborBuilder.for_scene(s, m.solver)
+    b = builder_for(s, m.solver)
     R = jnp.asarray(s.position, dtype)
     nb = b.allocate(R)
     l0 = s.l0
@@ -320,9 +322,9 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     50 spacings wide) rebuilds its list every few tens of steps: 150 steps see both kinds."""
     c = cases.get("dam-break-2d").at_resolution(0.02)
     c = c.override({"solver.preconditioner": "two-level"})
-    scene, model, _, _ = c.build()
+    scene, model, _ = c.build_parts()
     sim = Simulation(model, 10)
-    step = jax.jit(lambda st, nb: sim.step_fn(st, nb, model.physics()))
+    step = jax.jit(lambda st, nb: sim.step_fn(st, nb, of_model(model)))
     state = sim.initial_state()
     grid = ppe.coarse_grid_for(scene, model.solver)
     width = 3 ** scene.dimension  # cells at least the Laplacian radius wide: reach 1
@@ -331,7 +333,7 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     assert state.coarse.inverse.shape == state.coarse.lower.shape == (slabs[0], slabs[1], slabs[1])
     assert not np.any(np.asarray(state.coarse.inverse))
     assert state.coarse.coupling.shape == state.coarse.cells.shape == (width, scene.n_rows)
-    nbrs = sim.builder.allocate(state.position)
+    nbrs = sim.model.neighbors.allocate(state.position)
     kept = formed = 0
     for k in range(150):
         new, new_nbrs, diag = step(state, nbrs)

@@ -13,7 +13,8 @@ import jaxmps
 def test_import_is_cheap_and_names_load_on_use():
     code = "import sys, jaxmps; assert 'jax' not in sys.modules; jaxmps.Simulation; assert 'jax' in sys.modules"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
-    for name in ("cases", "Case", "Simulation", "Rollout", "Params", "sweep", "fit", "load_data", "theory", "casefile"):
+    for name in ("cases", "Case", "Simulation", "Setup", "Rollout", "Params", "stepper", "rollout", "allocate",
+                 "sweep", "fit", "load_data", "theory", "casefile"):
         assert getattr(jaxmps, name) is not None and name in dir(jaxmps)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         jaxmps.nope
@@ -29,10 +30,8 @@ def test_params_name_the_case_fields():
     # float32 leaves
     assert float(p.heave_amplitude) == pytest.approx(sim.case.motion.heave_amplitude, rel=1e-6)
     assert float(p.gravity) == pytest.approx(9.81, rel=1e-6)
-    from jaxmps.params import split
-    physics, excitation = split(p, sim.model)
-    assert physics.gravity.shape == (2,) and float(physics.gravity[-1]) == pytest.approx(-9.81, rel=1e-6)
-    assert float(excitation.heave_omega) == pytest.approx(sim.case.motion.heave_omega, rel=1e-6)
+    assert float(p.heave_omega) == pytest.approx(sim.case.motion.heave_omega, rel=1e-6)
+    assert all(jax.numpy.shape(v) == () and v.dtype == jax.numpy.float32 for v in p)
 
 
 def test_rollout_equals_the_checked_run_and_reports_ok():

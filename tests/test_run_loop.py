@@ -5,8 +5,11 @@ import numpy as np
 import pytest
 
 from jaxmps import cases
+from jaxmps.params import of_model
 from jaxmps.config import Solver
-from jaxmps.simulate import COURANT, NONFINITE, RunFailed, Simulation
+from jaxmps.checks import COURANT, NONFINITE
+from jaxmps.results import RunFailed
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 
 
@@ -49,8 +52,8 @@ def test_non_finite_state_stops_and_keeps_last_good_state():
     s, m = dam_break()
     sim = Simulation(m, 10)
     good = sim.run(n_steps=10)
-    phys = m.physics()._replace(viscosity=jnp.asarray(np.nan, jnp.float32))
-    r = sim.run(n_steps=10, state=good.state, physics=phys)
+    phys = of_model(m)._replace(viscosity=jnp.asarray(np.nan, jnp.float32))
+    r = sim.run(n_steps=10, state=good.state, params=phys)
     assert r.status == NONFINITE and "non-finite" in r.message and "step 11 " in r.message
     np.testing.assert_array_equal(np.asarray(r.state.position), np.asarray(good.state.position))
 
@@ -123,7 +126,7 @@ def test_too_few_density_slots_are_repaired_and_equal_ample_ones():
     sim = Simulation(m, 50)
     ample = sim.run(n_steps=100)
     state = sim.init_fn()
-    nb = sim.builder.allocate(state.position)
+    nb = sim.model.neighbors.allocate(state.position)
     starved = nb.set(density_slots=4, reference_position=nb.reference_position + 10 * s.l0)
     r = sim.run(n_steps=100, neighbors=starved)
     assert r.ok and r.neighbor_reallocations >= 1 and r.neighbors.density_slots > 4

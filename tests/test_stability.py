@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from jaxmps import casefile, cases, sweep
-from jaxmps.simulate import ESCAPED, OK, Simulation
+from jaxmps.checks import ESCAPED, OK
+from jaxmps.simulation import Simulation
 
 
 def test_a_particle_thrown_out_is_frozen_counted_and_reported():
@@ -26,7 +27,7 @@ def test_a_particle_thrown_out_is_frozen_counted_and_reported():
     position inside, at rest, out of every pair; counted, reported, and the run goes on with
     the pressure solve converged on every step."""
     c = casefile.apply_sets(cases.get("still-water-2d"), ["time.dt=5e-4"])
-    scene, model, probes, _ = c.build()
+    scene, model, probes = c.build_parts()
     sim = Simulation(model, 100, probes)
     state = sim.init_fn()
     fluid = np.arange(scene.n_particles) < scene.n_fluid
@@ -38,7 +39,7 @@ def test_a_particle_thrown_out_is_frozen_counted_and_reported():
     assert r.diagnostics["escaped"][0] == 0 and r.diagnostics["escaped"][-1] == 1
     assert bool(r.state.escaped[top]) and int(np.sum(np.asarray(r.state.escaped))) == 1
     assert np.all(np.asarray(r.state.velocity[top]) == 0.0)
-    assert sim.builder.inside_domain(np.asarray(r.state.position[top])[None])[0]
+    assert sim.model.neighbors.inside_domain(np.asarray(r.state.position[top])[None])[0]
     assert np.all(r.diagnostics["cg_residual"] <= model.solver.cg_tol)
     for v in r.probes.values():
         assert np.all(np.isfinite(v))
@@ -90,10 +91,10 @@ def test_hard_forcing_completes_or_stops_clearly():
                                           (["scene.l0=0.05", "time.dt=0.004"], 4)])  # coarse
 def test_shallow_and_coarse_still_water_stay_still(sets, layers):
     c = casefile.apply_sets(cases.get("still-water-2d"), [*sets, "time.settle=0.5"])
-    scene, model, probes, _ = c.build()
+    setup = c.build()
+    scene, model, state = setup.scene, setup.model, setup.start
     assert round(c.scene.depth / c.scene.l0) == layers
-    sim = Simulation(model, 100, probes)
-    state = c.initial_state(sim, scene)
+    sim = Simulation(setup, 100)
     r = sim.run(t_end=1.0, state=state)
     assert r.status == OK, r.message
     fluid = slice(0, scene.n_fluid)

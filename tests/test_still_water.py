@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from jaxmps import cases
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 
 G = 9.81
@@ -28,10 +28,9 @@ G = 9.81
 
 def run_still(name, t_end, average_over, chunk):
     c = cases.get(name)
-    s = c.build_scene()
-    m = make_model(s, c.fluid, c.solver, c.time.dt)
-    sim = Simulation(m, chunk, c.build_probes(s))
-    state = c.initial_state(sim, s)  # the case's settled start
+    setup = c.build()  # the case's settled start
+    s, m, state = setup.scene, setup.model, setup.start
+    sim = Simulation(setup, chunk)
     velocities = []
 
     def keep(chunk):

@@ -12,9 +12,9 @@ from jaxmps import operators as ops
 from jaxmps import scene as sc
 from jaxmps import surface_tension as st
 from jaxmps.config import Fluid, Solver
-from jaxmps.neighbors import NeighborBuilder
+from jaxmps.neighbors import builder_for
 from jaxmps.probes import Probe
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 from jaxmps.surface import free_surface
 
@@ -28,7 +28,7 @@ def mean_surface_curvature(dimension, per_radius):
     solver = Solver()
     model = make_model(s, Fluid(), solver, 1e-3)
     r = jnp.asarray(s.position, jnp.float32)
-    nbrs = NeighborBuilder.for_scene(s, solver).allocate(r)
+    nbrs = builder_for(s, solver).allocate(r)
     p = ops.pairs(r, nbrs.idx[: s.n_fluid], l0, solver.re_density * l0, solver.re_laplacian * l0, solver.kernel)
     lref, dref = model.laplacian_ref, model.density_ref
     ref = st.flat_surface_reference(dimension, l0, solver.re_laplacian * l0, solver.kernel, lref.n0)
@@ -87,7 +87,7 @@ def test_a_2d_drop_oscillates_at_the_inviscid_frequency():
     # R / l0 = 20: measured 1.012 of the analytic period (1.023 while the centre particle was
     # left out, 1,262 of 1,263; the paper's scheme: 0.935; 0.864 at R / l0 = 10)
     c = cases.get("drop-2d").override({"scene.l0": 0.0005, "time.dt": 1.25e-4})
-    scene, model, _, _ = c.build()
+    scene, model, _ = c.build_parts()
     r = Simulation(model, 100, (aspect_moment(scene.n_fluid),)).run(t_end=0.9)
     assert r.ok, r.message
     _, radius = laplace(c)
@@ -101,7 +101,7 @@ def test_a_drop_at_rest_keeps_its_spurious_currents_bounded():
     # capillary speed sqrt(sigma / (rho R)) = 0.085 m/s); what must not happen is growth
     # (measured: 0.015 m/s over the first 0.5 s, 0.019 after 1.5 s; the step is neutral, not damped)
     c = cases.get("drop-2d").override({"scene.deformation": 0.0})
-    scene, model, _, _ = c.build()
+    scene, model, _ = c.build_parts()
     r = Simulation(model, 100).run(t_end=2.0)  # about 6.6 periods of mode 2
     assert r.ok, r.message
     speed, t = r.diagnostics["max_speed"], r.time

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxmps import casefile, cases, sweep
-from jaxmps.simulate import COURANT, ESCAPED, NONFINITE, OK
+from jaxmps.checks import COURANT, ESCAPED, NONFINITE, OK
 
 # 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test; float64
 # with the pressure solved to 1e-12, so that "equal" can be checked tightly; the two-level solve
@@ -68,7 +68,7 @@ def test_on_a_cpu_the_default_runs_members_one_at_a_time_and_equals_the_batch(ba
     """The default batch size on a CPU is 1 (measured faster there, benchmarks/results/
     sweep_cost.md): each member then runs the single-member program, equal to the vmapped batch."""
     c, r = batch
-    scene, model, _, _ = c.build()
+    scene, model, _ = c.build_parts()
     assert sweep.default_batch_size(scene, model.solver, 4) == 1
     one = sweep.run(c, {"motion.heave_omega": OMEGAS[:2]}, t_end=T_END, sharding=None)
     assert list(one.status) == [OK] * 2
@@ -97,7 +97,7 @@ def test_a_member_with_an_absurd_amplitude_fails_alone(batch):
 
 def test_members_are_checked_before_compiling():
     c = tiny_case()
-    _, model, _, _ = c.build()
+    _, model, _ = c.build_parts()
     with pytest.raises(ValueError, match="'scene.l0' cannot vary within one compiled batch"):
         sweep.members(c, model, {"scene.l0": [0.05, 0.04]})
     with pytest.raises(ValueError, match=r"sweep member 1: motion.heave_amplitude: -0.01 must be a number >= 0"):
@@ -105,7 +105,7 @@ def test_members_are_checked_before_compiling():
     with pytest.raises(ValueError, match="different lengths"):
         sweep.members(c, model, {"motion.heave_omega": [7.0, 8.0], "motion.heave_amplitude": [0.01]})
     still = casefile.apply_sets(cases.get("still-water-2d"), TINY)
-    _, model, _, _ = still.build()
+    _, model, _ = still.build_parts()
     with pytest.raises(ValueError, match="the case has no heave"):
         sweep.members(still, model, {"motion.heave_amplitude": [0.01, 0.02], "motion.heave_omega": [8.0, 8.0]})
 

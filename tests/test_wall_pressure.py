@@ -14,9 +14,9 @@ from jaxmps import operators as ops
 from jaxmps import pressure as ppe
 from jaxmps import probes as pb
 from jaxmps.config import Solver
-from jaxmps.neighbors import NeighborBuilder
+from jaxmps.neighbors import builder_for
 from jaxmps.scene import WALL
-from jaxmps.simulate import Simulation
+from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 
 
@@ -27,7 +27,7 @@ def test_held_rows_are_dirichlet_rows_of_an_spd_system(rng):
     s = c.build_scene()
     m = make_model(s, c.fluid, Solver(precision="float64"), c.time.dt)
     R = jnp.asarray(s.position, jnp.float64)
-    nb = NeighborBuilder.for_scene(s, m.solver).allocate(R)
+    nb = builder_for(s, m.solver).allocate(R)
     pr = ops.pairs(R, nb.idx[: s.n_rows], s.l0, 2.1 * s.l0, 4.01 * s.l0, "improved")
     n_lap = ops.number_density(pr.w_laplacian)
     surface = ops.number_density(pr.w_density) / m.density_ref.n0 < 0.8
@@ -68,7 +68,7 @@ def dam_break(dimension: int, **solver):
 def run_with_reach(c, t_end=None, n_steps=None):
     """Run `c` with its probes and, per step, the distance from the right-wall probe's wall
     particles to the nearest fluid particle, and the lowest pressure anywhere."""
-    scene, model, probes, _ = c.build()
+    scene, model, probes = c.build_parts()
     point = np.asarray(c.probes[0].position)
     sel = (scene.kind == WALL) & (np.linalg.norm(scene.position - point, axis=1) < 1.5 * scene.l0)
     walls, nf = jnp.asarray(scene.position[sel]), scene.n_fluid

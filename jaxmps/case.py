@@ -1,0 +1,301 @@
+"""A case: a scene, its fluid and solver settings, time stepping, probes and output.
+
+A case is plain data (frozen dataclasses) that `build` turns, once, into everything a run
+needs (`simulation.Setup`); the shipped cases are in `cases.py`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from . import probes as pb
+from . import scene as sc
+from . import theory
+from .config import Solver
+from .motion import Motion
+from .params import Fluid, MotionSpec, of_case
+from .simulation import Setup, settle
+from .step import make_model, stepper
+
+SCENE_TYPES = ("tank", "box", "drop")
+PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure", "fluid-pressure")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneSpec:
+    type: str = "tank"  # tank | box | drop
+    dimension: int = 2
+    tank: tuple = (1.0, 0.4)  # inner size (width[, length], height) in m; the box size for "box"
+    depth: float = 0.2  # still-water depth (tank), m
+    l0: float = 0.02  # particle spacing, m
+    blocks: tuple = ()  # fluid blocks ((lo...), (hi...)) for "box"
+    radius: float = 0.0  # drop radius, m
+    shape: str = "circle"  # drop shape: circle | square
+    deformation: float = 0.0  # drop (circle): mode-2 deformation eps, r = R (1 + eps P2) (cos 2 theta in 2D)
+    initial_mode: int = 0  # tank: start with the linear standing wave of mode n along x (0: at rest)
+    initial_amplitude: float = 0.0  # tank: its surface amplitude A, m (eta = A sin(omega_n t) cos(n pi x / B))
+
+    def __post_init__(self):
+        if self.type not in SCENE_TYPES:
+            raise ValueError(f"scene.type: {self.type!r} is not one of {SCENE_TYPES}")
+        if self.dimension not in (2, 3):
+            raise ValueError(f"scene.dimension: {self.dimension!r} must be 2 or 3")
+        if not (isinstance(self.l0, (int, float)) and self.l0 > 0):
+            raise ValueError(f"scene.l0: {self.l0!r} must be a positive length in m")
+        if self.type in ("tank", "box") and len(self.tank) != self.dimension:
+            raise ValueError(f"scene.tank: {list(self.tank)} must have {self.dimension} entries in {self.dimension}D")
+        if self.type == "tank" and not (0 < self.depth <= self.tank[-1]):
+            raise ValueError(f"scene.depth: {self.depth!r} m must be in (0, tank height {self.tank[-1]} m]")
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeSpec:
+    dt: float = 2e-3  # s
+    t_end: float = 1.0  # s
+    chunk_steps: int = 100  # steps per compiled chunk (between checks, saves and progress)
+    settle: float = 0.0  # s of damped relaxation of the lattice start before t = 0 (simulate.settle)
+
+    def __post_init__(self):
+        if not (isinstance(self.settle, (int, float)) and self.settle >= 0):
+            raise ValueError(f"time.settle: {self.settle!r} must be a number of seconds >= 0")
+        for f in ("dt", "t_end"):
+            v = getattr(self, f)
+            if not (isinstance(v, (int, float)) and v > 0):
+                raise ValueError(f"time.{f}: {v!r} must be a positive number of seconds")
+        if not (isinstance(self.chunk_steps, int) and self.chunk_steps >= 1):
+            raise ValueError(f"time.chunk_steps: {self.chunk_steps!r} must be an integer >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class ProbeSpec:
+    name: str
+    kind: str  # wave | wave-column | wall-max | pressure | fluid-pressure
+    position: tuple = ()  # horizontal (x[, y]) for wave probes; a point for pressure; () for wall-max
+
+    def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"probes.name: {self.name!r} must be a non-empty string")
+        if self.kind not in PROBE_KINDS:
+            raise ValueError(f"probes.kind: {self.kind!r} (probe {self.name!r}) is not one of {PROBE_KINDS}")
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSpec:
+    frame_every: int = 0  # steps between saved frames (a multiple of time.chunk_steps); 0: every chunk
+
+    def __post_init__(self):
+        if not (isinstance(self.frame_every, int) and self.frame_every >= 0):
+            raise ValueError(f"output.frame_every: {self.frame_every!r} must be an integer number of steps >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    name: str
+    description: str = ""
+    scene: SceneSpec = SceneSpec()
+    fluid: Fluid = Fluid()
+    solver: Solver = Solver()
+    time: TimeSpec = TimeSpec()
+    probes: tuple = ()
+    gravity: float = 9.81  # m/s^2, along -e_last
+    motion: MotionSpec = MotionSpec()
+    output: OutputSpec = OutputSpec()
+
+    def __post_init__(self):
+        # cross-field checks: each names the field, the value and what is allowed
+        if not (isinstance(self.gravity, (int, float)) and self.gravity >= 0):
+            raise ValueError(f"gravity: {self.gravity!r} must be a number of m/s^2 >= 0")
+        s, t = self.scene, self.time
+        every = self.output.frame_every
+        if every and every % t.chunk_steps:
+            raise ValueError(f"output.frame_every: {every} steps must be a multiple of time.chunk_steps "
+                             f"= {t.chunk_steps} (frames are written between chunks)")
+        if s.type == "box":
+            if not s.blocks:
+                raise ValueError("scene.blocks: a box needs at least one fluid block [[lo...], [hi...]]")
+            for i, block in enumerate(s.blocks):
+                lo, hi = (np.asarray(b, float) for b in block) if len(block) == 2 else (None, None)
+                if lo is None or lo.shape != (s.dimension,) or hi.shape != (s.dimension,):
+                    raise ValueError(f"scene.blocks[{i}]: {_plain(block)} must be [[lo...], [hi...]] with "
+                                     f"{s.dimension} coordinates each")
+                if np.any(lo < -1e-12) or np.any(hi > np.asarray(s.tank) + 1e-12) or np.any(hi <= lo):
+                    raise ValueError(f"scene.blocks[{i}]: {_plain(block)} puts fluid outside the box "
+                                     f"[0, {list(s.tank)}] (or is empty): each block must satisfy 0 <= lo < hi <= tank")
+        if s.type in ("tank", "box"):
+            for p in self.probes:
+                _check_probe_inside(p, s)
+        sigma = self.fluid.surface_tension
+        if sigma > 0:
+            # capillary waves at the particle scale (Brackbill, Kothe & Zemach 1992)
+            dt_cap = math.sqrt(self.fluid.density * s.l0**3 / (2 * math.pi * sigma))
+            if t.dt > dt_cap:
+                raise ValueError(f"time.dt: {t.dt!r} s is above the capillary bound sqrt(rho l0^3 / (2 pi sigma)) = "
+                                 f"{dt_cap:.3g} s for fluid.surface_tension = {sigma} N/m at l0 = {s.l0} m")
+        speed, why = expected_speed(self)
+        if speed > 0:
+            courant = speed * t.dt / s.l0
+            if courant > self.solver.courant_max:
+                raise ValueError(
+                    f"time.dt: {t.dt!r} s is too large for l0 = {s.l0} m: the expected speed {speed:.3g} m/s "
+                    f"({why}) gives a Courant number {courant:.3g} above solver.courant_max = "
+                    f"{self.solver.courant_max}; use dt <= {self.solver.courant_max * s.l0 / speed:.3g} s")
+
+    def build_scene(self):
+        s = self.scene
+        packing = self.solver.fluid_packing(s.dimension)
+        if s.type == "tank":
+            return sc.tank(s.tank, s.depth, s.l0, name=self.name, packing=packing)
+        if s.type == "box":
+            return sc.box(s.tank, s.blocks, s.l0, name=self.name, packing=packing)
+        r = s.radius
+        if not r > 0:
+            raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
+        if not (-0.5 < s.deformation < 0.5):
+            raise ValueError(f"scene.deformation: {s.deformation!r} must lie in (-0.5, 0.5)")
+        if s.shape == "circle":
+            inside = lambda x: np.linalg.norm(x, axis=1) < r * (1 + s.deformation * _mode2(x))
+        elif s.shape == "square":
+            inside = lambda x: np.all(np.abs(x) < r, axis=1)
+        else:
+            raise ValueError(f"scene.shape: {s.shape!r} is not one of ('circle', 'square')")
+        reach = r * (1 + abs(s.deformation))
+        return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=self.name,
+                            packing=packing)
+
+    def build_probes(self, scene):
+        out = []
+        for p in self.probes:
+            if p.kind == "wave":
+                out.append(pb.wave_highest(p.name, scene, p.position))
+            elif p.kind == "wave-column":
+                out.append(pb.wave_column(p.name, scene, p.position))
+            elif p.kind == "wall-max":
+                out.append(pb.wall_max_elevation(p.name, scene))
+            elif p.kind == "fluid-pressure":
+                out.append(pb.fluid_pressure(p.name, scene, p.position))
+            else:
+                out.append(pb.wall_pressure(p.name, scene, p.position))
+        return out
+
+    def build_model(self, scene):
+        """The step's static model of this case on `scene` (no settling, no start state)."""
+        m = self.motion
+        motion = Motion(scene.dimension, heave=m.heave_amplitude > 0, sway=m.sway_amplitude > 0)
+        return make_model(scene, self.fluid, self.solver, self.time.dt, gravity=self.gravity,
+                          tank_acceleration=motion.tank_acceleration if motion.active else None)
+
+    def build_parts(self):
+        """(scene, model, probes): the compiled parts alone, without a start (no settling)."""
+        scene = self.build_scene()
+        model = self.build_model(scene)  # first: a float64 model turns on x64, which the probes' constants need
+        return scene, model, tuple(self.build_probes(scene))
+
+    def build(self) -> Setup:
+        """Everything a run needs, made once: scene, model, probes, parameters and the start
+        (the lattice, settled for `time.settle` seconds if asked, with the initial wave's
+        velocity field)."""
+        scene, model, probes = self.build_parts()
+        settled = settle(model, self.time.settle)
+        init_fn, _ = stepper(model)
+        start = init_fn(position=settled.position, velocity=self.initial_velocity(scene), pressure=settled.pressure)
+        return Setup(self, scene, model, probes, of_case(self, model.solver.dtype), start, self.time.chunk_steps)
+
+    def override(self, changes: dict) -> "Case":
+        """A copy with fields replaced; keys are "section.field", e.g. {"scene.l0": 0.01}."""
+        # all changes first, one validation at the end: a change of l0 and dt together must not
+        # fail on the intermediate case
+        sections: dict = {}
+        top: dict = {}
+        for key, value in changes.items():
+            section, _, name = key.partition(".")
+            if not name and section in ("name", "description", "gravity"):
+                top[section] = value
+                continue
+            sub = getattr(self, section, None) if section else None
+            if not dataclasses.is_dataclass(sub) or name not in {f.name for f in dataclasses.fields(sub)}:
+                raise ValueError(f"override: {key!r} is not a case field (section.field, e.g. 'scene.l0')")
+            sections.setdefault(section, {})[name] = value
+        replaced = {sec: dataclasses.replace(getattr(self, sec), **kv) for sec, kv in sections.items()}
+        return dataclasses.replace(self, **top, **replaced)
+
+    def at_resolution(self, l0: float) -> "Case":
+        """The same case at spacing l0, with dt scaled by the same factor (same Courant number)."""
+        return self.override({"scene.l0": l0, "time.dt": self.time.dt * l0 / self.scene.l0})
+
+    def initial_velocity(self, scene):
+        """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the
+        potential-flow velocity u = grad phi, phi = (A omega / k) cosh(k z) / sinh(k h) cos(k x)
+        (z from the bottom), so the surface then follows eta = A sin(omega t) cos(k x). Starting
+        from velocity, not from a displaced surface, keeps the particle spacing exact."""
+        s = self.scene
+        v = np.zeros_like(scene.position)
+        if s.type != "tank" or not (s.initial_mode and s.initial_amplitude):
+            return v
+        B, h, A = s.tank[0], s.depth, s.initial_amplitude
+        k = s.initial_mode * np.pi / B
+        w = theory.omega_n(s.initial_mode, B, h, self.gravity)
+        r = scene.position[: scene.n_fluid]
+        x, z = r[:, 0], r[:, -1]
+        v[: scene.n_fluid, 0] = -A * w * np.cosh(k * z) / np.sinh(k * h) * np.sin(k * x)
+        v[: scene.n_fluid, -1] = A * w * np.sinh(k * z) / np.sinh(k * h) * np.cos(k * x)
+        return v
+
+    def n_steps(self) -> int:
+        return int(math.ceil(self.time.t_end / self.time.dt - 1e-9))
+
+
+def _mode2(x):
+    """The mode-2 shape function at points x: cos(2 theta) in 2D (theta from the x axis), the
+    Legendre P2(cos theta) in 3D (theta from the z axis); 0 at the centre, where theta is
+    undefined (a lattice with a point there, the hexagonal one, keeps that point inside)."""
+    rr2 = np.sum(x**2, axis=1)
+    at_centre = rr2 == 0.0
+    rr2 = np.where(at_centre, 1.0, rr2)
+    if x.shape[1] == 2:
+        shape = (x[:, 0] ** 2 - x[:, 1] ** 2) / rr2
+    else:
+        shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
+    return np.where(at_centre, 0.0, shape)
+
+
+def _plain(x):
+    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _check_probe_inside(p: ProbeSpec, s: SceneSpec):
+    """A wave probe's line must cross the fluid region; a pressure point must lie within reach
+    (1.5 l0) of the walls' particles, i.e. inside the tank grown by the wall layer."""
+    size = np.asarray(s.tank, float)
+    pos = np.asarray(p.position, float)
+    if p.kind in ("wave", "wave-column"):
+        if pos.shape != (s.dimension - 1,):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) must have "
+                             f"{s.dimension - 1} horizontal coordinate(s) in {s.dimension}D")
+        if np.any(pos < 0) or np.any(pos > size[:-1]):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) is outside the tank: "
+                             f"each coordinate must lie in [0, {' x '.join(f'{v:g}' for v in size[:-1])}] m")
+    elif p.kind == "pressure":
+        if pos.shape != (s.dimension,):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) must be a point with "
+                             f"{s.dimension} coordinates")
+        reach = 2.0 * s.l0
+        if np.any(pos < -reach) or np.any(pos > size + reach):
+            raise ValueError(f"probes.position: {_plain(p.position)} (probe {p.name!r}) is outside the tank: "
+                             f"a wall-pressure point must lie within {reach:g} m of the tank "
+                             f"[0, {_plain(size.tolist())}] m")
+
+
+def expected_speed(case: Case) -> tuple[float, str]:
+    """A speed scale for the Courant check of a case before it runs, and what it is made of.
+    Tank: the shallow-water wave speed sqrt(g h) plus the tank's velocity amplitudes; box: the
+    free-fall speed sqrt(2 g H) of the tallest fluid block; drop: none (0)."""
+    s, m, g = case.scene, case.motion, case.gravity
+    if s.type == "tank":
+        v = math.sqrt(g * s.depth) + m.heave_amplitude * m.heave_omega + m.sway_amplitude * m.sway_omega
+        return v, "sqrt(g depth) + tank velocity amplitudes"
+    if s.type == "box" and s.blocks:
+        height = max(float(hi[-1]) for _, hi in s.blocks)
+        return math.sqrt(2 * g * height), "free fall from the top of the tallest block, sqrt(2 g H)"
+    return 0.0, ""
