@@ -10,14 +10,8 @@ import math
 
 import numpy as np
 
-from . import probes as pb
-from . import scene as sc
-from . import theory
 from .config import Solver
-from .motion import Motion
-from .params import Fluid, MotionSpec, of_case
-from .simulation import Setup, settle
-from .step import make_model, stepper
+from .params import Fluid, MotionSpec
 
 SCENE_TYPES = ("tank", "box", "drop")
 PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure", "fluid-pressure")
@@ -142,65 +136,33 @@ class Case:
                     f"({why}) gives a Courant number {courant:.3g} above solver.courant_max = "
                     f"{self.solver.courant_max}; use dt <= {self.solver.courant_max * s.l0 / speed:.3g} s")
 
+    # building: `setup.py` (it imports jax; a case stays plain data that a case file is checked
+    # into before jax loads, so these load it when called)
     def build_scene(self):
-        s = self.scene
-        packing = self.solver.fluid_packing(s.dimension)
-        if s.type == "tank":
-            return sc.tank(s.tank, s.depth, s.l0, name=self.name, packing=packing)
-        if s.type == "box":
-            return sc.box(s.tank, s.blocks, s.l0, name=self.name, packing=packing)
-        r = s.radius
-        if not r > 0:
-            raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
-        if not (-0.5 < s.deformation < 0.5):
-            raise ValueError(f"scene.deformation: {s.deformation!r} must lie in (-0.5, 0.5)")
-        if s.shape == "circle":
-            inside = lambda x: np.linalg.norm(x, axis=1) < r * (1 + s.deformation * _mode2(x))
-        elif s.shape == "square":
-            inside = lambda x: np.all(np.abs(x) < r, axis=1)
-        else:
-            raise ValueError(f"scene.shape: {s.shape!r} is not one of ('circle', 'square')")
-        reach = r * (1 + abs(s.deformation))
-        return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=self.name,
-                            packing=packing)
+        """The particle scene of this case."""
+        from .setup import build_scene
+        return build_scene(self)
 
     def build_probes(self, scene):
-        out = []
-        for p in self.probes:
-            if p.kind == "wave":
-                out.append(pb.wave_highest(p.name, scene, p.position))
-            elif p.kind == "wave-column":
-                out.append(pb.wave_column(p.name, scene, p.position))
-            elif p.kind == "wall-max":
-                out.append(pb.wall_max_elevation(p.name, scene))
-            elif p.kind == "fluid-pressure":
-                out.append(pb.fluid_pressure(p.name, scene, p.position))
-            else:
-                out.append(pb.wall_pressure(p.name, scene, p.position))
-        return out
+        """The case's probes on `scene`."""
+        from .setup import build_probes
+        return build_probes(self, scene)
 
     def build_model(self, scene):
-        """The step's static model of this case on `scene` (no settling, no start state)."""
-        m = self.motion
-        motion = Motion(scene.dimension, heave=m.heave_amplitude > 0, sway=m.sway_amplitude > 0)
-        return make_model(scene, self.fluid, self.solver, self.time.dt, gravity=self.gravity,
-                          tank_acceleration=motion.tank_acceleration if motion.active else None)
+        """The step's static model of this case on `scene`."""
+        from .setup import build_model
+        return build_model(self, scene)
 
     def build_parts(self):
         """(scene, model, probes): the compiled parts alone, without a start (no settling)."""
-        scene = self.build_scene()
-        model = self.build_model(scene)  # first: a float64 model turns on x64, which the probes' constants need
-        return scene, model, tuple(self.build_probes(scene))
+        from .setup import build_parts
+        return build_parts(self)
 
-    def build(self) -> Setup:
-        """Everything a run needs, made once: scene, model, probes, parameters and the start
-        (the lattice, settled for `time.settle` seconds if asked, with the initial wave's
-        velocity field)."""
-        scene, model, probes = self.build_parts()
-        settled = settle(model, self.time.settle)
-        init_fn, _ = stepper(model)
-        start = init_fn(position=settled.position, velocity=self.initial_velocity(scene), pressure=settled.pressure)
-        return Setup(self, scene, model, probes, of_case(self, model.solver.dtype), start, self.time.chunk_steps)
+    def build(self):
+        """Everything a run needs, made once (`simulation.Setup`): scene, model, probes,
+        parameters and the settled start."""
+        from .setup import build
+        return build(self)
 
     def override(self, changes: dict) -> "Case":
         """A copy with fields replaced; keys are "section.field", e.g. {"scene.l0": 0.01}."""
@@ -224,40 +186,8 @@ class Case:
         """The same case at spacing l0, with dt scaled by the same factor (same Courant number)."""
         return self.override({"scene.l0": l0, "time.dt": self.time.dt * l0 / self.scene.l0})
 
-    def initial_velocity(self, scene):
-        """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the
-        potential-flow velocity u = grad phi, phi = (A omega / k) cosh(k z) / sinh(k h) cos(k x)
-        (z from the bottom), so the surface then follows eta = A sin(omega t) cos(k x). Starting
-        from velocity, not from a displaced surface, keeps the particle spacing exact."""
-        s = self.scene
-        v = np.zeros_like(scene.position)
-        if s.type != "tank" or not (s.initial_mode and s.initial_amplitude):
-            return v
-        B, h, A = s.tank[0], s.depth, s.initial_amplitude
-        k = s.initial_mode * np.pi / B
-        w = theory.omega_n(s.initial_mode, B, h, self.gravity)
-        r = scene.position[: scene.n_fluid]
-        x, z = r[:, 0], r[:, -1]
-        v[: scene.n_fluid, 0] = -A * w * np.cosh(k * z) / np.sinh(k * h) * np.sin(k * x)
-        v[: scene.n_fluid, -1] = A * w * np.sinh(k * z) / np.sinh(k * h) * np.cos(k * x)
-        return v
-
     def n_steps(self) -> int:
         return int(math.ceil(self.time.t_end / self.time.dt - 1e-9))
-
-
-def _mode2(x):
-    """The mode-2 shape function at points x: cos(2 theta) in 2D (theta from the x axis), the
-    Legendre P2(cos theta) in 3D (theta from the z axis); 0 at the centre, where theta is
-    undefined (a lattice with a point there, the hexagonal one, keeps that point inside)."""
-    rr2 = np.sum(x**2, axis=1)
-    at_centre = rr2 == 0.0
-    rr2 = np.where(at_centre, 1.0, rr2)
-    if x.shape[1] == 2:
-        shape = (x[:, 0] ** 2 - x[:, 1] ** 2) / rr2
-    else:
-        shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
-    return np.where(at_centre, 0.0, shape)
 
 
 def _plain(x):

@@ -16,7 +16,6 @@ failure) or was interrupted, 2 bad input (reported before anything compiles).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -184,60 +183,6 @@ def cmd_plot(args) -> int:
     return 0
 
 
-class _StopAfterChunk(Exception):
-    pass
-
-
-class _Progress:
-    """One tqdm bar per run, in simulated seconds, updated per chunk with a rate figure."""
-
-    def __init__(self, name, total_steps, dt, quiet, start_step=0, members=1):
-        from tqdm import tqdm
-        self.dt, self.start, self.step, self.members = dt, start_step, start_step, members
-        self.unit = "steps/s" if members == 1 else "member-steps/s"
-        self.bar = tqdm(total=round(total_steps * dt, 6), initial=round(start_step * dt, 6), unit="s", disable=quiet,
-                        desc=name, bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
-                                              "[{elapsed}<{remaining}{postfix}]")
-
-    def advance(self, step: int):
-        elapsed = self.bar.format_dict["elapsed"]
-        rate = self.members * (step - self.start) / elapsed if elapsed else 0.0
-        self.bar.set_postfix_str(f"{rate:.0f} {self.unit}")
-        self.bar.update(round((step - self.step) * self.dt, 6))
-        self.step = step
-
-    def close(self):
-        self.bar.close()
-
-
-class _Interrupts:
-    """SIGINT / SIGTERM while a run is inside: the first asks to stop after the running chunk
-    (`check()` raises then, from `on_chunk`, after the chunk is saved), a second stops at once."""
-
-    def __init__(self):
-        self.count = 0
-
-    def _handle(self, signum, frame):
-        self.count += 1
-        if self.count > 1:
-            raise KeyboardInterrupt
-        print(f"\njaxmps: {signal.Signals(signum).name}: stopping after this chunk (again to stop now)",
-              file=sys.stderr)
-
-    def check(self):
-        if self.count:
-            raise _StopAfterChunk
-
-    def __enter__(self):
-        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self._old.items():
-            signal.signal(s, h)
-        return False
-
-
 def cmd_run(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
@@ -245,83 +190,21 @@ def cmd_run(args) -> int:
     except (BadInput, ValueError) as e:
         return _fail(str(e))
     out = Path(args.output or f"results/{case.name}")
-    path = out / "run.h5"
-    if args.resume:
-        if not path.is_file():
-            return _fail(f"--resume: {str(path)!r} does not exist; run without --resume first")
-    out.mkdir(parents=True, exist_ok=True)
-
-    import jax.numpy as jnp
-    from .io import INTERRUPTED, RunWriter, restart_state
-    from .plots import plot_run
-    from .simulation import Simulation
-    from .step import Diagnostics
-
-    if args.resume:
-        try:
-            writer, stored, restart = RunWriter.resume(path)
-        except ValueError as e:
-            return _fail(str(e))
-        changed = [k for k in ("scene", "fluid", "solver", "motion", "probes", "gravity", "output")
-                   if getattr(stored, k) != getattr(case, k)]
-        if stored.name != case.name or changed or stored.time.dt != case.time.dt:
-            writer.close()
-            return _fail(f"--resume: {str(path)!r} holds case {stored.name!r}; only time.t_end may change on resume "
-                         f"(differs: {', '.join(changed) or 'name or time.dt'})")
-        setup = case.build()
-        sim = Simulation(setup)
-        state = restart_state(restart, setup.model.solver.dtype)
-        nbrs = setup.model.neighbors.restore(state.position, restart["neighbors"])
-    else:
-        setup = case.build()
-        sim = Simulation(setup)
-        writer = RunWriter(path, case, setup.scene, [p.name for p in setup.probes], Diagnostics._fields,
-                           terms=setup.model.terms)
-        state, nbrs = setup.start, None
-        writer.frame(state)
-
-    dt, total = case.time.dt, case.n_steps()
-    every = case.output.frame_every
-    start = int(state.step)
-    bar = _Progress(case.name, total, dt, args.quiet, start)
-    progress = {"frame_step": start, "first_chunk": None}
-
-    def on_chunk(chunk):
-        if progress["first_chunk"] is None:
-            progress["first_chunk"] = time.perf_counter() - _STARTED
-        writer.chunk(chunk.diagnostics, chunk.probes, chunk.time)
-        steps = int(chunk.state.step)
-        if every == 0 or steps % every == 0 or steps >= total:
-            writer.frame(chunk.state)
-            progress["frame_step"] = steps
-        writer.checkpoint(chunk.state, chunk.neighbors)  # last: a resume never runs ahead of the series
-        bar.advance(steps)
-        interrupts.check()
-
+    from .run_file import Interrupted, run_to_file
     try:
-        with _Interrupts() as interrupts:
-            result = sim.run(t_end=case.time.t_end, state=state, on_chunk=on_chunk, neighbors=nbrs)
-    except (_StopAfterChunk, KeyboardInterrupt):
-        bar.close()
-        t_saved = bar.step * dt
-        writer.status(INTERRUPTED, f"interrupted at t = {t_saved:.6g} s; completed chunks are saved "
-                                   "(continue with --resume)")
-        writer.close()
-        print(f"jaxmps: interrupted; everything up to step {bar.step} (t = {t_saved:.6g} s) is in "
-              f"{path}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
+        report = run_to_file(case, out, resume=args.resume, quiet=args.quiet, plots=not args.no_plots,
+                             started=_STARTED)
+    except ValueError as e:
+        return _fail(str(e))
+    except Interrupted as e:
+        print(f"jaxmps: {e}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
         return 1
-    bar.close()
-    if progress["frame_step"] != int(result.state.step):
-        writer.frame(result.state)  # the last good state is always a frame
-    writer.status(result.status, result.message)
-    writer.close()
-    pngs = [] if args.no_plots else plot_run(path, out)
-    first = progress["first_chunk"]
+    result, first = report.result, report.first_chunk_seconds
     started = "" if first is None else f"; first chunk of {case.time.chunk_steps} done {first:.1f} s after start"
-    print(f"{case.name}: {result.message} ({int(result.state.step) - start} steps in {result.wall_seconds:.1f} s"
-          f"{started})")
-    print(f"results: {path} (ParaView: {path.with_suffix('.xdmf')})")
-    for p in pngs:
+    print(f"{case.name}: {result.message} ({int(result.state.step) - report.start_step} steps in "
+          f"{result.wall_seconds:.1f} s{started})")
+    print(f"results: {report.path} (ParaView: {report.path.with_suffix('.xdmf')})")
+    for p in report.plots:
         print(f"plot:    {p}")
     return 0 if result.ok else 1
 
@@ -379,92 +262,32 @@ def cmd_sweep(args) -> int:
         changes, kappas = sweep_members(case, args)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
-    from . import sweep
-    from .io import INTERRUPTED, SweepWriter
-    from .plots import plot_sweep
-    from .step import Diagnostics
-    scene = case.build_scene()
-    model, probes = case.build_model(scene), case.build_probes(scene)
+    from .sweep_file import Interrupted, sweep_to_file
     try:
-        sweep.members(case, model, changes)  # every member checked before anything compiles
+        report = sweep_to_file(case, changes, kappas, args.output or f"results/{case.name}-sweep", processes=processes,
+                               resume=args.resume, quiet=args.quiet, batch_size=args.batch_size)
     except ValueError as e:
         return _fail(str(e))
-    if args.batch_size is not None and args.batch_size < 1:
-        return _fail(f"--batch-size: {args.batch_size} must be an integer >= 1")
-    out = Path(args.output or f"results/{case.name}-sweep")
-    final = out / "sweep.h5"
-    # with several processes each writes its own batches to its own part file
-    path = final if processes.count == 1 else out / distributed.part_name(processes)
-    values = {**changes, "kappa_v": kappas}
-    b = len(kappas)
-
-    def new_writer(at, batch_size):
-        return SweepWriter(at, case, values, [p.name for p in probes], Diagnostics._fields, model.terms,
-                           n_steps=case.n_steps(), batch_size=batch_size)
-
-    if args.resume:
-        try:
-            writer = SweepWriter.resume(path, case, values)
-        except ValueError as e:
-            return _fail(str(e))
-        batch_size = writer.batch_size
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        batch_size = args.batch_size or sweep.default_batch_size(scene, model.solver, b)
-        writer = new_writer(path, batch_size)
-    dt, total = case.time.dt, case.n_steps()
-    bar = _Progress(f"{case.name} x {b}", total, dt, args.quiet, members=b)
-
-    def on_chunk(chunk):
-        writer.chunk(chunk)
-        bar.advance(int(max(chunk.state.step)))
-        interrupts.check()
-
-    try:
-        with _Interrupts() as interrupts:
-            # a batch finished before, or another process's (batch k runs on process k mod P)
-            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size,
-                               skip=lambda part: writer.done(part) or not processes.owns(part.start // batch_size),
-                               on_batch=writer.batch_done)
-    except (_StopAfterChunk, KeyboardInterrupt):
-        bar.close()
-        writer.f.attrs["status_code"] = INTERRUPTED
-        writer.f.attrs["status_message"] = "interrupted; completed batches and chunks are saved (continue with --resume)"
-        writer.close()
-        print(f"jaxmps: interrupted; completed batches are in {path}; continue with: jaxmps sweep {args.case} ... "
-              f"-o {out} --resume (the same options)", file=sys.stderr)
+    except Interrupted as e:
+        print(f"jaxmps: {e}; continue with: jaxmps sweep {args.case} ... -o {e.path.parent} --resume (the same "
+              "options)", file=sys.stderr)
         return 1
-    bar.close()
-    if processes.count > 1:
-        writer.close()
-        distributed.barrier("jaxmps-sweep-batches-done", processes)
-        if processes.index != 0:
-            print(f"process {processes.index} of {processes.count}: its batches are in {path}; process 0 "
-                  f"gathers them into {final}")
-            return 0
-        writer = new_writer(final, batch_size)
-        parts = [out / distributed.part_name(distributed.Processes(processes.count, k)) for k in range(processes.count)]
-        for part in parts:
-            writer.gather(part)
-        for part in parts:
-            part.unlink()
-        path = final
-    full = writer.batch_result()  # every member, the batches of an earlier run included
-    summary = sweep.summarise(case, full, result.omega_1)
+    result, full, summary, b = report.result, report.full, report.summary, len(kappas)
+    if full is None:
+        print(f"process {processes.index} of {processes.count}: its batches are in {report.path}; process 0 "
+              f"gathers them into {report.final}")
+        return 0
     failed = int((full.status != 0).sum())
-    writer.finish(summary, result.omega_1, 0, f"completed; {b - failed} of {b} members ran to the end")
-    writer.close()
-    pngs = plot_sweep(path, out)
-    print(f"{case.name}: {b} members in batches of {batch_size}, {b - failed} completed, {failed} stopped early "
-          f"({result.batch.wall_seconds:.1f} s)")
+    print(f"{case.name}: {b} members in batches of {report.batch_size}, {b - failed} completed, {failed} stopped "
+          f"early ({result.batch.wall_seconds:.1f} s)")
     print(f"{'omega_v/omega_1':>15} {'a_v [m]':>9} {'kappa_v':>8} {'max wall [mm]':>13} {'response/omega_1':>16} "
           f"{'growth [1/s]':>12}  status")
     for m in range(b):
         print(f"{changes['motion.heave_omega'][m] / result.omega_1:15.3f} {changes['motion.heave_amplitude'][m]:9.4g} "
               f"{kappas[m]:8.3f} {1e3 * summary['max_wall_elevation'][m]:13.2f} "
               f"{summary['response_omega'][m]:16.3f} {summary['growth_rate'][m]:12.3f}  {full.message[m]}")
-    print(f"results: {path}")
-    for p in pngs:
+    print(f"results: {report.path}")
+    for p in report.plots:
         print(f"plot:    {p}")
     return 0
 

@@ -14,12 +14,21 @@ root attrs         status_code, status_message
 """
 from __future__ import annotations
 
-import os
 from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from . import __version__
+from .casefile import dumps, loads
+from .neighbors import snapshot
+from .pressure import CoarseSpace
+from .results import BatchResult
+from .step import State
+from .xdmf import write_xdmf
 
 INTERRUPTED = -1
 RUNNING = -2
@@ -27,16 +36,13 @@ RUNNING = -2
 
 def case_text(case) -> str:
     """The resolved case as TOML text (`jaxmps.casefile.loads` reads it back)."""
-    from .casefile import dumps
     return dumps(case)
 
 
 def write_config(f, case, units: str = "SI: m, s, kg, Pa", terms: dict | None = None):
     """The /config group every output file starts with: the case as TOML and what reads it;
     `terms` (Model.terms): what the run compiled in, as attributes compiled_<name>."""
-    import jax
 
-    from . import __version__
     cfg = f.create_group("config")
     cfg.attrs["case"] = case_text(case)
     cfg.attrs["jax_version"] = jax.__version__
@@ -50,7 +56,6 @@ def write_config(f, case, units: str = "SI: m, s, kg, Pa", terms: dict | None = 
 
 def read_case(f):
     """The case stored in an open run file."""
-    from .casefile import loads
     return loads(f["config"].attrs["case"], "run file /config")
 
 
@@ -146,7 +151,6 @@ class RunWriter:
             for name, value in state.coarse._asdict().items():
                 if value is not None:
                     g.create_dataset(f"coarse_{name}", data=np.asarray(value))
-        from .neighbors import snapshot
         for key, value in snapshot(neighbors).items():
             g.create_dataset(f"neighbors_{key}", data=value)
         g.attrs["n_series"] = self._series[("diagnostics", "time")].shape[0]
@@ -194,10 +198,6 @@ class RunWriter:
 def restart_state(restart: dict, dtype):
     """The `step.State` a run's restart point holds (`RunWriter.resume`), with the coarse space
     the next step would use (None where the solve is Jacobi alone: the step forms it then)."""
-    import jax.numpy as jnp
-
-    from .pressure import CoarseSpace
-    from .step import State
     coarse = None
     if "coarse_lower" in restart:
         coarse = CoarseSpace(*(jnp.asarray(restart[f"coarse_{k}"]) if f"coarse_{k}" in restart else None
@@ -206,76 +206,6 @@ def restart_state(restart: dict, dtype):
     return State(*(jnp.asarray(restart[k]) for k in ("position", "velocity", "pressure", "surface")),
                  jnp.asarray(restart["time"], dtype), jnp.asarray(restart["step"], jnp.int32), jnp.asarray(escaped),
                  coarse)
-
-
-# what run.xdmf calls each array, its HDF5 source, number type and unit
-_XDMF_ARRAYS = (("velocity", "Vector", "Float", 4, "m/s"), ("pressure", "Scalar", "Float", 4, "Pa"),
-                ("surface", "Scalar", "Char", 1, "1 free surface, 0 not"))
-
-
-def frame_views(f, k):
-    """Views of frame k for ParaView, /xdmf/frames/<k>/{position, velocity, pressure, surface}:
-    HDF5 virtual datasets mapping /frames/<name>[k] (no data copied), with 2D vectors padded to
-    three components by the fill value 0. Both of ParaView's XDMF readers read plain datasets,
-    where its Xdmf3 reader cannot read hyperslabs of the (F, N, D) frame arrays."""
-    g = f.require_group(f"xdmf/frames/{k}")
-    for name in ("position", "velocity", "pressure", "surface"):
-        if name in g:
-            continue
-        src = f["frames/" + name]
-        shape = (src.shape[1], 3) if src.ndim == 3 else (src.shape[1],)
-        layout = h5py.VirtualLayout(shape=shape, dtype=src.dtype)
-        source = h5py.VirtualSource(".", src.name, shape=src.shape)[k]
-        if src.ndim == 3:
-            layout[:, :src.shape[2]] = source
-        else:
-            layout[:] = source
-        g.create_virtual_dataset(name, layout, fillvalue=0)
-
-
-def _item(h5name, path, dims, number_type="Float", precision=4):
-    return (f'<DataItem Dimensions="{dims}" NumberType="{number_type}" Precision="{precision}" '
-            f'Format="HDF">{h5name}:{path}</DataItem>')
-
-
-def write_xdmf(f, xdmf_path):
-    """An XDMF index of the frames in `f`: a temporal collection of one grid of N vertices per
-    frame, its geometry XYZ (z = 0 in 2D), its arrays the frame views of `frame_views` (made here
-    for frames that have none yet, so a file from before the views gets them too), each with
-    an explicit number type, precision and unit; `f` is flushed first. Read by both ParaView readers, the Xdmf3 one that
-    File > Open picks and the older XDMF one (tests/test_cli.py)."""
-    xdmf_path = Path(xdmf_path)
-    h5name = Path(f.filename).name
-    times = f["frames/time"][:]
-    n = f["kind"].shape[0]
-    if "xdmf/vertex" not in f:
-        f.create_dataset("xdmf/vertex", data=np.arange(n, dtype=np.int32))
-    topology = (f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1">'
-                f'{_item(h5name, "/xdmf/vertex", n, "Int")}</Topology>')
-    kind = (f'<Attribute Name="kind" AttributeType="Scalar" Center="Node">'
-            f'<Information Name="units" Value="0 fluid, 1 wall, 2 ghost"/>{_item(h5name, "/kind", n, "Char", 1)}'
-            f'</Attribute>')
-    for k in range(len(times)):
-        frame_views(f, k)
-    f.flush()  # the data and views on disk before the index that names them
-    grids = []
-    for k in range(len(times)):
-        base = f"/xdmf/frames/{k}"
-        arrays = "".join(
-            f'<Attribute Name="{name}" AttributeType="{kind_}" Center="Node"><Information Name="units" Value="{unit}"/>'
-            f'{_item(h5name, f"{base}/{name}", f"{n} 3" if kind_ == "Vector" else n, number_type, precision)}'
-            f'</Attribute>'
-            for name, kind_, number_type, precision, unit in _XDMF_ARRAYS)
-        grids.append(
-            f'<Grid Name="frame {k}" GridType="Uniform"><Time Value="{float(times[k])!r}"/>{topology}'
-            f'<Geometry GeometryType="XYZ"><Information Name="units" Value="m"/>'
-            f'{_item(h5name, f"{base}/position", f"{n} 3")}</Geometry>{arrays}{kind}</Grid>')
-    text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0">\n<Domain>\n'
-            '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
-            + "\n".join(grids) + "\n</Grid>\n</Domain>\n</Xdmf>\n")
-    tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, xdmf_path)  # atomic: a reader never sees half a file
 
 
 class SweepWriter:
@@ -382,7 +312,6 @@ class SweepWriter:
     def batch_result(self):
         """Every member's record as a BatchResult (no state), read back from the file: what the
         summary of a resumed sweep is computed from."""
-        from .results import BatchResult
         steps = self.f["steps"][:]
         t = self.f["probes/time"][:]
         series = {(g, n): ds[:] for (g, n), ds in self._series.items()}

@@ -168,7 +168,7 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
 
     One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
     tank height) is the free space kept above the open top for splashes. (An initial wave is
-    given as a velocity field, `Case.initial_velocity`, which keeps the spacing exact.)
+    given as a velocity field, `setup.initial_velocity`, which keeps the spacing exact.)
     A close packing (hexagonal, fcc) keeps its lattice of one particle per l0^D with
     round(depth / layer) layers, within half a layer of `depth`, centred on the tank's middle.
     The still level (`Scene.still_level`, what wave probes read elevations from) is the fluid's

@@ -1,0 +1,114 @@
+"""From a case to a run: `build(case)` makes, once, everything a run needs (`simulation.Setup`:
+scene, model, probes, parameters, and the start, settled for `time.settle` seconds if the case
+asks, with its initial wave); `build_parts` the compiled parts alone."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import probes as pb
+from . import scene as sc
+from . import theory
+from .motion import Motion
+from .params import of_case
+from .simulation import Setup, settle
+from .step import make_model, stepper
+
+
+def build_scene(case):
+    """The particle scene of `case`, its fluid on the scheme's lattice."""
+    s = case.scene
+    packing = case.solver.fluid_packing(s.dimension)
+    if s.type == "tank":
+        return sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing)
+    if s.type == "box":
+        return sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing)
+    r = s.radius
+    if not r > 0:
+        raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
+    if not (-0.5 < s.deformation < 0.5):
+        raise ValueError(f"scene.deformation: {s.deformation!r} must lie in (-0.5, 0.5)")
+    if s.shape == "circle":
+        inside = lambda x: np.linalg.norm(x, axis=1) < r * (1 + s.deformation * _mode2(x))
+    elif s.shape == "square":
+        inside = lambda x: np.all(np.abs(x) < r, axis=1)
+    else:
+        raise ValueError(f"scene.shape: {s.shape!r} is not one of ('circle', 'square')")
+    reach = r * (1 + abs(s.deformation))
+    return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=case.name,
+                        packing=packing)
+
+
+def build_probes(case, scene):
+    """The probes of `case` on `scene`."""
+    out = []
+    for p in case.probes:
+        if p.kind == "wave":
+            out.append(pb.wave_highest(p.name, scene, p.position))
+        elif p.kind == "wave-column":
+            out.append(pb.wave_column(p.name, scene, p.position))
+        elif p.kind == "wall-max":
+            out.append(pb.wall_max_elevation(p.name, scene))
+        elif p.kind == "fluid-pressure":
+            out.append(pb.fluid_pressure(p.name, scene, p.position))
+        else:
+            out.append(pb.wall_pressure(p.name, scene, p.position))
+    return out
+
+
+def build_model(case, scene):
+    """The step's static model of this case on `scene` (no settling, no start state)."""
+    m = case.motion
+    motion = Motion(scene.dimension, heave=m.heave_amplitude > 0, sway=m.sway_amplitude > 0)
+    return make_model(scene, case.fluid, case.solver, case.time.dt, gravity=case.gravity,
+                      tank_acceleration=motion.tank_acceleration if motion.active else None)
+
+
+def build_parts(case):
+    """(scene, model, probes): the compiled parts alone, without a start (no settling)."""
+    scene = build_scene(case)
+    model = build_model(case, scene)  # first: a float64 model turns on x64, which the probes' constants need
+    return scene, model, tuple(build_probes(case, scene))
+
+
+def build(case) -> Setup:
+    """Everything a run needs, made once: scene, model, probes, parameters and the start
+    (the lattice, settled for `time.settle` seconds if asked, with the initial wave's
+    velocity field)."""
+    scene, model, probes = build_parts(case)
+    settled = settle(model, case.time.settle)
+    init_fn, _ = stepper(model)
+    start = init_fn(position=settled.position, velocity=initial_velocity(case, scene), pressure=settled.pressure)
+    return Setup(case, scene, model, probes, of_case(case, model.solver.dtype), start, case.time.chunk_steps)
+
+
+def initial_velocity(case, scene):
+    """The linear standing wave of `initial_mode` at its zero crossing: a flat surface and the
+    potential-flow velocity u = grad phi, phi = (A omega / k) cosh(k z) / sinh(k h) cos(k x)
+    (z from the bottom), so the surface then follows eta = A sin(omega t) cos(k x). Starting
+    from velocity, not from a displaced surface, keeps the particle spacing exact."""
+    s = case.scene
+    v = np.zeros_like(scene.position)
+    if s.type != "tank" or not (s.initial_mode and s.initial_amplitude):
+        return v
+    B, h, A = s.tank[0], s.depth, s.initial_amplitude
+    k = s.initial_mode * np.pi / B
+    w = theory.omega_n(s.initial_mode, B, h, case.gravity)
+    r = scene.position[: scene.n_fluid]
+    x, z = r[:, 0], r[:, -1]
+    v[: scene.n_fluid, 0] = -A * w * np.cosh(k * z) / np.sinh(k * h) * np.sin(k * x)
+    v[: scene.n_fluid, -1] = A * w * np.sinh(k * z) / np.sinh(k * h) * np.cos(k * x)
+    return v
+
+
+def _mode2(x):
+    """The mode-2 shape function at points x: cos(2 theta) in 2D (theta from the x axis), the
+    Legendre P2(cos theta) in 3D (theta from the z axis); 0 at the centre, where theta is
+    undefined (a lattice with a point there, the hexagonal one, keeps that point inside)."""
+    rr2 = np.sum(x**2, axis=1)
+    at_centre = rr2 == 0.0
+    rr2 = np.where(at_centre, 1.0, rr2)
+    if x.shape[1] == 2:
+        shape = (x[:, 0] ** 2 - x[:, 1] ** 2) / rr2
+    else:
+        shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
+    return np.where(at_centre, 0.0, shape)
