@@ -10,7 +10,7 @@ The main names:
 - `Simulation`: the host loop over a compiled scene; `rollout(params, n_steps)` (pure),
   `run(t_end)` (checked, chunked), `run_batch` (vmapped members).
 - `stepper(model)` -> `init_fn, step_fn`, `allocate(model, state, headroom)` and the pure
-  `rollout(step_fn, probes, state, neighbours, params, n_steps)`: the functional core.
+  `rollout.rollout(step_fn, probes, state, neighbours, params, n_steps)`: the functional core.
 - `Params`: the traced parameters as one pytree (tank motion, density, viscosity, surface
   tension, gravity).
 - `sweep`: batched sweeps over parameters (`sweep.run(case, {"motion.heave_omega": [...]})`).
@@ -31,7 +31,7 @@ _LAZY = {
     "Setup": ("simulation", "Setup"),
     "Rollout": ("results", "Rollout"),
     "stepper": ("step", "stepper"),
-    "rollout": ("rollout", "rollout"),
+    "rollout": ("rollout", None),
     "allocate": ("neighbors", "allocate"),
     "Params": ("params", "Params"),
     "sweep": ("sweep", None),

@@ -74,7 +74,7 @@ class Model:
     # tank acceleration a_tank(t, params) -> (D,); None compiles no motion code.
     tank_acceleration: Callable | None = None
     # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none, and no
-    # code). `simulate.settle` uses it to relax a lattice start to hydrostatic equilibrium.
+    # code). `simulation.settle` uses it to relax a lattice start to hydrostatic equilibrium.
     relaxation: float = 0.0
 
     @property
@@ -248,7 +248,7 @@ def stepper(model: Model, batch_axis: str | None = None):
             pr = ops.pairs(reached, neighbors.idx[:n_rows, :laplacian_slots], l0, re_d, re_l, solver.kernel)
             # the operators at the density radius read only the slots that can hold its pairs, and
             # their pairs are formed on their own: as a slice of `pr` they made XLA write every pair
-            # array at all the Laplacian slots (benchmarks/results/step_against_b0dc7b1.md)
+            # array at all the Laplacian slots
             pd = ops.pairs(reached, neighbors.idx[:n_rows, :neighbors.density_slots], l0, re_d, re_l, solver.kernel)
             n_star = ops.number_density(pd.w_density)
             density_ratio = n_star / dref.n0

@@ -4,7 +4,7 @@ Python blocks run as scripts, each in a fresh interpreter in an empty folder. Sh
 line by line with this interpreter's environment on PATH, also in an empty folder; two kinds of
 line cannot run inside the test suite as written and are checked as far as they can be: `make`
 lines (`make test` would run this test again) are dry runs (`make -n`) from the repository root,
-and the pip line installs nothing (it is a dry run without dependencies, as written).
+and the pip line installs nothing (the test runs it as a dry run without dependencies).
 """
 import os
 import re
@@ -42,8 +42,8 @@ def test_shell_block_runs(index, tmp_path):
         cwd = tmp_path
         if command.startswith("make "):
             command, cwd = "make -n " + command[len("make "):], ROOT
-        elif command.startswith("pip "):
-            assert "--dry-run" in command and "--no-deps" in command, command
-            command, cwd = f"{sys.executable} -m {command}", ROOT
+        elif command.startswith("pip install"):
+            # as a user types it; here a dry run without dependencies, so the test installs nothing
+            command, cwd = f"{sys.executable} -m {command} --dry-run --no-deps", ROOT
         r = subprocess.run(["bash", "-c", command], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, f"README shell line {line!r}:\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
