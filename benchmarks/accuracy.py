@@ -26,11 +26,11 @@ Scenes and references (2D, float32 unless the variant says otherwise):
   the experiment's two column sizes (a = 1.125 in against 2.25 in) is printed beside it: no
   model can be judged closer than that.
 Variants: l0 at three values (dt scaled with l0, the same Courant number) with the default (stable)
-scheme, the paper's scheme (`solver.scheme = "paper"`: square lattice, eq. 13's flag closure) at
+scheme, the paper's scheme (`solver.method.scheme = "paper"`: square lattice, eq. 13's flag closure) at
 the same three, and at the base l0:
 dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, and says so),
 float64 (cg_tol 1e-10), the uncorrected operators of the paper (eqs. 5-6 without the corrective
-matrix, `solver.gradient = "symmetric"`), the classic gradient, the classic kernel, and the
+matrix, `solver.operators.gradient = "symmetric"`), the classic gradient, the classic kernel, and the
 preconditioner that "auto" did not choose (the same answer to the solver tolerance, at another
 cost). The long scenes (oscillating drop, parametric, dam break) run the l0 values (both
 schemes), the uncorrected operators, the classic gradient and the other preconditioner only.
@@ -168,7 +168,7 @@ def dam_break(case):
 def _other_preconditioner(case, l0):
     """The case with the preconditioner "auto" did not pick for it (same answer to the tolerance)."""
     other = "jacobi" if ppe.coarse_grid_for(case.build_scene(), case.solver) else "two-level"
-    return f"l0 = {l0}, {other} preconditioner", casefile.apply_sets(case, [f'solver.preconditioner="{other}"'])
+    return f"l0 = {l0}, {other} preconditioner", casefile.apply_sets(case, [f'solver.pressure.preconditioner="{other}"'])
 
 
 def variants(base, l0s, base_l0, full=True):
@@ -177,18 +177,18 @@ def variants(base, l0s, base_l0, full=True):
         out.append((f"l0 = {l0}", base.at_resolution(l0)))
     # the paper's scheme beside the default at every resolution: what the stable one changes in each scene
     for l0 in l0s:
-        out.append((f"l0 = {l0}, paper's scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.scheme="paper"'])))
+        out.append((f"l0 = {l0}, paper's scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.method.scheme="paper"'])))
     b = base.at_resolution(base_l0)
-    tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.gradient="symmetric"'])),
-            (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.gradient="classic"'])),
+    tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.operators.gradient="symmetric"'])),
+            (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.operators.gradient="classic"'])),
             _other_preconditioner(b, base_l0)]
     if not full:
         return out + tail
     out += [(f"l0 = {base_l0}, dt / 2", b.override({"time.dt": b.time.dt / 2})),
-            (f"l0 = {base_l0}, cg_tol 1e-6", b.override({"solver.cg_tol": 1e-6})),
-            (f"l0 = {base_l0}, cg_tol 1e-7", b.override({"solver.cg_tol": 1e-7})),
-            (f"l0 = {base_l0}, float64", casefile.apply_sets(b, ['solver.precision="float64"', "solver.cg_tol=1e-10"])),
-            (f"l0 = {base_l0}, classic kernel", casefile.apply_sets(b, ['solver.kernel="classic"']))]
+            (f"l0 = {base_l0}, cg_tol 1e-6", b.override({"solver.pressure.cg_tol": 1e-6})),
+            (f"l0 = {base_l0}, cg_tol 1e-7", b.override({"solver.pressure.cg_tol": 1e-7})),
+            (f"l0 = {base_l0}, float64", casefile.apply_sets(b, ['solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-10"])),
+            (f"l0 = {base_l0}, classic kernel", casefile.apply_sets(b, ['solver.operators.kernel="classic"']))]
     return out + tail
 
 

@@ -1,4 +1,4 @@
-"""The A/B behind `solver.cpu_ynn_fusions` (jaxmps/compile.py): XLA's YNNPACK fusions kept or off.
+"""The A/B behind `solver.compile.cpu_ynn_fusions` (jaxmps/compile.py): XLA's YNNPACK fusions kept or off.
 
     .venv/bin/python benchmarks/compile_options.py [--quick]
 
@@ -52,7 +52,7 @@ def step_and_rebuild(label, scene, dt):
 def faraday_run(name="faraday-validation-probe-3d", l0=0.04, dt=0.004, chunk=50, chunks=6):
     runs = {}
     for keep in (True, False):
-        c = cases.get(name).override({"scene.l0": l0, "time.dt": dt, "solver.cpu_ynn_fusions": keep})
+        c = cases.get(name).override({"scene.l0": l0, "time.dt": dt, "solver.compile.cpu_ynn_fusions": keep})
         setup = c.build()
         scene, model, probes = setup.scene, setup.model, setup.probes
         sim = Simulation(setup, chunk)
@@ -88,7 +88,7 @@ def main():
     run = None if args.quick else faraday_run()
     print(run, flush=True)
     lines = [
-        "# XLA's YNNPACK fusions on the CPU: kept or off (`solver.cpu_ynn_fusions`, jaxmps/compile.py)",
+        "# XLA's YNNPACK fusions on the CPU: kept or off (`solver.compile.cpu_ynn_fusions`, jaxmps/compile.py)",
         "",
         f"Made by `.venv/bin/python benchmarks/compile_options.py{' --quick' if args.quick else ''}` on "
         f"{platform.machine()}, {jax.default_backend()}, jax {jax.__version__}, Python {platform.python_version()}. "

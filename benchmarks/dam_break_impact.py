@@ -42,7 +42,7 @@ def measure(dimension: int, l0: float, t_end: float) -> dict:
     wall_pt = np.asarray(c.probes[0].position)
     sel = (scene.kind == WALL) & (np.linalg.norm(scene.position - wall_pt, axis=1) < 1.5 * l0)
     wall_r = scene.position[sel]
-    reach = model.solver.re_laplacian * l0
+    reach = model.solver.operators.re_laplacian * l0
     nf = scene.n_fluid
 
     def gap(st):  # distance from the probe's wall particles to the nearest fluid particle

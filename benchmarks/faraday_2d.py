@@ -14,7 +14,7 @@
    least-squares slope over 10 s, and analysis.floquet_fit (the growing exponent of the averaged
    equation fitted to the demodulated probe: the start from rest is half the decaying solution,
    which lowers the envelope's slope).
-`--set` applies case-file assignments to every case (e.g. solver.scheme="stable"); `--tag NAME`
+`--set` applies case-file assignments to every case (e.g. solver.method.scheme="stable"); `--tag NAME`
 writes results/faraday_2d_NAME.md and faraday_validation_probe_2d_NAME.png instead.
 """
 from __future__ import annotations

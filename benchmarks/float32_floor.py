@@ -39,7 +39,7 @@ SOLVES = [("float32", 1e-5, None), ("float32", 1e-6, None), ("float32", 1e-8, No
 def system_at(k):
     l0 = 1.0 / k
     scene = sc.tank((1.0, 0.4), 0.2, l0, name=f"tank-1/{k}")
-    solver = Solver(preconditioner="jacobi")
+    solver = Solver().replace(preconditioner="jacobi")
     model = make_model(scene, Fluid(), solver, 0.1 * l0)
     sim = Simulation(model, 40)
     r = sim.run(n_steps=40)
@@ -53,15 +53,15 @@ def system_at(k):
     u_star = state.velocity.at[:nf].add(dt * g)
     r_star = state.position + dt * u_star
     nb = sim.model.neighbors.update(r_star, nb)
-    pr = ops.pairs(r_star, nb.idx[:m], l0, solver.re_density * l0, solver.re_laplacian * l0, solver.kernel)
+    pr = ops.pairs(r_star, nb.idx[:m], l0, solver.operators.re_density * l0, solver.operators.re_laplacian * l0, solver.operators.kernel)
     pd = ops.columns(pr, nb.density_slots)
     n = ops.number_density(pd.w_density)
     surf = free_surface(n / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver, dref.surface_asymmetry)
-    corr = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
-                                  solver.correction_det_high)
+    corr = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.operators.correction_det_low,
+                                  solver.operators.correction_det_high)
     corr = jnp.concatenate([corr, jnp.broadcast_to(jnp.eye(D, dtype=corr.dtype), (scene.n_particles - m, D, D))])
     div = ops.divergence(u_star, pd, dref, D, corr)
-    rho, gamma = model.fluid.density, solver.gamma
+    rho, gamma = model.fluid.density, solver.method.gamma
     src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
     p_ref = rho * l0**2 / dt**2
     b = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref

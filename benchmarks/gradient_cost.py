@@ -1,7 +1,7 @@
 """Gradients through a run: their cost, their memory, and how far they stay informative.
 
     .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick] [--sections growth,period]
-        [--set 'solver.scheme="stable"' --tag _stable]
+        [--set 'solver.method.scheme="stable"' --tag _stable]
 
 1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
    rollout (targeted at <= 3x), plain and rematerialised, after warm-up,
@@ -120,10 +120,10 @@ def growth_table(quick):
     for name, sets in (("still-water-2d", []), ("parametric-2d", ["time.settle=0.0", "motion.heave_amplitude=0.0"]),
                        ("parametric-2d", ["time.settle=0.0"]),
                        ("parametric-2d + sigma 0.0728", ["time.settle=0.0", "fluid.surface_tension=0.0728"]),
-                       ("drop-coarse-2d", []), ("drop-coarse-2d", ['solver.gradient="classic"']),
+                       ("drop-coarse-2d", []), ("drop-coarse-2d", ['solver.operators.gradient="classic"']),
                        ("drop-2d", ["scene.deformation=0.1", "time.dt=5e-4"])):
         base = name.split(" ")[0]
-        c = case_of(base, 'solver.precision="float64"', "solver.cg_tol=1e-12", *sets)
+        c = case_of(base, 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12", *sets)
         lam = float(np.mean(calibrate.tangent_growth(c, 80)[40:]))
         label = f"{base} " + " ".join(sets)
         lines.append(f"| {label} | {lam:+.3f} | {10 / lam:.0f} |" if lam > 0 else f"| {label} | {lam:+.3f} | - |")
@@ -132,7 +132,7 @@ def growth_table(quick):
 
 def horizon_study(quick):
     """Loss against sigma at three horizons, gradient size against horizon (tank with sigma)."""
-    s = Setup(tank_case('solver.precision="float64"', "solver.cg_tol=1e-12"), "side-column")
+    s = Setup(tank_case('solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12"), "side-column")
     horizons = (25, 100, 400) if not quick else (25, 100)
     sigmas = np.geomspace(0.02, 0.3, 9 if not quick else 5)
     out = {"loss": {}, "grad": [], "secant": []}
@@ -158,7 +158,7 @@ def twin_large(quick):
              "loss start -> end | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     n_fluid = 0
     for steps, segment in ((15, None), (25, None), (50, 10)):
-        case = case_of("drop-2d", "scene.deformation=0.1", 'solver.precision="float64"', "solver.cg_tol=1e-12",
+        case = case_of("drop-2d", "scene.deformation=0.1", 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12",
                        "time.dt=5e-4", f"time.t_end={steps * 5e-4}")
         case = dataclasses.replace(case, probes=(ProbeSpec("column", "wave-column", (0.0,)),))
         setup = case.build()

@@ -21,7 +21,7 @@ is a smooth function of the positions and is differentiated. A step that reads t
 pressure (`Solver.reads_last_pressure`: the stable scheme's virtual particles beyond the first
 weight) has the pressure rows in its state: they join the linearised state (r, u, p), taken
 after 20 steps from the settled positions so that the pressure has settled too. Rows: the
-stable scheme (`solver.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
+stable scheme (`solver.method.scheme = "stable"`: hexagonal packing, the ramp closure, eq. 13's virtual
 particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the
 test's resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
 waves and still water), and the 3D tank: the stable scheme (cubic lattice), the same on the fcc
@@ -53,30 +53,30 @@ from jaxmps.step import stepper
 HERE = pathlib.Path(__file__).parent
 STABLE = "stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)"
 VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless given])
-    (STABLE, ['solver.scheme="stable"'], 0.04),
-    (STABLE, ['solver.scheme="stable"'], 0.02),
-    ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.04),
-    ("paper scheme (square lattice, eq. 13)", ['solver.scheme="paper"'], 0.02),
-    ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.scheme="paper"', "solver.gradient=symmetric"], 0.04),
-    ("classic gradient (p_j - p_min), paper", ['solver.scheme="paper"', "solver.gradient=classic"], 0.04),
-    ("gamma 0.003, paper", ['solver.scheme="paper"', "solver.gamma=0.003"], 0.04),
-    ("gamma 0.03, paper", ['solver.scheme="paper"', "solver.gamma=0.03"], 0.04),
-    ("no clamp of negative pressure, paper", ['solver.scheme="paper"', "solver.clamp_negative_pressure=false"], 0.04),
+    (STABLE, ['solver.method.scheme="stable"'], 0.04),
+    (STABLE, ['solver.method.scheme="stable"'], 0.02),
+    ("paper scheme (square lattice, eq. 13)", ['solver.method.scheme="paper"'], 0.04),
+    ("paper scheme (square lattice, eq. 13)", ['solver.method.scheme="paper"'], 0.02),
+    ("uncorrected (symmetric, eqs. 5-6), paper", ['solver.method.scheme="paper"', "solver.operators.gradient=symmetric"], 0.04),
+    ("classic gradient (p_j - p_min), paper", ['solver.method.scheme="paper"', "solver.operators.gradient=classic"], 0.04),
+    ("gamma 0.003, paper", ['solver.method.scheme="paper"', "solver.method.gamma=0.003"], 0.04),
+    ("gamma 0.03, paper", ['solver.method.scheme="paper"', "solver.method.gamma=0.03"], 0.04),
+    ("no clamp of negative pressure, paper", ['solver.method.scheme="paper"', "solver.method.clamp_negative_pressure=false"], 0.04),
     ("3D: stable scheme (cubic lattice, ramp closure, surface_virtual 4 at the last pressure)",
-     ['solver.scheme="stable"'], 0.02, "still-water-3d"),
-    ("3D: stable scheme on the fcc lattice", ['solver.scheme="stable"', 'solver.packing="fcc"'], 0.02,
+     ['solver.method.scheme="stable"'], 0.02, "still-water-3d"),
+    ("3D: stable scheme on the fcc lattice", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"'], 0.02,
      "still-water-3d"),
-    ("3D: paper scheme (cubic lattice, eq. 13)", ['solver.scheme="paper"'], 0.02, "still-water-3d"),
+    ("3D: paper scheme (cubic lattice, eq. 13)", ['solver.method.scheme="paper"'], 0.02, "still-water-3d"),
 ]
 # the 2D stable scheme at l0 = 0.01 m (dt 1 ms: the Courant bound; about 25 min, 4 GB): not in the
 # full table's run; `--fine` adds it, `--fine --only` runs it alone
-FINE = (STABLE + ", dt 1 ms", ['solver.scheme="stable"', "time.dt=0.001"], 0.01)
+FINE = (STABLE + ", dt 1 ms", ['solver.method.scheme="stable"', "time.dt=0.001"], 0.01)
 
 
 def build(assignments, l0, case="still-water-2d"):
     # l0 among the assignments, checked once with them (a finer l0 needs its dt in the same change)
-    return casefile.apply_sets(cases.get(case), [f"scene.l0={l0}", "solver.precision=\"float64\"",
-                                                 "solver.cg_tol=1e-12", *assignments])
+    return casefile.apply_sets(cases.get(case), [f"scene.l0={l0}", "solver.compile.precision=\"float64\"",
+                                                 "solver.pressure.cg_tol=1e-12", *assignments])
 
 
 def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
@@ -91,7 +91,7 @@ def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
         settled = settle(model, settle_s).position
     except RunFailed as e:
         note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the paper scheme's settled state)"
-        settled = settle(build(['solver.scheme="paper"'], l0, case).build()[1], settle_s).position
+        settled = settle(build(['solver.method.scheme="paper"'], l0, case).build()[1], settle_s).position
     state = init_fn(settled)
     neighbors = builder.allocate(state.position)
     physics = of_model(model)

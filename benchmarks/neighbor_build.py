@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/neighbor_build.py [--quick] [--out results/neighbor_build.md]
 
 For each scene (the still-water tanks of step_cost.py, settled 40 steps) and each builder
-(`solver.neighbor_list`): a forced rebuild (the list's reference moved far away, so the update
+(`solver.neighbors.neighbor_list`): a forced rebuild (the list's reference moved far away, so the update
 rebuilds and orders the rows) and the step without a rebuild, timed in turn (`timing.paired`,
 medians after warm-up, float32), and their ratio. Both builders must give the same pair sets
 (checked). Then a flowing 3D scene, the dam break of dam_break_impact.py (3D box 1.0 x 0.2 x

@@ -66,7 +66,7 @@ def section() -> str:
     spread_text = (f" ({min(spread):+.1%} to {max(spread):+.1%} over dt / 2, cg_tol, float64 and the other "
                    "preconditioner)" if spread else "")
     out += ["", "Rows without a scheme name are the default (the stable scheme); `paper's scheme` rows are "
-            "`solver.scheme = \"paper\"` at the same spacing. The errors are not always monotone in l0: the "
+            "`solver.method.scheme = \"paper\"` at the same spacing. The errors are not always monotone in l0: the "
             "still-water figures are 1 s time averages of a field that moves at the particle scale, single runs "
             "of the drop and the parametric scene amplify tolerance-level differences (the paper's scheme "
             "amplifies round-off: two of its runs started 1e-14 l0 apart part by 0.8 mm in 5 s), and the free-decay "

@@ -4,7 +4,7 @@
 
 The still-water tank of benchmarks/step_cost.py (1.0 m wide, 0.2 m deep, dt = l0 / 10 s) at
 l0 = 0.00625 and 1/275 m (6,002 and 16,628 particles on the square lattice), built by each
-scheme (`solver.scheme`: the stable one packs the fluid hexagonally, so the particle counts
+scheme (`solver.method.scheme`: the stable one packs the fluid hexagonally, so the particle counts
 differ by a few per cent) and advanced `--settle` seconds (0.5) of plain steps from its lattice.
 Then one step of each is timed in turn (timing.paired: one call of each per round, medians after
 warm-up, block_until_ready), with its CG iterations at that state:
@@ -50,7 +50,7 @@ class Prepared(NamedTuple):
 def prepared(scheme, l0, settle_s) -> Prepared:
     """One scheme's tank stepped `settle_s` from its lattice. A run that stops before that is
     timed from its last good state, and says so."""
-    solver = Solver(scheme=scheme)
+    solver = Solver().replace(scheme=scheme)
     scene = sc.tank((1.0, 0.4), 0.2, l0, packing=solver.fluid_packing(2))
     dt = l0 / 10
     model = make_model(scene, Fluid(), solver, dt)
@@ -59,7 +59,7 @@ def prepared(scheme, l0, settle_s) -> Prepared:
     r = sim.run(n_steps=n)
     note = "" if r.ok else f"{scheme} at l0 = {l0:.5g}: {r.message.split(';')[0]}; timed from its last good state"
     state, nbrs, phys = r.state, r.neighbors, of_model(model)
-    step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.cpu_ynn_fusions)
+    step = jit(lambda st, nb: sim.step_fn(st, nb, phys), ynn_fusions=solver.compile.cpu_ynn_fusions)
     _, compile_s = timing.timed(lambda: step(state, nbrs)[0].position, 1)
     iters = int(step(state, nbrs)[2].cg_iterations)
     return Prepared(lambda: step(state, nbrs)[0].position, scene.n_particles, iters, compile_s, note)

@@ -3,11 +3,11 @@
     .venv/bin/python benchmarks/schemes.py [--only 0 2 ...] [--out results/schemes.md]
 
 A closure that quiets still water by damping the waves is no fix, so each variant of the 2D
-scheme (packing; surface closure `solver.surface_closure`, the flag of eqs. 10-11 or a ramp in
-n/n0; the weight of eq. 13's virtual particles `solver.surface_virtual`, and the pressure its
-excess over 1 holds, `solver.surface_virtual_excess`: the atmosphere or the row's last pressure;
+scheme (packing; surface closure `solver.method.surface_closure`, the flag of eqs. 10-11 or a ramp in
+n/n0; the weight of eq. 13's virtual particles `solver.method.surface_virtual`, and the pressure its
+excess over 1 holds, `solver.method.surface_virtual_excess`: the atmosphere or the row's last pressure;
 the density mixing gamma, and which density deviation sources pressure,
-`solver.density_deviation`) is measured three ways in one row:
+`solver.method.density_deviation`) is measured three ways in one row:
 - linear stability: the spectral radius of the settled still-water step at l0 = 0.04 and 0.02 m
   (benchmarks/linear_stability.py, float64; the largest mode, negative: period 2);
 - free decay (free-decay-2d, a 5 mm mode-1 wave, l0 = 0.02 m, 6 s, float32): the period of the
@@ -40,30 +40,30 @@ import still_water  # noqa: E402
 from jaxmps import analysis, casefile, cases, theory  # noqa: E402
 
 HERE = pathlib.Path(__file__).parent
-HEX = 'solver.packing="hexagonal"'
-RAMP = 'solver.surface_closure="ramp"'
-FLAG = 'solver.surface_closure="flag"'
+HEX = 'solver.method.packing="hexagonal"'
+RAMP = 'solver.method.surface_closure="ramp"'
+FLAG = 'solver.method.surface_closure="flag"'
 # where the virtual particles beyond the first weight sit: the atmosphere (p = 0) or the row's last pressure
-ATM = 'solver.surface_virtual_excess="atmosphere"'
-LAST = 'solver.surface_virtual_excess="last_pressure"'
+ATM = 'solver.method.surface_virtual_excess="atmosphere"'
+LAST = 'solver.method.surface_virtual_excess="last_pressure"'
 VARIANTS = [  # (label, --set assignments)
-    ("paper (square, flag, weight 1)", ['solver.scheme="paper"']),
-    ("first stable (hexagonal, flag, weight 6) at the atmosphere", [HEX, FLAG, "solver.surface_virtual=6", ATM]),
-    ("hexagonal, flag, weight 1 at the atmosphere", [HEX, FLAG, "solver.surface_virtual=1", ATM]),
-    ("hexagonal, flag, weight 4 at the atmosphere", [HEX, FLAG, "solver.surface_virtual=4", ATM]),
-    ("hexagonal, ramp, weight 6 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=6", ATM]),
-    ("hexagonal, ramp, weight 4 at the atmosphere (stable before)", [HEX, RAMP, "solver.surface_virtual=4", ATM]),
-    ("hexagonal, ramp, weight 3 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=3", ATM]),
-    ("hexagonal, ramp, weight 2 at the atmosphere", [HEX, RAMP, "solver.surface_virtual=2", ATM]),
-    ("square, ramp, weight 4 at the atmosphere", ['solver.scheme="paper"', RAMP, "solver.surface_virtual=4"]),
-    ("stable (hexagonal, ramp, weight 4 at the last pressure)", ['solver.scheme="stable"']),
-    ("hexagonal, flag, weight 4 at the last pressure", [HEX, FLAG, "solver.surface_virtual=4", LAST]),
-    ("hexagonal, ramp, weight 2 at the last pressure", [HEX, RAMP, "solver.surface_virtual=2", LAST]),
-    ("stable, gamma 0.005", ['solver.scheme="stable"', "solver.gamma=0.005"]),
-    ("stable, gamma 0.003", ['solver.scheme="stable"', "solver.gamma=0.003"]),
-    ("square, flag, weight 4 at the last pressure", ['solver.scheme="paper"', "solver.surface_virtual=4", LAST]),
-    ("stable, compression-only density source", ['solver.scheme="stable"', 'solver.density_deviation="compression"']),
-    ("paper, compression-only density source", ['solver.scheme="paper"', 'solver.density_deviation="compression"']),
+    ("paper (square, flag, weight 1)", ['solver.method.scheme="paper"']),
+    ("first stable (hexagonal, flag, weight 6) at the atmosphere", [HEX, FLAG, "solver.method.surface_virtual=6", ATM]),
+    ("hexagonal, flag, weight 1 at the atmosphere", [HEX, FLAG, "solver.method.surface_virtual=1", ATM]),
+    ("hexagonal, flag, weight 4 at the atmosphere", [HEX, FLAG, "solver.method.surface_virtual=4", ATM]),
+    ("hexagonal, ramp, weight 6 at the atmosphere", [HEX, RAMP, "solver.method.surface_virtual=6", ATM]),
+    ("hexagonal, ramp, weight 4 at the atmosphere (stable before)", [HEX, RAMP, "solver.method.surface_virtual=4", ATM]),
+    ("hexagonal, ramp, weight 3 at the atmosphere", [HEX, RAMP, "solver.method.surface_virtual=3", ATM]),
+    ("hexagonal, ramp, weight 2 at the atmosphere", [HEX, RAMP, "solver.method.surface_virtual=2", ATM]),
+    ("square, ramp, weight 4 at the atmosphere", ['solver.method.scheme="paper"', RAMP, "solver.method.surface_virtual=4"]),
+    ("stable (hexagonal, ramp, weight 4 at the last pressure)", ['solver.method.scheme="stable"']),
+    ("hexagonal, flag, weight 4 at the last pressure", [HEX, FLAG, "solver.method.surface_virtual=4", LAST]),
+    ("hexagonal, ramp, weight 2 at the last pressure", [HEX, RAMP, "solver.method.surface_virtual=2", LAST]),
+    ("stable, gamma 0.005", ['solver.method.scheme="stable"', "solver.method.gamma=0.005"]),
+    ("stable, gamma 0.003", ['solver.method.scheme="stable"', "solver.method.gamma=0.003"]),
+    ("square, flag, weight 4 at the last pressure", ['solver.method.scheme="paper"', "solver.method.surface_virtual=4", LAST]),
+    ("stable, compression-only density source", ['solver.method.scheme="stable"', 'solver.method.density_deviation="compression"']),
+    ("paper, compression-only density source", ['solver.method.scheme="paper"', 'solver.method.density_deviation="compression"']),
 ]
 W1 = theory.omega_n(1, 1.0, 0.2)
 

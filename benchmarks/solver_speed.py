@@ -9,7 +9,7 @@ benchmarks. Each scene first settles 40 steps with the default solver; every var
 one full step from that same state (its neighbour list allocated afresh), median of repeats after
 warm-up with block_until_ready, compile time apart. Variants: preconditioner (Jacobi, two-level),
 CG tolerance (1e-5, the default, 1e-6, 1e-8), precision (float32, float64) and, for float32, the
-residual precision (`solver.residual_precision = "float64"`: float32 CG passes correcting a float64
+residual precision (`solver.pressure.residual_precision = "float64"`: float32 CG passes correcting a float64
 residual, mixed-precision refinement). A variant whose solve does not reach its tolerance says so
 (float32 has a floor: the float32 rounding of the exact solution itself has a relative residual of
 2.3e-6 at 4,772 unknowns, benchmarks/float32_floor.py). The first refined variant switches jax to 64-bit for the rest of the
@@ -61,7 +61,7 @@ def settled(scene, dt):
 
 
 def measure(scene, dt, state, fields, repeats):
-    solver = Solver(**fields)
+    solver = Solver().replace(**fields)
     model = make_model(scene, Fluid(), solver, dt)
     sim = Simulation(model, 1)
     dtype = solver.dtype
@@ -72,7 +72,7 @@ def measure(scene, dt, state, fields, repeats):
     seconds, compile_s = timed(lambda: step(st, nbrs)[0].position, repeats)
     _, _, diag = step(st, nbrs)
     return dict(ms=seconds * 1e3, compile=compile_s, iters=int(diag.cg_iterations),
-                residual=float(diag.cg_residual), reached=float(diag.cg_residual) <= solver.cg_tol)
+                residual=float(diag.cg_residual), reached=float(diag.cg_residual) <= solver.pressure.cg_tol)
 
 
 def main():

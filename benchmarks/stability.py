@@ -2,7 +2,7 @@
 and 60 s runs with their conservation figures.
 
     .venv/bin/python benchmarks/stability.py [--t-map 5] [--t-long 60] [--skip-long]
-    .venv/bin/python benchmarks/stability.py --set 'solver.scheme="stable"' --tag _stable
+    .venv/bin/python benchmarks/stability.py --set 'solver.method.scheme="stable"' --tag _stable
 
 1. Envelope: the 2D tank (parametric-2d: 1 m x 0.2 m water, heave at 2 omega_1 on an initial
    3 mm mode-1 surface, settled 1 s) at l0 = 0.05 and 0.025 m, dt = 0.5, 1 and 2 times the
@@ -77,8 +77,8 @@ def long_run(case, t_end, label):
 
     @jit
     def figures(state, idx):
-        p = ops.pairs(ops.out_of_reach(state.position, ~state.escaped, model.escape_reach), idx[:nf], l0, solver.re_density * l0,
-                      solver.re_laplacian * l0, solver.kernel)
+        p = ops.pairs(ops.out_of_reach(state.position, ~state.escaped, model.escape_reach), idx[:nf], l0, solver.operators.re_density * l0,
+                      solver.operators.re_laplacian * l0, solver.operators.kernel)
         n = ops.number_density(p.w_density)
         active = ~state.escaped[:nf]
         volume = jnp.sum(jnp.where(active, jnp.minimum(n0 / jnp.maximum(n, 1e-12), 1.0), 0.0)) / nf

@@ -1,6 +1,6 @@
 """Cost of one MPS step, split into neighbour update, operators and pressure solve.
 
-    .venv/bin/python benchmarks/step_cost.py [--quick] [--large] [--set 'solver.preconditioner="jacobi"']
+    .venv/bin/python benchmarks/step_cost.py [--quick] [--large] [--set 'solver.pressure.preconditioner="jacobi"']
 
 Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at l0 = 0.02, 0.01, 0.005, 0.0025 m
 (and 0.00125 m, 130,000 particles, with --large) and a 3D tank (0.2 m x 0.2 m base, 0.1 m deep)
@@ -60,14 +60,14 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     b = sim.model.neighbors
     phys = of_model(model)
     l0, D = scene.l0, scene.dimension
-    re_d, re_l = solver.re_density * l0, solver.re_laplacian * l0
+    re_d, re_l = solver.operators.re_density * l0, solver.operators.re_laplacian * l0
     m, nf = scene.n_rows, scene.n_fluid
     dref, lref = model.density_ref, model.laplacian_ref
 
     def one_step(st, nb):
         return sim.step_fn(st, nb, phys)[0].position
 
-    ynn = solver.cpu_ynn_fusions  # compiled as Simulation compiles them
+    ynn = solver.compile.cpu_ynn_fusions  # compiled as Simulation compiles them
     step = jit(one_step, ynn_fusions=ynn)
     _, step_compile = timed(step, state, nbrs, repeats=1)
     mem = step.lower(state, nbrs).compile().memory_analysis()
@@ -94,18 +94,18 @@ def measure(label, scene, dt, repeats, solver=Solver()):
 
     def operators(r, u, nb):
         # as step.py: the density-radius operators on the density slots, corrected as configured
-        pr = ops.pairs(r, nb.idx[:m], l0, re_d, re_l, solver.kernel)
-        pd = ops.pairs(r, nb.idx[:m, :nb.density_slots], l0, re_d, re_l, solver.kernel)
+        pr = ops.pairs(r, nb.idx[:m], l0, re_d, re_l, solver.operators.kernel)
+        pd = ops.pairs(r, nb.idx[:m, :nb.density_slots], l0, re_d, re_l, solver.operators.kernel)
         n = ops.number_density(pd.w_density)
         surf = free_surface(n / dref.n0, ops.surface_asymmetry(pd, dref, D), True, solver, dref.surface_asymmetry)
         corr = None
-        if solver.gradient == "corrected":
-            corr = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
-                                          solver.correction_det_high)
+        if solver.operators.gradient == "corrected":
+            corr = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.operators.correction_det_low,
+                                          solver.operators.correction_det_high)
             corr = jnp.concatenate([corr, jnp.broadcast_to(jnp.eye(D, dtype=r.dtype), (r.shape[0] - m, D, D))])
         div = ops.divergence(u, pd, dref, D, corr)
         g = ops.gradient(jnp.ones(r.shape[0], r.dtype), ops.rows(pd, nf), dref, D, corr)
-        pn = ops.pairs(r, nb.idx[:nf], l0, re_d, re_l, solver.kernel)
+        pn = ops.pairs(r, nb.idx[:nf], l0, re_d, re_l, solver.operators.kernel)
         lap = ops.laplacian(u, pn, lref, D)
         return n, surf, div, g, lap, pr, ops.number_density(pr.w_laplacian)
 
@@ -115,7 +115,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     n, surf, div, _, _, pr, n_lap = jit(operators, ynn_fusions=ynn)(state.position, state.velocity, nbrs)
     pl = ops.columns(pr, nbrs.laplacian_slots)  # the slots the step solves on (the list keeps every coupling there)
     system = ppe.assemble(pl.index, pl.w_laplacian, surf, n_lap, lref.n0)
-    rho, gamma = model.fluid.density, solver.gamma
+    rho, gamma = model.fluid.density, solver.method.gamma
     p_ref = rho * l0**2 / dt**2
     src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
     rhs = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref  # as in step.py
@@ -124,7 +124,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
         system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
     n_agg = 0 if coarse is None else coarse.size
     # with the coarse space the settled state carries, as the step between rebuilds solves
-    solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter, n_agg, None, state.coarse),
+    solve = jit(lambda b, x0: ppe.solve(system, b, x0, solver.pressure.cg_tol, solver.pressure.cg_maxiter, n_agg, None, state.coarse),
                 ynn_fusions=ynn)
     x0 = state.pressure[:m] / p_ref
     solve_ms, _ = timed(solve, rhs, x0, repeats=repeats)
@@ -140,7 +140,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="only the two smallest scenes")
     ap.add_argument("--large", action="store_true", help="add 2D l0 = 0.00125 m and 3D l0 = 1/120 m")
     ap.add_argument("--set", action="append", default=[], metavar="solver.FIELD=VALUE",
-                    help="a solver field, as in case files (for example solver.preconditioner=\"jacobi\")")
+                    help="a solver field, as in case files (for example solver.pressure.preconditioner=\"jacobi\")")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "step_cost.md"))
     args = ap.parse_args()
     solver = Solver()
@@ -192,13 +192,13 @@ def main():
         "and `slots` the leading slots the density-radius operators read (neighbors.py orders each row at a",
         "rebuild); `all slots ms` is the same step reading all K slots at both radii (the layout",
         "before the ordered rows), and `XLA defaults ms` the same step compiled by plain jax.jit (XLA's YNNPACK",
-        "fusions on, which jaxmps turns off unless `solver.cpu_ynn_fusions`), both timed in turn with the step",
+        "fusions on, which jaxmps turns off unless `solver.compile.cpu_ynn_fusions`), both timed in turn with the step",
         "(one call of each per round, medians); `lap slots` are the leading slots the viscous term and the",
         "pressure equation read (cell_list.py orders rows by distance and rebuilds before a pair beyond them",
         "comes within the Laplacian radius), and `all-slot solve ms` the same step on all K there (the step",
         "before the Laplacian slots), timed in turn with it too;",
         "`solve` is the pressure solve from the previous pressure (tol "
-        f"{solver.cg_tol:g}, preconditioner {solver.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi,",
+        f"{solver.pressure.cg_tol:g}, preconditioner {solver.pressure.preconditioner!r}; `coarse`: cells of the two-level one, 0: Jacobi,",
         "with the state's coarse space; the system assembled with the flag closure, not the stable scheme's ramp);",
         "`us/particle-step` is the step time over all particles (fluid, wall and ghost); `memory` is XLA's",
         "analysis of the compiled step (arguments + outputs + temporaries).",

@@ -6,7 +6,7 @@ step-time floor of this design on this machine: the speed targets against measur
 Scenes: the still-water tank (1.0 m wide, 0.2 m deep) in 2D at the speed targets' two sizes,
 about 5,000 particles (l0 = 1/150 m) and about 16,000 (l0 = 1/270 m), settled 40 steps.
 Variants: the default (float32, cg_tol 1e-5) and the targets' tolerance (cg_tol 1e-6, reached
-in float32 with the float64 residual, `solver.residual_precision = "float64"`).
+in float32 with the float64 residual, `solver.pressure.residual_precision = "float64"`).
 
 For each: the step's median wall time after warm-up (block_until_ready), then 10 steps under
 `jax.profiler.trace`; each XLA op (thunk) of the trace is summed per step and named by its
@@ -112,7 +112,7 @@ def measure(label, l0, variant, fields, repeats):
     scene = sc.tank((1.0, 0.4), 0.2, l0)
     dt = 0.1 * l0
     settle = Simulation(make_model(scene, Fluid(), Solver(), dt), 40).run(n_steps=40)
-    model = make_model(scene, Fluid(), Solver(**fields), dt)
+    model = make_model(scene, Fluid(), Solver().replace(**fields), dt)
     sim = Simulation(model, 40)
     nbrs = sim.model.neighbors.allocate(settle.state.position)
     phys = of_model(model)

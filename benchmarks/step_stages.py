@@ -70,8 +70,8 @@ def solve_parts(model, state, neighbors):
     scene, solver = model.scene, model.solver
     l0, m = scene.l0, scene.n_rows
     r = state.position
-    pr = ops.pairs(r, neighbors.idx[:m, :neighbors.laplacian_slots], l0, solver.re_density * l0,
-                   solver.re_laplacian * l0, solver.kernel)
+    pr = ops.pairs(r, neighbors.idx[:m, :neighbors.laplacian_slots], l0, solver.operators.re_density * l0,
+                   solver.operators.re_laplacian * l0, solver.operators.kernel)
     n_lap = ops.number_density(pr.w_laplacian)
     surface = state.surface[:m].astype(r.dtype)
     grid = ppe.coarse_grid_for(scene, solver)

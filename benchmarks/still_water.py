@@ -41,8 +41,8 @@ from jaxmps import probes as pb
 
 HERE = pathlib.Path(__file__).parent
 G = 9.81
-SCHEMES = [("stable", ['solver.scheme="stable"']), ("paper", ['solver.scheme="paper"']),
-           ("stable, fcc packing", ['solver.scheme="stable"', 'solver.packing="fcc"'])]
+SCHEMES = [("stable", ['solver.method.scheme="stable"']), ("paper", ['solver.method.scheme="paper"']),
+           ("stable, fcc packing", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"'])]
 ROWS = {"still-water-2d": ["stable", "paper"], "still-water-3d": ["stable", "paper", "stable, fcc packing"]}
 
 

@@ -39,7 +39,7 @@ NUDGE = 1e-14
 def compare(scheme, l0, t_end):
     """(fluid particles, a row per pair compared, seconds) for one scheme."""
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d").at_resolution(l0),
-                               [f'solver.scheme="{scheme}"', 'solver.precision="float64"', "solver.cg_tol=1e-12"])
+                               [f'solver.method.scheme="{scheme}"', 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12"])
     t0 = time.perf_counter()
     batch = sweep.run(case, {"motion.heave_omega": list(OMEGAS)}, t_end=t_end, sharding=None, batch_size=2).batch
     rows = []

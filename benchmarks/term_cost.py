@@ -39,9 +39,9 @@ VARIANTS = {
     "+ heave + sway + surface tension": ["motion.heave_amplitude=0.05", "motion.heave_omega=8.29",
                                          "motion.sway_amplitude=0.0002", "motion.sway_omega=4.14",
                                          "motion.sway_duration=2.0", "fluid.surface_tension=0.0728"],
-    "classic gradient": ['solver.gradient="classic"'],
-    "classic kernel": ['solver.kernel="classic"'],
-    "float64": ['solver.precision="float64"'],
+    "classic gradient": ['solver.operators.gradient="classic"'],
+    "classic kernel": ['solver.operators.kernel="classic"'],
+    "float64": ['solver.compile.precision="float64"'],
 }
 
 

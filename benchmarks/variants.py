@@ -5,7 +5,7 @@ from __future__ import annotations
 
 def add_arguments(ap):
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
-                    help="a case assignment applied to every run (e.g. 'solver.scheme=\"stable\"')")
+                    help="a case assignment applied to every run (e.g. 'solver.method.scheme=\"stable\"')")
     ap.add_argument("--tag", default="", help="added to the name of every file written (e.g. _stable)")
 
 

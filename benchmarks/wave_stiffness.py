@@ -26,7 +26,7 @@ def main():
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--amplitude", type=float, default=0.004)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                    help="override a case field, e.g. solver.gradient=classic (repeatable)")
+                    help="override a case field, e.g. solver.operators.gradient=classic (repeatable)")
     args = ap.parse_args()
     base = cases.get("free-decay-2d").at_resolution(args.l0).override({"scene.initial_amplitude": 0.0})
     c = casefile.apply_sets(base, args.set)  # the CLI's --set: same parsing and checks

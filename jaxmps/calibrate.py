@@ -250,7 +250,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     if optimizer is None:
         optimizer = default_optimizer()
     value_and_grad = jit(jax.value_and_grad(obj.loss, has_aux=True),
-                         ynn_fusions=case.solver.cpu_ynn_fusions)
+                         ynn_fusions=case.solver.compile.cpu_ynn_fusions)
     theta = obj.theta0
     opt_state = optimizer.init(theta)
     history = {"loss": [], **{n: [] for n in obj.names}, **{f"gradient:{n}": [] for n in obj.names}}
@@ -343,7 +343,7 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
         norm = jnp.sqrt(jnp.sum(t[0] ** 2) / l0**2 + jnp.sum(t[1] ** 2) * (dt / l0) ** 2)
         return new, nb, tuple(x / norm for x in t), jnp.log(norm)
 
-    advance = jit(advance, ynn_fusions=model.solver.cpu_ynn_fusions)
+    advance = jit(advance, ynn_fusions=model.solver.compile.cpu_ynn_fusions)
     r = jax.random.normal(jax.random.PRNGKey(seed), state.position.shape, state.position.dtype)
     r = r.at[scene.n_fluid:].set(0.0)
     tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity), jnp.zeros_like(state.pressure))

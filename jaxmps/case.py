@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .config import Solver
+from .config import GROUP_OF, Solver
 from .params import Fluid, MotionSpec
 
 SCENE_TYPES = ("tank", "box", "drop")
@@ -130,11 +130,11 @@ class Case:
         speed, why = expected_speed(self)
         if speed > 0:
             courant = speed * t.dt / s.l0
-            if courant > self.solver.courant_max:
+            if courant > self.solver.checks.courant_max:
                 raise ValueError(
                     f"time.dt: {t.dt!r} s is too large for l0 = {s.l0} m: the expected speed {speed:.3g} m/s "
-                    f"({why}) gives a Courant number {courant:.3g} above solver.courant_max = "
-                    f"{self.solver.courant_max}; use dt <= {self.solver.courant_max * s.l0 / speed:.3g} s")
+                    f"({why}) gives a Courant number {courant:.3g} above solver.checks.courant_max = "
+                    f"{self.solver.checks.courant_max}; use dt <= {self.solver.checks.courant_max * s.l0 / speed:.3g} s")
 
     # building: `setup.py` (it imports jax; a case stays plain data that a case file is checked
     # into before jax loads, so these load it when called)
@@ -176,10 +176,15 @@ class Case:
                 top[section] = value
                 continue
             sub = getattr(self, section, None) if section else None
-            if not dataclasses.is_dataclass(sub) or name not in {f.name for f in dataclasses.fields(sub)}:
+            # the solver's fields sit in groups: "solver.pressure.cg_tol" or, by name, "solver.cg_tol"
+            name = name.rpartition(".")[2] if section == "solver" else name
+            known = GROUP_OF if section == "solver" else (
+                {f.name for f in dataclasses.fields(sub)} if dataclasses.is_dataclass(sub) else ())
+            if name not in known:
                 raise ValueError(f"override: {key!r} is not a case field (section.field, e.g. 'scene.l0')")
             sections.setdefault(section, {})[name] = value
-        replaced = {sec: dataclasses.replace(getattr(self, sec), **kv) for sec, kv in sections.items()}
+        replaced = {sec: (self.solver.replace(**kv) if sec == "solver" else dataclasses.replace(getattr(self, sec), **kv))
+                    for sec, kv in sections.items()}
         return dataclasses.replace(self, **top, **replaced)
 
     def at_resolution(self, l0: float) -> "Case":

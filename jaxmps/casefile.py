@@ -24,6 +24,7 @@ SECTIONS = {"scene": _cases.SceneSpec, "fluid": Fluid, "time": _cases.TimeSpec, 
             "solver": Solver, "output": _cases.OutputSpec}
 TOP = ("name", "description", "gravity")
 PROBE_FIELDS = ("name", "kind", "position")
+AUTO = "auto"  # how a case file writes None: the scheme's value
 
 # every field a user can type: (unit, meaning). tests/test_casefile.py checks this covers them all.
 FIELDS = {
@@ -45,52 +46,52 @@ FIELDS = {
     "time.t_end": ("s", "simulated end time"),
     "time.chunk_steps": ("steps", "steps per compiled chunk: checks, saving and progress happen between chunks"),
     "time.settle": ("s", "damped relaxation of the lattice start before t = 0 (0: none)"),
-    "solver.scheme": ("", "stable (2D fluid packed hexagonally, surface rows closed by a ramp, eq. 13's "
+    "solver.method.scheme": ("", "stable (2D fluid packed hexagonally, surface rows closed by a ramp, eq. 13's "
                           "virtual particles weighted 4: still water linearly stable and quiet) or paper (the square lattice and eq. 13 as written)"),
-    "solver.packing": ("", "fluid lattice: auto (the scheme's), square, hexagonal (2D) or fcc (3D)"),
-    "solver.surface_virtual": ("", "weight of eq. 13's virtual particles in a surface row; 0: the scheme's "
+    "solver.method.packing": ("", "fluid lattice: auto (the scheme's), square, hexagonal (2D) or fcc (3D)"),
+    "solver.method.surface_virtual": ("", "weight of eq. 13's virtual particles in a surface row; auto: the scheme's "
                                    "(stable 4, paper 1)"),
-    "solver.surface_closure": ("", "how much of a row is closed as free surface: flag (eqs. 10-13), ramp "
+    "solver.method.surface_closure": ("", "how much of a row is closed as free surface: flag (eqs. 10-13), ramp "
                                    "(continuous in n/n0), auto: the scheme's (stable ramp, paper flag)"),
-    "solver.surface_virtual_excess": ("", "the pressure the virtual particles beyond the first weight hold: "
+    "solver.method.surface_virtual_excess": ("", "the pressure the virtual particles beyond the first weight hold: "
                                           "atmosphere (p = 0), last_pressure (the row's pressure of the last step: "
                                           "the excess resists only a change of pressure), auto: the scheme's (stable "
                                           "last_pressure, paper atmosphere)"),
-    "solver.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
-    "solver.density_deviation": ("", "which density deviation sources pressure: signed (eq. 8), compression "
+    "solver.method.gamma": ("", "eq. 8: weight of the density-deviation source, in [0, 1]"),
+    "solver.method.density_deviation": ("", "which density deviation sources pressure: signed (eq. 8), compression "
                                      "(only n* > n0: no suction from a thinned surface layer), auto: the "
                                      "scheme's (signed)"),
-    "solver.cg_tol": ("", "relative residual the pressure solve must reach"),
-    "solver.cg_maxiter": ("", "iteration cap of the pressure solve"),
-    "solver.residual_precision": ("", "working (the run's precision) | float64 (float32 CG, float64 residual and "
+    "solver.pressure.cg_tol": ("", "relative residual the pressure solve must reach"),
+    "solver.pressure.cg_maxiter": ("", "iteration cap of the pressure solve"),
+    "solver.pressure.residual_precision": ("", "working (the run's precision) | float64 (float32 CG, float64 residual and "
                                   "solution: mixed-precision refinement, reaches cg_tol below float32's floor)"),
-    "solver.preconditioner": ("", "auto | two-level (Jacobi + coarse-grid correction) | jacobi"),
-    "solver.coarse_from": ("l0", "auto: two-level from this domain width on (its largest extent)"),
-    "solver.coarse_unknowns": ("", "two-level: unknowns per coarse cell, averaged over the domain"),
-    "solver.coarse_max_cells": ("", "two-level: most coarse cells (factored by slabs across the first axis at each neighbour-list rebuild)"),
-    "solver.coarse_face_cells": ("", "two-level: most coarse cells across the first axis (a slab's face; bounds the factors' cost in 3D)"),
-    "solver.coarse_correction": ("", "two-level: deflation (the coarse part first, Jacobi on what it left, balanced: symmetric) | additive (their sum)"),
-    "solver.re_density": ("l0", "radius of number density, gradient and surface detection"),
-    "solver.re_laplacian": ("l0", "radius of the Laplacian (pressure equation, viscosity)"),
-    "solver.kernel": ("", "improved (eq. 3) | classic (re/r - 1)"),
-    "solver.gradient": ("", "corrected (eq. 5 and eq. 6 with the corrective matrix M^-1) | symmetric (the paper's "
+    "solver.pressure.preconditioner": ("", "auto | two-level (Jacobi + coarse-grid correction) | jacobi"),
+    "solver.pressure.coarse_from": ("l0", "auto: two-level from this domain width on (its largest extent)"),
+    "solver.pressure.coarse_unknowns": ("", "two-level: unknowns per coarse cell, averaged over the domain"),
+    "solver.pressure.coarse_max_cells": ("", "two-level: most coarse cells (factored by slabs across the first axis at each neighbour-list rebuild)"),
+    "solver.pressure.coarse_face_cells": ("", "two-level: most coarse cells across the first axis (a slab's face; bounds the factors' cost in 3D)"),
+    "solver.pressure.coarse_correction": ("", "two-level: deflation (the coarse part first, Jacobi on what it left, balanced: symmetric) | additive (their sum)"),
+    "solver.operators.re_density": ("l0", "radius of number density, gradient and surface detection"),
+    "solver.operators.re_laplacian": ("l0", "radius of the Laplacian (pressure equation, viscosity)"),
+    "solver.operators.kernel": ("", "improved (eq. 3) | classic (re/r - 1)"),
+    "solver.operators.gradient": ("", "corrected (eq. 5 and eq. 6 with the corrective matrix M^-1) | symmetric (the paper's "
                         "p_j + p_i, uncorrected) | classic (p_j - p_min)"),
-    "solver.correction_det_low": ("", "corrected: no correction where det M is at or below this"),
-    "solver.correction_det_high": ("", "corrected: full correction where det M is at or above this (a full "
+    "solver.operators.correction_det_low": ("", "corrected: no correction where det M is at or below this"),
+    "solver.operators.correction_det_high": ("", "corrected: full correction where det M is at or above this (a full "
                                    "neighbourhood has det M = 1, a flat free surface about 0.5)"),
-    "solver.clamp_negative_pressure": ("", "negative pressure is applied (and written) as 0"),
-    "solver.ghost_pressure": ("", "hydrostatic (from the nearest wall particle) | copy (its value)"),
-    "solver.surface_low": ("", "eq. 10: n/n0 below this is free surface"),
-    "solver.surface_high": ("", "eq. 10: n/n0 above this is interior"),
-    "solver.surface_alpha": ("", "eq. 11: in between, surface when |F| > alpha |F|0"),
-    "solver.courant_max": ("", "a run stops when max|u| dt / l0 passes this"),
-    "solver.max_escaped": ("", "fraction of the fluid particles that may leave the domain (frozen, out of the flow, "
+    "solver.method.clamp_negative_pressure": ("", "negative pressure is applied (and written) as 0"),
+    "solver.method.ghost_pressure": ("", "hydrostatic (from the nearest wall particle) | copy (its value)"),
+    "solver.method.surface_low": ("", "eq. 10: n/n0 below this is free surface"),
+    "solver.method.surface_high": ("", "eq. 10: n/n0 above this is interior"),
+    "solver.method.surface_alpha": ("", "eq. 11: in between, surface when |F| > alpha |F|0"),
+    "solver.checks.courant_max": ("", "a run stops when max|u| dt / l0 passes this"),
+    "solver.checks.max_escaped": ("", "fraction of the fluid particles that may leave the domain (frozen, out of the flow, "
                            "counted) before a run stops"),
-    "solver.neighbor_skin": ("l0", "neighbour-list skin"),
-    "solver.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
-    "solver.neighbor_list": ("", "neighbour-list build: \"sorted\" cell list (default) or \"jax-md\""),
-    "solver.precision": ("", "float32 | float64"),
-    "solver.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: a 2D step about twice as "
+    "solver.neighbors.neighbor_skin": ("l0", "neighbour-list skin"),
+    "solver.neighbors.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
+    "solver.neighbors.neighbor_list": ("", "neighbour-list build: \"sorted\" cell list (default) or \"jax-md\""),
+    "solver.compile.precision": ("", "float32 | float64"),
+    "solver.compile.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: a 2D step about twice as "
                                "fast, a 3D neighbour rebuild 1.8 times)"),
     "output.frame_every": ("steps", "steps between saved frames, a multiple of time.chunk_steps; 0: every chunk"),
     "probes.name": ("", "probe name (the dataset /probes/<name>)"),
@@ -154,18 +155,68 @@ def _as_tuple(field, value):
     return tuple(out)
 
 
+def _plain(x):
+    """A field's value as TOML data: tuples as lists, a nested dataclass as a table, None as "auto"."""
+    if dataclasses.is_dataclass(x):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, (tuple, list)):
+        return [_plain(v) for v in x]
+    return AUTO if x is None else x
+
+
 def to_dict(case) -> dict:
-    """The case as plain TOML-compatible data (tuples as lists)."""
-    def plain(x):
-        if isinstance(x, (tuple, list)):
-            return [plain(v) for v in x]
-        return x
+    """The case as plain TOML-compatible data (tuples as lists, groups as sub-tables)."""
     d = {k: getattr(case, k) for k in TOP}
     for sec in SECTIONS:
-        obj = getattr(case, sec)
-        d[sec] = {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    d["probes"] = [{f: plain(getattr(p, f)) for f in PROBE_FIELDS} for p in case.probes]
+        d[sec] = _plain(getattr(case, sec))
+    d["probes"] = [{f: _plain(getattr(p, f)) for f in PROBE_FIELDS} for p in case.probes]
     return d
+
+
+def _groups(cls) -> dict:
+    """The fields of `cls` that are tables of their own (dataclass defaults): name -> class."""
+    return {f.name: type(f.default) for f in dataclasses.fields(cls) if dataclasses.is_dataclass(f.default)}
+
+
+def _optional(field) -> bool:
+    return "None" in str(field.type)
+
+
+def _coerce_field(key: str, field, value):
+    """`value` as the type of `field`; an optional field (None: the scheme's) reads "auto" as None
+    (and 0, as older files wrote an unset weight)."""
+    if _optional(field):
+        if value == AUTO or (value == 0 and not isinstance(value, (str, bool))):
+            return None
+        return _coerce(key, value, 0.0 if "float" in str(field.type) else "")
+    return _coerce(key, value, field.default)
+
+
+def _build(cls, table, prefix: str):
+    """A dataclass from a TOML table: keys checked and typed; a group's table builds its group, and
+    a group's field written flat in the parent table (older files) goes to that group."""
+    if not isinstance(table, dict):
+        raise ValueError(f"{prefix}: {table!r} must be a table [{prefix}]")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    groups = _groups(cls)
+    owner = {name: g for g, sub in groups.items() for name in (f.name for f in dataclasses.fields(sub))}
+    values, routed = {}, {}
+    for key, value in table.items():
+        if key in groups:
+            routed.setdefault(key, {}).update(value if isinstance(value, dict) else {None: value})
+        elif key in fields:
+            values[key] = _coerce_field(f"{prefix}.{key}", fields[key], value)
+        elif key in owner:
+            routed.setdefault(owner[key], {})[key] = value
+        else:
+            known = [*fields, *owner]
+            raise ValueError(f"{prefix}.{key}: unknown key{_suggest(key, known)}; [{prefix}] has "
+                             f"{', '.join(known)}")
+    for g, sub_table in routed.items():
+        if None in sub_table:
+            raise ValueError(f"{prefix}.{g}: {sub_table[None]!r} must be a table [{prefix}.{g}]")
+        values[g] = _build(groups[g], sub_table, f"{prefix}.{g}")
+    return cls(**values)
 
 
 def from_dict(data: dict, source: str = "case"):
@@ -186,19 +237,7 @@ def from_dict(data: dict, source: str = "case"):
             top["name"] = Path(source).stem
         else:
             raise ValueError("name: missing; a case needs a name (a string)")
-    sections = {}
-    for sec, cls in SECTIONS.items():
-        table = data.get(sec, {})
-        if not isinstance(table, dict):
-            raise ValueError(f"{sec}: {table!r} must be a table [{sec}]")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        values = {}
-        for key, value in table.items():
-            if key not in fields:
-                raise ValueError(f"{sec}.{key}: unknown key{_suggest(key, fields)}; [{sec}] has "
-                                 f"{', '.join(fields)}")
-            values[key] = _coerce(f"{sec}.{key}", value, fields[key].default)
-        sections[sec] = cls(**values)
+    sections = {sec: _build(cls, data.get(sec, {}), sec) for sec, cls in SECTIONS.items()}
     probes = data.get("probes", [])
     if not isinstance(probes, list):
         raise ValueError(f"probes: {probes!r} must be an array of tables [[probes]]")
@@ -264,7 +303,13 @@ def apply_sets(case, assignments):
         if section not in SECTIONS:
             raise ValueError(f"{section}: unknown section{_suggest(section, SECTIONS)}; sections are "
                              f"{', '.join(SECTIONS)}")
-        data[section][name] = parse_value(text)
+        table = data[section]
+        group, dot, leaf = name.rpartition(".")
+        if group:  # section.group.field
+            table = table.setdefault(group, {})
+        elif not isinstance(table.get(leaf), (str, int, float, bool, list)):  # a group's field, named flat
+            table = next((t for t in table.values() if isinstance(t, dict) and leaf in t), table)
+        table[leaf] = parse_value(text)
     return from_dict(data, "--set")
 
 
@@ -297,10 +342,17 @@ def dumps(case) -> str:
     lines = [f"# jaxmps case {case.name!r}. Units SI; edit and run with: jaxmps run FILE.toml", ""]
     for key in TOP:
         lines.append(f"{key} = {_toml_value(d[key])}{_comment(key)}")
+    def table(name, values):
+        if any(not isinstance(v, dict) for v in values.values()):  # a table of groups alone needs no header
+            lines.extend(["", f"[{name}]"])
+        lines.extend(f"{k} = {_toml_value(v)}{_comment(f'{name}.{k}')}" for k, v in values.items()
+                     if not isinstance(v, dict))
+        for k, v in values.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}", v)
+
     for sec in SECTIONS:
-        lines += ["", f"[{sec}]"]
-        for key, value in d[sec].items():
-            lines.append(f"{key} = {_toml_value(value)}{_comment(f'{sec}.{key}')}")
+        table(sec, d[sec])
     for p in d["probes"]:
         lines += ["", "[[probes]]"]
         for key in PROBE_FIELDS:

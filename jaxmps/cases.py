@@ -112,7 +112,7 @@ def _drops():
                     "surface-tension calibration scene (mode-2 period 0.30 s = 150 steps)",
                     SceneSpec("drop", 2, (0.02, 0.02), 0.01, 0.002, radius=0.01, deformation=0.1),
                     fluid=fluid, gravity=0.0, time=TimeSpec(2e-3, 0.08, 40),
-                    solver=Solver(precision="float64", cg_tol=1e-12),
+                    solver=Solver().replace(precision="float64", cg_tol=1e-12),
                     probes=(ProbeSpec("column", "wave-column", (0.0,)),)))
     return tuple(out)
 

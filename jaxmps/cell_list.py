@@ -1,5 +1,5 @@
 """A sorted cell-list build of the Dense neighbour list (the default; jax-md's is one setting
-away, `solver.neighbor_list = "jax-md"`).
+away, `solver.neighbors.neighbor_list = "jax-md"`).
 
 The particles are sorted by a key that is their cell in all axes but the longest, then their
 coordinate along the longest (quantised to 16 bits): the particles of one row of cells along that
@@ -96,9 +96,9 @@ class CellListBuilder(ListGeometry):
         side = (self.cutoff + self.skin) / self.split
         grid = np.maximum(1, np.ceil(self.box[lead] / side).astype(np.int64))
         if np.prod(grid) * QUANTUM >= 2**31:
-            raise ValueError(f"solver.neighbor_list: 'sorted' cannot key {int(np.prod(grid))} rows of cells (the domain "
+            raise ValueError(f"solver.neighbors.neighbor_list: 'sorted' cannot key {int(np.prod(grid))} rows of cells (the domain "
                              f"is too many spacings across for its int32 sort key, at most {2**31 // QUANTUM}); "
-                             "use solver.neighbor_list = \"jax-md\"")
+                             "use solver.neighbors.neighbor_list = \"jax-md\"")
         strides = np.array([int(np.prod(grid[k + 1:])) for k in range(d - 1)], np.int32)
         offsets = np.stack(np.meshgrid(*[np.arange(-self.split, self.split + 1)] * (d - 1), indexing="ij"),
                            -1).reshape(-1, d - 1).astype(np.int32)

@@ -151,7 +151,7 @@ def cmd_info(args) -> int:
         t = f["diagnostics/time"][:]
         ft = f["frames/time"][:]
         print(f"{path}: case {case.name!r} ({case.scene.dimension}D {case.scene.type}, l0 = {case.scene.l0} m, "
-              f"dt = {case.time.dt} s, {case.solver.precision})")
+              f"dt = {case.time.dt} s, {case.solver.compile.precision})")
         print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
         print(f"  particles: {len(kind)} ({(kind == 0).sum()} fluid, {(kind == 1).sum()} wall, {(kind == 2).sum()} ghost)")
         span = f"t = {t[0]:.6g} .. {t[-1]:.6g} s" if len(t) else "none"

@@ -3,7 +3,7 @@
 On the CPU, XLA hands reductions to YNNPACK ("YNN fusions"), which is much slower than XLA's own
 loops on the step's reductions over short axes (the D components of a pair vector, the slots of
 a neighbour row). `jit` turns them off for CPU compiles unless `ynn_fusions=True`
-(`solver.cpu_ynn_fusions`); an XLA that no longer knows the option compiles without it (checked
+(`solver.compile.cpu_ynn_fusions`); an XLA that no longer knows the option compiles without it (checked
 once). Measured in benchmarks/results/compile_options.md and step_cost.md.
 
 `use_persistent_cache` keeps compiled programs between processes (JAX's persistent compilation
@@ -38,7 +38,7 @@ def compiler_options(ynn_fusions: bool = False) -> dict:
 
 def jit(fn, *, ynn_fusions: bool = False, **kwargs):
     """`jax.jit(fn, **kwargs)` with `compiler_options(ynn_fusions)` added (a caller's own win);
-    the simulation passes its `solver.cpu_ynn_fusions`."""
+    the simulation passes its `solver.compile.cpu_ynn_fusions`."""
     options = {**compiler_options(ynn_fusions), **kwargs.pop("compiler_options", {})}
     return jax.jit(fn, compiler_options=options or None, **kwargs)
 

@@ -47,7 +47,7 @@ def write_config(f, case, units: str = "SI: m, s, kg, Pa", terms: dict | None = 
     cfg.attrs["case"] = case_text(case)
     cfg.attrs["jax_version"] = jax.__version__
     cfg.attrs["jaxmps_version"] = __version__
-    cfg.attrs["precision"] = case.solver.precision
+    cfg.attrs["precision"] = case.solver.compile.precision
     cfg.attrs["units"] = units
     cfg.attrs["velocity_frame"] = "velocities are relative to the tank"
     for name, value in (terms or {}).items():

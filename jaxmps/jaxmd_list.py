@@ -1,4 +1,4 @@
-"""jax-md's Dense neighbour list (`solver.neighbor_list = "jax-md"`), with the layout every
+"""jax-md's Dense neighbour list (`solver.neighbors.neighbor_list = "jax-md"`), with the layout every
 build of the list shares (the default build is `cell_list.py`):
 
 One Dense (N x K) list at the larger (Laplacian) radius serves both radii. Each row is ordered

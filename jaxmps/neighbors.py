@@ -1,6 +1,6 @@
 """Neighbour lists: allocated on the host, updated inside jit. `builder_for(scene, solver)` is
 the scene's build (a `list_geometry.ListGeometry` with `allocate`, `update` and `restore`): the
-sorted cell list of `cell_list.py` (the default) or, with `solver.neighbor_list = "jax-md"`,
+sorted cell list of `cell_list.py` (the default) or, with `solver.neighbors.neighbor_list = "jax-md"`,
 jax-md's Dense list (`jaxmd_list.py`). A model owns its scene's build (`step.Model.neighbors`),
 and `allocate(model, state, headroom)` makes a list for a state.
 """
@@ -15,17 +15,17 @@ __all__ = ["builder_for", "allocate", "capacity", "snapshot"]
 
 
 def builder_for(scene, solver):
-    """The builder `solver.neighbor_list` names for this scene."""
+    """The builder `solver.neighbors.neighbor_list` names for this scene."""
     l0 = scene.l0
-    cutoff = max(solver.re_laplacian, solver.re_density) * l0
-    skin = solver.neighbor_skin * l0
+    cutoff = max(solver.operators.re_laplacian, solver.operators.re_density) * l0
+    skin = solver.neighbors.neighbor_skin * l0
     margin = cutoff + skin
     origin = np.asarray(scene.domain_lo, float) - margin
     box = np.asarray(scene.domain_hi, float) + margin - origin
-    if solver.neighbor_list == "sorted":
-        return CellListBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier,
+    if solver.neighbors.neighbor_list == "sorted":
+        return CellListBuilder(cutoff, solver.operators.re_density * l0, skin, origin, box, solver.neighbors.capacity_multiplier,
                                scene.n_rows)
-    return NeighborBuilder(cutoff, solver.re_density * l0, skin, origin, box, solver.capacity_multiplier)
+    return NeighborBuilder(cutoff, solver.operators.re_density * l0, skin, origin, box, solver.neighbors.capacity_multiplier)
 
 
 def allocate(model, state, headroom: int = 0):

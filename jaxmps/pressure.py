@@ -121,8 +121,8 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     width = float(np.max(np.asarray(scene.domain_hi) - np.asarray(scene.domain_lo))) / scene.l0
     if not solver.two_level(width):
         return None
-    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.coarse_unknowns, solver.coarse_max_cells,
-                       solver.coarse_face_cells, solver.re_laplacian * scene.l0)
+    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.pressure.coarse_unknowns, solver.pressure.coarse_max_cells,
+                       solver.pressure.coarse_face_cells, solver.operators.re_laplacian * scene.l0)
 
 
 def dry_wall_rows(index, w_laplacian, n_fluid: int):
@@ -147,8 +147,8 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
     (the caller closes those terms); they only complete number densities and stencils.
     A surface row gets the missing neighbours as virtual particles at p = 0:
     diagonal += n0 - n_i (eq. 13), times its share of surface `surface` (M,) (a flag as 0 / 1,
-    or a fraction: Solver.surface_closure) and `virtual_weight` (a static float): above 1 the surface
-    rows are held nearer the atmosphere (or, with Solver.surface_virtual_excess = "last_pressure",
+    or a fraction: Solver.method.surface_closure) and `virtual_weight` (a static float): above 1 the surface
+    rows are held nearer the atmosphere (or, with Solver.method.surface_virtual_excess = "last_pressure",
     nearer their last pressure: the caller adds that to the right side), which keeps the
     projection loop's gain there under 2 (docs/method-choices.md, "A step stable at rest"); 1 is
     eq. 13 as written.

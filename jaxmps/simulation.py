@@ -95,7 +95,7 @@ class Simulation:
         if len(set(names)) != len(names):
             raise ValueError(f"probes: names must be unique, got {names}")
         self.init_fn, self.step_fn = stepper(model)
-        ynn = model.solver.cpu_ynn_fusions
+        ynn = model.solver.compile.cpu_ynn_fusions
         self.chunk = jit(chunk_scan(self.step_fn, model, self.probes, chunk_steps), ynn_fusions=ynn)
         # the batch's step: the same, with the rebuild decision taken once for all members
         batch_chunk = chunk_scan(stepper(model, BATCH_AXIS)[1], model, self.probes, chunk_steps)
@@ -248,7 +248,7 @@ def advance(sim, chunk_fn, state, nbrs, params, total, on_chunk, batch, put=lamb
     for m in range(b):
         if escaped[m]:
             message[m] += (f"; {int(escaped[m])} fluid particle(s) left the domain and were frozen out of the "
-                           f"flow (solver.max_escaped allows {model.solver.max_escaped * model.scene.n_fluid:.0f})")
+                           f"flow (solver.checks.max_escaped allows {model.solver.checks.max_escaped * model.scene.n_fluid:.0f})")
     wall = _time.perf_counter() - t0
     mask = np.concatenate(accepts, axis=1) if accepts else np.zeros((b, 0), bool)
     keep = [mask[m] for m in range(b)]

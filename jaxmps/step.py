@@ -27,7 +27,7 @@ from .surface import closure_share, free_surface
 class State(NamedTuple):
     position: jnp.ndarray  # (N, D)
     velocity: jnp.ndarray  # (N, D), relative to the tank
-    # (N,) Pa, the pressure the step applied: clamped at 0 with solver.clamp_negative_pressure,
+    # (N,) Pa, the pressure the step applied: clamped at 0 with solver.method.clamp_negative_pressure,
     # 0 on dry wall rows; ghosts hold their interpolated value
     pressure: jnp.ndarray
     surface: jnp.ndarray  # (N,) bool, free-surface flags of the last step
@@ -95,17 +95,17 @@ class Model:
                 "tank_motion": self.tank_acceleration is not None,
                 "ghost_layers": self.scene.n_particles > self.scene.n_rows,
                 "wall_particles": self.scene.n_rows > self.scene.n_fluid,
-                "scheme": self.solver.scheme,
+                "scheme": self.solver.method.scheme,
                 "packing": self.scene.packing,
                 "surface_virtual": self.solver.virtual_weight,
                 "surface_closure": self.solver.closure,
                 "surface_virtual_excess": self.solver.virtual_excess,
                 "density_deviation": self.solver.deviation,
-                "gradient": self.solver.gradient,
-                "kernel": self.solver.kernel,
-                "precision": self.solver.precision,
-                "residual_precision": self.solver.residual_precision,
-                "cpu_ynn_fusions": self.solver.cpu_ynn_fusions,
+                "gradient": self.solver.operators.gradient,
+                "kernel": self.solver.operators.kernel,
+                "precision": self.solver.compile.precision,
+                "residual_precision": self.solver.pressure.residual_precision,
+                "cpu_ynn_fusions": self.solver.compile.cpu_ynn_fusions,
                 "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     @property
@@ -113,19 +113,19 @@ class Model:
         """How far `operators.out_of_reach` moves an escaped particle: the domain's largest extent
         plus the larger kernel radius, so that none of its pairs has weight."""
         extent = float(np.max(np.asarray(self.scene.domain_hi) - np.asarray(self.scene.domain_lo)))
-        return extent + max(self.solver.re_density, self.solver.re_laplacian) * self.scene.l0
+        return extent + max(self.solver.operators.re_density, self.solver.operators.re_laplacian) * self.scene.l0
 
 
 def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), dt: float = 1e-3,
                forces: Sequence = (), tank_acceleration=None, gravity: float = 9.81) -> Model:
     if not (dt > 0):
         raise ValueError(f"dt: {dt!r} must be a positive number of seconds")
-    if "float64" in (solver.precision, solver.residual_precision):
+    if "float64" in (solver.compile.precision, solver.pressure.residual_precision):
         jax.config.update("jax_enable_x64", True)
     l0 = scene.l0
     # on the scene's own fluid lattice
-    dref = reference_values(scene.dimension, l0, solver.re_density * l0, solver.kernel, scene.packing)
-    lref = reference_values(scene.dimension, l0, solver.re_laplacian * l0, solver.kernel, scene.packing)
+    dref = reference_values(scene.dimension, l0, solver.operators.re_density * l0, solver.operators.kernel, scene.packing)
+    lref = reference_values(scene.dimension, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, scene.packing)
     forces = tuple(forces)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         from .surface_tension import make_force
@@ -143,7 +143,7 @@ def with_carried(model: Model, state: State) -> State:
         return state
     # a batch's state (leading member axis on every field) gets one per member
     return state._replace(coarse=ppe.unformed_space(grid, model.scene.n_rows, coarse_reach(model, grid),
-                                                    model.solver.coarse_correction == "deflation",
+                                                    model.solver.pressure.coarse_correction == "deflation",
                                                     model.solver.dtype, jnp.shape(state.step)))
 
 
@@ -151,7 +151,7 @@ def coarse_reach(model: Model, grid) -> int:
     """How many cells of `grid` the pressure equation's couplings reach (the Laplacian radius):
     the thickness of the coarse matrix's slabs and of A P's cell-offset layout
     (pressure.coarse_space)."""
-    return grid.reach(model.solver.re_laplacian * model.scene.l0)
+    return grid.reach(model.solver.operators.re_laplacian * model.scene.l0)
 
 
 def stepper(model: Model, batch_axis: str | None = None):
@@ -168,21 +168,21 @@ def stepper(model: Model, batch_axis: str | None = None):
     scene, solver, dt = model.scene, model.solver, model.dt
     dtype = solver.dtype
     D, l0 = scene.dimension, scene.l0
-    re_d, re_l = solver.re_density * l0, solver.re_laplacian * l0
+    re_d, re_l = solver.operators.re_density * l0, solver.operators.re_laplacian * l0
     n_fluid, n_rows, n = scene.n_fluid, scene.n_rows, scene.n_particles
     # particles are ordered fluid, wall, ghost: rows 0..n_fluid-1 move, rows 0..n_rows-1 are
     # pressure unknowns, ghosts (n_rows..n-1) need no rows of their own
     has_ghosts = n > n_rows
     ghost_source = jnp.asarray(scene.ghost_source[n_rows:])
     dref, lref = model.density_ref, model.laplacian_ref
-    gradient = ops.gradient_classic if solver.gradient == "classic" else ops.gradient
-    corrected = solver.gradient == "corrected"
+    gradient = ops.gradient_classic if solver.operators.gradient == "classic" else ops.gradient
+    corrected = solver.operators.gradient == "corrected"
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
     coarse = ppe.coarse_grid_for(scene, solver)
     reach = None if coarse is None else coarse_reach(model, coarse)
-    deflation = solver.coarse_correction == "deflation"
-    accumulate = jnp.float64 if solver.residual_precision == "float64" else None
+    deflation = solver.pressure.coarse_correction == "deflation"
+    accumulate = jnp.float64 if solver.pressure.residual_precision == "float64" else None
 
     def init_fn(position=None, velocity=None, pressure=None) -> State:
         # `pressure`: the last pressure (a settled state's), which a step that reads it
@@ -232,7 +232,7 @@ def stepper(model: Model, batch_axis: str | None = None):
             laplacian_slots = neighbors.laplacian_slots
         with jax.named_scope("explicit_forces"):
             p_n = ops.pairs(ops.out_of_reach(r, active, model.escape_reach), neighbors.idx[:n_fluid, :laplacian_slots],
-                            l0, re_d, re_l, solver.kernel)
+                            l0, re_d, re_l, solver.operators.kernel)
             acc = params.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
             for force in model.forces:
                 acc = acc + force(r, u, p_n, state.surface, params, model)
@@ -245,11 +245,11 @@ def stepper(model: Model, batch_axis: str | None = None):
         # an escaped particle has no pairs: its row is a lone surface row, p = 0 (eq. 13)
         with jax.named_scope("number_density_and_surface"):
             reached = ops.out_of_reach(r_star, active, model.escape_reach)
-            pr = ops.pairs(reached, neighbors.idx[:n_rows, :laplacian_slots], l0, re_d, re_l, solver.kernel)
+            pr = ops.pairs(reached, neighbors.idx[:n_rows, :laplacian_slots], l0, re_d, re_l, solver.operators.kernel)
             # the operators at the density radius read only the slots that can hold its pairs, and
             # their pairs are formed on their own: as a slice of `pr` they made XLA write every pair
             # array at all the Laplacian slots
-            pd = ops.pairs(reached, neighbors.idx[:n_rows, :neighbors.density_slots], l0, re_d, re_l, solver.kernel)
+            pd = ops.pairs(reached, neighbors.idx[:n_rows, :neighbors.density_slots], l0, re_d, re_l, solver.operators.kernel)
             n_star = ops.number_density(pd.w_density)
             density_ratio = n_star / dref.n0
             surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,
@@ -263,8 +263,8 @@ def stepper(model: Model, batch_axis: str | None = None):
         with jax.named_scope("source"):
             correction = None
             if corrected:
-                correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.correction_det_low,
-                                                    solver.correction_det_high)
+                correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.operators.correction_det_low,
+                                                    solver.operators.correction_det_high)
                 if has_ghosts:
                     correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
             div = ops.divergence(u_star, pd, dref, D, correction)
@@ -273,7 +273,7 @@ def stepper(model: Model, batch_axis: str | None = None):
             deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
             if solver.deviation == "compression":
                 deviation = jnp.maximum(deviation, 0.0)
-            source = (1.0 - solver.gamma) * rho / dt * div - solver.gamma * rho / dt**2 * deviation
+            source = (1.0 - solver.method.gamma) * rho / dt * div - solver.method.gamma * rho / dt**2 * deviation
         # a wall row with no fluid particle within the Laplacian radius is dry: held at the
         # atmosphere instead of solved for, so a dry wall reads 0 and its density deficit (a
         # corner's lattice is not full) sources no suction that its wet neighbours would feel
@@ -298,7 +298,7 @@ def stepper(model: Model, batch_axis: str | None = None):
                 rebuilt = jnp.any(neighbors.reference_position != listed_at)
                 space = coarse_space(system, rebuilt, state.coarse)
         with jax.named_scope("pressure_solve"):
-            p_hat, info = ppe.solve(system, b, x0, solver.cg_tol, solver.cg_maxiter,
+            p_hat, info = ppe.solve(system, b, x0, solver.pressure.cg_tol, solver.pressure.cg_maxiter,
                                     0 if coarse is None else coarse.size, accumulate, space)
             if dry is not None:  # exactly: the coarse correction may leave round-off on held rows
                 p_hat = jnp.where(dry, 0.0, p_hat)
@@ -307,7 +307,7 @@ def stepper(model: Model, batch_axis: str | None = None):
         # ghosts take the pressure of their wall particle (section 1.6)
         if has_ghosts:
             p_ghost = p[ghost_source]
-            if solver.ghost_pressure == "hydrostatic":
+            if solver.method.ghost_pressure == "hydrostatic":
                 p_ghost = p_ghost + rho * jnp.sum((r_star[n_rows:] - r_star[ghost_source]) * g_eff, axis=-1)
             if dry is not None:
                 p_ghost = jnp.where(dry[ghost_source], 0.0, p_ghost)
@@ -316,7 +316,7 @@ def stepper(model: Model, batch_axis: str | None = None):
         # 4. correction of the fluid rows by the pressure the step applies; that pressure is
         # also what the state carries (probes, frames, the next solve's start)
         with jax.named_scope("correction"):
-            if solver.clamp_negative_pressure:
+            if solver.method.clamp_negative_pressure:
                 p = jnp.maximum(p, 0.0)
             grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
                       else gradient(p, ops.rows(pd, n_fluid), dref, D))

@@ -64,7 +64,7 @@ def make_force(scene, solver, laplacian_ref):
     """The surface-tension acceleration for the `Model.forces` slot."""
     D, l0, nf = scene.dimension, scene.l0, scene.n_fluid
     n0 = laplacian_ref.n0
-    ref = flat_surface_reference(D, l0, solver.re_laplacian * l0, solver.kernel, n0)
+    ref = flat_surface_reference(D, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, n0)
 
     def force(position, velocity, pairs, surface, physics, model):
         a, _ = acceleration_and_curvature(pairs, nf, D, l0, n0, ref, physics.surface_tension / physics.density)

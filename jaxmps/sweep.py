@@ -164,9 +164,9 @@ def member_bytes(scene, solver) -> int:
     about 128 bytes per slot in float32, twice that in float64, plus the state: 9.5 MiB at 848
     particles in 2D, where XLA's memory analysis of the compiled batch gives 6.6 MiB per member
     (benchmarks/results/sweep_cost.md), so the estimate errs on the safe side."""
-    slots = math.ceil(solver.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
-                      solver.re_laplacian ** scene.dimension * 1.3) + 8
-    width = 8 if solver.precision == "float64" else 4
+    slots = math.ceil(solver.neighbors.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
+                      solver.operators.re_laplacian ** scene.dimension * 1.3) + 8
+    width = 8 if solver.compile.precision == "float64" else 4
     return int(scene.n_particles * (slots * 32 * width + 16 * scene.dimension * width))
 
 

@@ -54,7 +54,7 @@ def test_stable_scheme_twin_over_a_whole_mode_2_period():
     0.07298 (+0.25%, the lowest loss at iteration 14; from 0.03: +0.01%), where the paper's scheme
     stops at 0.158 (benchmarks/results/gradient_cost_stable.md, gradient_cost.md). Bound: 2%."""
     from jaxmps import casefile
-    case = casefile.apply_sets(cases.get("drop-coarse-2d"), ['solver.scheme="stable"', "time.t_end=0.3"])
+    case = casefile.apply_sets(cases.get("drop-coarse-2d"), ['solver.method.scheme="stable"', "time.t_end=0.3"])
     truth = case.run()
     assert truth.ok and len(truth.time) == 150
     data = calibrate.data_from_arrays(truth.time, {"column": truth.probes["column"]})

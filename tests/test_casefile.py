@@ -7,9 +7,15 @@ from jaxmps import casefile, cases
 
 
 def all_keys():
+    def fields(prefix, cls):
+        out = []
+        for f in dataclasses.fields(cls):
+            group = dataclasses.is_dataclass(f.default)
+            out += fields(f"{prefix}.{f.name}", type(f.default)) if group else [f"{prefix}.{f.name}"]
+        return out
     keys = list(casefile.TOP)
     for sec, cls in casefile.SECTIONS.items():
-        keys += [f"{sec}.{f.name}" for f in dataclasses.fields(cls)]
+        keys += fields(sec, cls)
     keys += [f"probes.{k}" for k in casefile.PROBE_FIELDS]
     return keys
 
@@ -36,10 +42,10 @@ def test_a_minimal_file_takes_defaults_and_its_name_from_the_file(tmp_path):
 
 def test_sets_go_through_the_same_checks_and_parse_toml_values():
     base = cases.get("still-water-2d")
-    c = casefile.apply_sets(base, ["scene.l0=0.01", "time.dt=1e-3", "solver.gradient=classic",
-                                   "solver.clamp_negative_pressure=false", "scene.tank=[1.0, 0.5]"])
-    assert (c.scene.l0, c.time.dt, c.solver.gradient) == (0.01, 0.001, "classic")
-    assert c.solver.clamp_negative_pressure is False and c.scene.tank == (1.0, 0.5)
+    c = casefile.apply_sets(base, ["scene.l0=0.01", "time.dt=1e-3", "solver.operators.gradient=classic",
+                                   "solver.method.clamp_negative_pressure=false", "scene.tank=[1.0, 0.5]"])
+    assert (c.scene.l0, c.time.dt, c.solver.operators.gradient) == (0.01, 0.001, "classic")
+    assert c.solver.method.clamp_negative_pressure is False and c.scene.tank == (1.0, 0.5)
 
 
 @pytest.mark.parametrize("text, message", [
@@ -50,7 +56,7 @@ def test_sets_go_through_the_same_checks_and_parse_toml_values():
     ("[scen]\nl0 = 0.02\n", "scen: unknown key (did you mean 'scene'?)"),
     ("[time]\nchunk_steps = 10.5\n", "time.chunk_steps: 10.5 must be an integer"),
     ("[time]\ndt = \"small\"\n", "time.dt: 'small' must be a number"),
-    ("[solver]\nclamp_negative_pressure = 1\n", "solver.clamp_negative_pressure: 1 must be a boolean"),
+    ("[solver]\nclamp_negative_pressure = 1\n", "solver.method.clamp_negative_pressure: 1 must be a boolean"),
     ("[time]\ndt = 0.01\n", "time.dt: 0.01 s is too large for l0 = 0.02 m"),
     ("[scene]\ndepth = 0.7\n", "scene.depth: 0.7 m must be in (0, tank height 0.4 m]"),
     ("[scene]\ntype = \"box\"\ntank = [1.0, 0.6]\nblocks = [[[0.0, 0.0], [1.2, 0.5]]]\n",

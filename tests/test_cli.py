@@ -20,7 +20,7 @@ JAXMPS = [sys.executable, "-m", "jaxmps"]
 # the two-level solve forced (the tank is only 20 spacings wide), so that a resumed run must carry
 # the coarse space its uninterrupted twin kept between rebuilds (step.State.coarse)
 TINY = ["--set", "scene.l0=0.05", "--set", "time.dt=0.005", "--set", "time.chunk_steps=10",
-        "--set", 'solver.preconditioner="two-level"']
+        "--set", 'solver.pressure.preconditioner="two-level"']
 
 
 def cli(*args, cwd, timeout=300):
@@ -122,7 +122,7 @@ def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
 
 def test_resume_refuses_a_changed_case(full_run):
     d, _ = full_run
-    r = cli("run", "tiny.toml", "-o", "full", "--resume", "--set", "solver.gamma=0.02", cwd=d)
+    r = cli("run", "tiny.toml", "-o", "full", "--resume", "--set", "solver.method.gamma=0.02", cwd=d)
     assert r.returncode == 2 and "only time.t_end may change on resume" in r.stderr
 
 

@@ -37,8 +37,8 @@ def test_jit_passes_arguments_through():
 
 def test_the_setting_is_a_boolean():
     from jaxmps.config import Solver
-    with pytest.raises(ValueError, match=r"solver.cpu_ynn_fusions: 'on' must be True or False"):
-        Solver(cpu_ynn_fusions="on")
+    with pytest.raises(ValueError, match=r"solver.compile.cpu_ynn_fusions: 'on' must be True or False"):
+        Solver().replace(cpu_ynn_fusions="on")
 
 
 def test_a_simulation_compiles_as_its_solver_says():
@@ -48,7 +48,7 @@ def test_a_simulation_compiles_as_its_solver_says():
     from jaxmps.step import make_model
     s = sc.tank((0.2, 0.2), 0.1, 0.02)
     for keep in (False, True):
-        sim = Simulation(make_model(s, solver=Solver(cpu_ynn_fusions=keep)), 2)
+        sim = Simulation(make_model(s, solver=Solver().replace(cpu_ynn_fusions=keep)), 2)
         state = sim.init_fn()
         nbrs = sim.model.neighbors.allocate(state.position)
         args = (state, nbrs, sim.params(), jnp.int32(2))

@@ -15,7 +15,7 @@ def run_dam_break(l0, dt):
     assert r.ok, r.message
     assert abs(float(r.state.time) - 1.0) < 1e-6
     assert len(r.diagnostics["cg_iterations"]) == int(r.state.step)
-    assert r.diagnostics["cg_residual"].max() <= c.solver.cg_tol
+    assert r.diagnostics["cg_residual"].max() <= c.solver.pressure.cg_tol
     pos = np.asarray(r.state.position[: c.build_scene().n_fluid])
     assert np.isfinite(pos).all()
     assert (pos > 0).all() and (pos[:, 0] < 1.0).all() and (pos[:, 1] < 0.6).all()

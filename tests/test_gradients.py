@@ -20,7 +20,7 @@ from jaxmps.rollout import rollout
 from jaxmps.neighbors import allocate
 from jaxmps.step import stepper
 
-F64 = ['solver.precision="float64"', "solver.cg_tol=1e-13"]
+F64 = ['solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-13"]
 STEPS = 40
 
 

@@ -37,38 +37,38 @@ sweep_equality = _benchmark("sweep_equality")
 @pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])
 def test_still_water_spectral_radius(scheme, low, high):
     jax.config.update("jax_enable_x64", True)
-    s = linear_stability.spectrum([f'solver.scheme="{scheme}"'], 0.04, columns=500)
+    s = linear_stability.spectrum([f'solver.method.scheme="{scheme}"'], 0.04, columns=500)
     assert low < s["radius"] < high, s["modes"][:3]
 
 
 def test_scheme_settings():
-    assert Solver().scheme == "stable"  # the default; the paper's scheme is one setting away
-    assert Solver(scheme="stable").virtual_weight == 4.0 and Solver(scheme="paper").virtual_weight == 1.0
-    assert Solver(scheme="stable", surface_virtual=3).virtual_weight == 3.0
-    assert Solver(scheme="stable").fluid_packing(2) == "hexagonal"
-    assert Solver(scheme="stable").fluid_packing(3) == "square"
-    assert Solver(scheme="stable", packing="square").fluid_packing(2) == "square"
-    assert Solver(scheme="stable", packing="fcc").fluid_packing(3) == "fcc"
+    assert Solver().method.scheme == "stable"  # the default; the paper's scheme is one setting away
+    assert Solver().replace(scheme="stable").virtual_weight == 4.0 and Solver().replace(scheme="paper").virtual_weight == 1.0
+    assert Solver().replace(scheme="stable", surface_virtual=3).virtual_weight == 3.0
+    assert Solver().replace(scheme="stable").fluid_packing(2) == "hexagonal"
+    assert Solver().replace(scheme="stable").fluid_packing(3) == "square"
+    assert Solver().replace(scheme="stable", packing="square").fluid_packing(2) == "square"
+    assert Solver().replace(scheme="stable", packing="fcc").fluid_packing(3) == "fcc"
     with pytest.raises(ValueError, match="packing: 'fcc' is 3D only"):  # named before any compile
-        cases.get("still-water-2d").override({"solver.packing": "fcc"}).build_scene()
-    with pytest.raises(ValueError, match="solver.scheme: 'exact' is not one of"):
-        Solver(scheme="exact")
-    with pytest.raises(ValueError, match="solver.surface_virtual: 0.5 must be a number >= 1"):
-        Solver(surface_virtual=0.5)
-    with pytest.raises(ValueError, match="solver.packing: 'hex' is not one of"):
-        Solver(packing="hex")
-    assert Solver(scheme="stable").closure == "ramp" and Solver(scheme="paper").closure == "flag"
-    assert Solver(scheme="stable", surface_closure="flag").closure == "flag"
-    with pytest.raises(ValueError, match="solver.surface_closure: 'smooth' is not one of"):
-        Solver(surface_closure="smooth")
-    assert Solver(scheme="stable").virtual_excess == "last_pressure" and Solver(scheme="paper").virtual_excess == "atmosphere"
-    assert Solver(scheme="stable", surface_virtual_excess="atmosphere").virtual_excess == "atmosphere"
-    with pytest.raises(ValueError, match="solver.surface_virtual_excess: 'zero' is not one of"):
-        Solver(surface_virtual_excess="zero")
-    assert Solver(scheme="stable").deviation == "signed" and Solver().deviation == "signed"
-    assert Solver(density_deviation="compression").deviation == "compression"
-    with pytest.raises(ValueError, match="solver.density_deviation: 'positive' is not one of"):
-        Solver(density_deviation="positive")
+        cases.get("still-water-2d").override({"solver.method.packing": "fcc"}).build_scene()
+    with pytest.raises(ValueError, match="solver.method.scheme: 'exact' is not one of"):
+        Solver().replace(scheme="exact")
+    with pytest.raises(ValueError, match="solver.method.surface_virtual: 0.5 must be a number >= 1"):
+        Solver().replace(surface_virtual=0.5)
+    with pytest.raises(ValueError, match="solver.method.packing: 'hex' is not one of"):
+        Solver().replace(packing="hex")
+    assert Solver().replace(scheme="stable").closure == "ramp" and Solver().replace(scheme="paper").closure == "flag"
+    assert Solver().replace(scheme="stable", surface_closure="flag").closure == "flag"
+    with pytest.raises(ValueError, match="solver.method.surface_closure: 'smooth' is not one of"):
+        Solver().replace(surface_closure="smooth")
+    assert Solver().replace(scheme="stable").virtual_excess == "last_pressure" and Solver().replace(scheme="paper").virtual_excess == "atmosphere"
+    assert Solver().replace(scheme="stable", surface_virtual_excess="atmosphere").virtual_excess == "atmosphere"
+    with pytest.raises(ValueError, match="solver.method.surface_virtual_excess: 'zero' is not one of"):
+        Solver().replace(surface_virtual_excess="zero")
+    assert Solver().replace(scheme="stable").deviation == "signed" and Solver().deviation == "signed"
+    assert Solver().replace(density_deviation="compression").deviation == "compression"
+    with pytest.raises(ValueError, match="solver.method.density_deviation: 'positive' is not one of"):
+        Solver().replace(density_deviation="positive")
 
 
 def test_compression_only_density_source_leaves_an_expansion_unsourced():
@@ -82,8 +82,8 @@ def test_compression_only_density_source_leaves_an_expansion_unsourced():
     base = cases.get("still-water-2d").override({"scene.l0": 0.04})
 
     def pressure(deviation):
-        sets = ['solver.scheme="stable"', "solver.gamma=1.0", "solver.clamp_negative_pressure=false",
-                "gravity=0.0", f'solver.density_deviation="{deviation}"']
+        sets = ['solver.method.scheme="stable"', "solver.method.gamma=1.0", "solver.method.clamp_negative_pressure=false",
+                "gravity=0.0", f'solver.method.density_deviation="{deviation}"']
         scene, model, _, _ = casefile.apply_sets(base, sets).build()
         init_fn, step_fn = stepper(model)
         state = init_fn(position=scene.position * 1.02)
@@ -104,8 +104,8 @@ def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
     from jaxmps.step import stepper
     jax.config.update("jax_enable_x64", True)
     base = cases.get("still-water-2d").override({"scene.l0": 0.04})
-    common = ['solver.scheme="stable"', 'solver.precision="float64"', "solver.cg_tol=1e-12",
-              "solver.clamp_negative_pressure=false"]
+    common = ['solver.method.scheme="stable"', 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12",
+              "solver.method.clamp_negative_pressure=false"]
 
     def pressure(sets, previous=None):
         scene, model, _, _ = casefile.apply_sets(base, [*common, *sets]).build()
@@ -116,12 +116,12 @@ def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
         new, _, _ = jax.jit(step_fn)(state, allocate(model, state), of_model(model))
         return new.pressure[:scene.n_rows], new.pressure, model.solver.virtual_weight
 
-    p1, full, _ = pressure(["solver.surface_virtual=1"])
-    p4, _, w = pressure(["solver.surface_virtual=4"], previous=full)
+    p1, full, _ = pressure(["solver.method.surface_virtual=1"])
+    p4, _, w = pressure(["solver.method.surface_virtual=4"], previous=full)
     assert w == 4.0
     scale = float(abs(p1).max())
     assert float(abs(p4 - p1).max()) < 1e-9 * scale
-    atmosphere, _, _ = pressure(["solver.surface_virtual=4", 'solver.surface_virtual_excess="atmosphere"'], previous=full)
+    atmosphere, _, _ = pressure(["solver.method.surface_virtual=4", 'solver.method.surface_virtual_excess="atmosphere"'], previous=full)
     assert float(abs(atmosphere - p1).max()) > 1e-3 * scale
 
 
@@ -132,8 +132,8 @@ def test_ramp_closure_share():
     from jaxmps.surface import closure_share
     ratio = jnp.array([0.5, 0.8, 0.885, 0.97, 1.0, 1.1])
     flag = jnp.array([True, True, False, True, False, False])
-    assert closure_share(ratio, flag, Solver(surface_closure="flag")).tolist() == [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]
-    ramp = closure_share(ratio, flag, Solver(surface_closure="ramp"))
+    assert closure_share(ratio, flag, Solver().replace(surface_closure="flag")).tolist() == [1.0, 1.0, 0.0, 1.0, 0.0, 0.0]
+    ramp = closure_share(ratio, flag, Solver().replace(surface_closure="ramp"))
     assert ramp.tolist() == pytest.approx([1.0, 1.0, 0.5, 0.0, 0.0, 0.0], abs=1e-6)
 
 
@@ -150,7 +150,7 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     from jaxmps.simulation import Simulation
     jax.config.update("jax_enable_x64", True)
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d"),
-                               ['solver.scheme="stable"', 'solver.precision="float64"', "solver.cg_tol=1e-12",
+                               ['solver.method.scheme="stable"', 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12",
                                 "time.settle=1.0"])
     setup = case.build()
     sim = Simulation(setup, 125)
@@ -174,7 +174,7 @@ def test_a_settled_start_carries_its_pressure():
     # against 0.16%). Bound 0.4%.
     from jaxmps import casefile
     case = casefile.apply_sets(cases.get("faraday-validation-probe-2d"),
-                               ['solver.scheme="stable"', "time.t_end=0.1", "motion.heave_amplitude=0.0",
+                               ['solver.method.scheme="stable"', "time.t_end=0.1", "motion.heave_amplitude=0.0",
                                 "motion.sway_amplitude=0.0"])
     r = case.run()
     assert r.ok

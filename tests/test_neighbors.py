@@ -64,7 +64,7 @@ def test_sorted_build_finds_every_pair_in_order_and_as_jax_md(dimension, l0):
     edge = [frozenset(j for j in (e ^ f) if abs(np.linalg.norm(rr[j] - rr[i]) - rc) > 1e-5 * l0)
             for i, (e, f) in enumerate(zip(expected, found))]
     assert not any(edge)
-    jm = builder_for(s, dataclasses.replace(solver, neighbor_list="jax-md"))
+    jm = builder_for(s, solver.replace(neighbor_list="jax-md"))
     other = jm.allocate(r)
     assert isinstance(other, Neighbors)
     assert [frozenset(row[row < n].tolist()) for row in np.asarray(other.idx)] == found
@@ -107,7 +107,7 @@ def test_a_run_with_either_builder_is_the_same():
     s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
     runs = {}
     for name in ("sorted", "jax-md"):
-        m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11, neighbor_list=name), 5e-4)
+        m = make_model(s, Fluid(), Solver().replace(precision="float64", cg_tol=1e-11, neighbor_list=name), 5e-4)
         r = Simulation(m, 20).run(n_steps=60)
         assert r.ok
         runs[name] = np.asarray(r.state.position)
@@ -120,7 +120,7 @@ def test_a_domain_too_wide_for_the_sort_key_is_refused_with_the_way_out():
     """The sort key is an int32 (row of cells x 2^16 + position along the long axis): a domain
     of more rows than that holds is refused, naming the setting and its alternative."""
     from jaxmps.cell_list import CellListBuilder
-    with pytest.raises(ValueError, match="solver.neighbor_list: 'sorted' cannot key .* use solver.neighbor_list"):
+    with pytest.raises(ValueError, match="solver.neighbors.neighbor_list: 'sorted' cannot key .* use solver.neighbors.neighbor_list"):
         CellListBuilder(0.01, 0.005, 0.001, np.zeros(3), np.array([10.0, 10.0, 10.0]), 1.25)
 
 
@@ -131,7 +131,7 @@ def test_the_step_on_the_laplacian_slots_is_the_step_on_all():
     terms, 1e-12 m bound), and at the end the leading slots hold every coupling."""
     import jax
     s = sc.box((0.4, 0.3), (((0.0, 0.0), (0.1, 0.2)),), 0.01)
-    m = make_model(s, Fluid(), Solver(precision="float64", cg_tol=1e-11), 5e-4)
+    m = make_model(s, Fluid(), Solver().replace(precision="float64", cg_tol=1e-11), 5e-4)
     sim = Simulation(m, 20)
     state = sim.init_fn()
     nb = sim.model.neighbors.allocate(state.position)
@@ -148,7 +148,7 @@ def test_the_step_on_the_laplacian_slots_is_the_step_on_all():
         runs[name] = np.asarray(st.position)
         if name == "leading":
             from jaxmps import operators as ops
-            pr = ops.pairs(st.position, n.idx[:s.n_rows], 0.01, 0.021, 0.0401, m.solver.kernel)
+            pr = ops.pairs(st.position, n.idx[:s.n_rows], 0.01, 0.021, 0.0401, m.solver.operators.kernel)
             assert not bool(jnp.any(pr.w_laplacian[:, n.laplacian_slots:] > 0))
     assert np.abs(runs["all"] - np.asarray(s.position)).max() > 0.25 * 0.01  # it flowed past rebuilds
     np.testing.assert_allclose(runs["leading"], runs["all"], rtol=0, atol=1e-12)

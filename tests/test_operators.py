@@ -26,9 +26,9 @@ def block(dimension, l0, half=0.05, jitter=0.0, rng=None):
     b = builder_for(s, solver)
     R = jnp.asarray(r, jnp.float32)
     nb = b.allocate(R)
-    p = ops.pairs(R, nb.idx, l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
-    dref = reference_values(dimension, l0, solver.re_density * l0)
-    lref = reference_values(dimension, l0, solver.re_laplacian * l0)
+    p = ops.pairs(R, nb.idx, l0, solver.operators.re_density * l0, solver.operators.re_laplacian * l0, "improved")
+    dref = reference_values(dimension, l0, solver.operators.re_density * l0)
+    lref = reference_values(dimension, l0, solver.operators.re_laplacian * l0)
     interior = np.all(np.abs(r) < half - 4.6 * l0, axis=1)
     assert interior.sum() > 10
     return r, R, p, dref, lref, interior
@@ -101,10 +101,10 @@ def _strained(dimension, l0, strain):
     solver = Solver()
     R = jnp.asarray(r, jnp.float32)
     nb = builder_for(s, solver).allocate(R)
-    p = ops.pairs(R, nb.idx, l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
-    dref = reference_values(dimension, l0, solver.re_density * l0)
-    a = ops.corrective_inverse(ops.correction_matrix(p, dref, dimension), solver.correction_det_low,
-                               solver.correction_det_high)
+    p = ops.pairs(R, nb.idx, l0, solver.operators.re_density * l0, solver.operators.re_laplacian * l0, "improved")
+    dref = reference_values(dimension, l0, solver.operators.re_density * l0)
+    a = ops.corrective_inverse(ops.correction_matrix(p, dref, dimension), solver.operators.correction_det_low,
+                               solver.operators.correction_det_high)
     # rows whose neighbours' neighbourhoods are complete too (2 x 2.1 l0 from the block's edge)
     inner = np.all(np.abs(s.position) < 0.1 - 4.5 * l0, axis=1)
     return R, p, dref, a, inner
@@ -176,8 +176,8 @@ def test_a_particle_out_of_reach_is_in_no_pair_and_the_others_keep_theirs():
     beside = int(np.argsort(np.sum((s.position - s.position[centre]) ** 2, axis=1))[1])
     active = np.ones(len(R), bool)
     active[[centre, beside]] = False
-    reach = 0.1 + solver.re_laplacian * l0  # the block's extent plus the larger radius
-    args = (l0, solver.re_density * l0, solver.re_laplacian * l0, "improved")
+    reach = 0.1 + solver.operators.re_laplacian * l0  # the block's extent plus the larger radius
+    args = (l0, solver.operators.re_density * l0, solver.operators.re_laplacian * l0, "improved")
     p = ops.pairs(ops.out_of_reach(R, jnp.asarray(active), reach), nb.idx, *args)
     q = ops.pairs(R, nb.idx, *args)
     idx = np.asarray(nb.idx)

@@ -23,7 +23,7 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
     aggregates of the solver's default coarse grid, and `coarse_size(scene, system)` says its size."""
     c = cases.get(case_name)
     s = c.build_scene()
-    m = make_model(s, c.fluid, Solver(precision=precision), c.time.dt)
+    m = make_model(s, c.fluid, Solver().replace(precision=precision), c.time.dt)
     dtype = m.solver.dtype
     b = builder_for(s, m.solver)
     R = jnp.asarray(s.position, dtype)
@@ -39,7 +39,7 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
 
 
 def _grid(scene):
-    return ppe.coarse_grid_for(scene, Solver(preconditioner="two-level"))
+    return ppe.coarse_grid_for(scene, Solver().replace(preconditioner="two-level"))
 
 
 def coarse_size(scene, system):
@@ -199,7 +199,7 @@ def test_a_run_is_the_same_with_either_preconditioner():
     s = c.build_scene()
     runs = {}
     for name in ("two-level", "jacobi", "auto"):
-        m = make_model(s, c.fluid, Solver(preconditioner=name), c.time.dt)
+        m = make_model(s, c.fluid, Solver().replace(preconditioner=name), c.time.dt)
         r = Simulation(m, 50, c.build_probes(s)).run(n_steps=50)
         assert r.ok, r.message
         runs[name] = (np.asarray(r.state.position), np.asarray(r.probes["bottom-centre"]), m.terms["preconditioner"])
@@ -222,11 +222,11 @@ def test_too_few_iterations_are_reported(rng):
 def test_run_stops_when_cg_does_not_converge():
     c = cases.get("still-water-2d")
     s = c.build_scene()
-    m = make_model(s, c.fluid, Solver(cg_maxiter=2), c.time.dt)
+    m = make_model(s, c.fluid, Solver().replace(cg_maxiter=2), c.time.dt)
     r = Simulation(m, 10).run(n_steps=20)
     assert r.status == CG_FAILED
     assert "pressure solve did not converge" in r.message and "step 1 " in r.message
-    assert "CG used all of solver.cg_maxiter = 2" in r.message, r.message
+    assert "CG used all of solver.pressure.cg_maxiter = 2" in r.message, r.message
     assert int(r.state.step) == 0  # the last good state is the initial one
     np.testing.assert_array_equal(np.asarray(r.state.position), s.position.astype(np.float32))
 
@@ -252,7 +252,7 @@ def test_adjoint_solve_is_right_whatever_the_warm_start(scale, preconditioner, r
 
 
 def test_float64_residual_reaches_below_the_float32_floor(rng):
-    """Mixed-precision refinement (Solver.residual_precision = "float64"): float32 CG passes
+    """Mixed-precision refinement (Solver.pressure.residual_precision = "float64"): float32 CG passes
     correcting a float64 residual reach a tolerance the float32 solve cannot. On the float32
     system of the still-water tank (592 unknowns) with a smooth, hydrostatic-like solution, at tol
     1e-9: float32 alone measured 3.0e-8 (not reached), refined 3.9e-10. The floor grows with the
@@ -283,11 +283,11 @@ def test_a_float32_run_with_a_float64_residual_reaches_any_tolerance():
     completes, every step's residual within 1e-7, and the state stays float32."""
     c = cases.get("still-water-2d")
     s = c.build_scene()
-    plain = Simulation(make_model(s, c.fluid, Solver(cg_tol=1e-7), c.time.dt), 10).run(n_steps=10)
+    plain = Simulation(make_model(s, c.fluid, Solver().replace(cg_tol=1e-7), c.time.dt), 10).run(n_steps=10)
     assert plain.status == CG_FAILED, plain.message
     # at the floor, not out of iterations: the message names the setting that passes it
     assert 'residual_precision = "float64"' in plain.message, plain.message
-    m = make_model(s, c.fluid, Solver(cg_tol=1e-7, residual_precision="float64"), c.time.dt)
+    m = make_model(s, c.fluid, Solver().replace(cg_tol=1e-7, residual_precision="float64"), c.time.dt)
     assert m.terms["residual_precision"] == "float64" and m.terms["precision"] == "float32"
     r = Simulation(m, 10).run(n_steps=20)
     assert r.ok, r.message
@@ -300,10 +300,10 @@ def test_coarse_cells_are_never_narrower_than_the_coupling_radius():
     Laplacian radius, so that the coarse matrix couples adjacent cells only (reach 1). A 3D tank
     at 8 unknowns a cell would want cells of about 3 spacings against a radius of 4.01: the floor
     binds and the reach stays 1; a 2D tank with head-room is above it and keeps its finer grid."""
-    solver = Solver(preconditioner="two-level")
-    radius = solver.re_laplacian * 0.01
+    solver = Solver().replace(preconditioner="two-level")
+    radius = solver.operators.re_laplacian * 0.01
     deep = sc.tank((0.8, 0.2, 0.3), 0.15, 0.01)
-    wanted = (np.prod(np.asarray(deep.domain_hi) - np.asarray(deep.domain_lo)) * solver.coarse_unknowns
+    wanted = (np.prod(np.asarray(deep.domain_hi) - np.asarray(deep.domain_lo)) * solver.pressure.coarse_unknowns
               / deep.n_rows) ** (1 / 3)
     assert wanted < radius  # the case the floor is for
     grid = ppe.coarse_grid_for(deep, solver)
@@ -311,7 +311,7 @@ def test_coarse_cells_are_never_narrower_than_the_coupling_radius():
     flat = sc.tank((1.0, 0.4), 0.2, 0.01, packing="hexagonal")
     grid = ppe.coarse_grid_for(flat, solver)
     assert grid.reach(radius) == 1
-    assert flat.n_rows / grid.size == pytest.approx(solver.coarse_unknowns, rel=0.1)
+    assert flat.n_rows / grid.size == pytest.approx(solver.pressure.coarse_unknowns, rel=0.1)
 
 
 def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
@@ -321,14 +321,14 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     meets cg_tol. A collapsing dam break at l0 = 0.02 m (the two-level solve forced: the tank is
     50 spacings wide) rebuilds its list every few tens of steps: 150 steps see both kinds."""
     c = cases.get("dam-break-2d").at_resolution(0.02)
-    c = c.override({"solver.preconditioner": "two-level"})
+    c = c.override({"solver.pressure.preconditioner": "two-level"})
     scene, model, _ = c.build_parts()
     sim = Simulation(model, 10)
     step = jax.jit(lambda st, nb: sim.step_fn(st, nb, of_model(model)))
     state = sim.initial_state()
     grid = ppe.coarse_grid_for(scene, model.solver)
     width = 3 ** scene.dimension  # cells at least the Laplacian radius wide: reach 1
-    assert grid.reach(model.solver.re_laplacian * scene.l0) == 1
+    assert grid.reach(model.solver.operators.re_laplacian * scene.l0) == 1
     slabs = grid.slabs(1)
     assert state.coarse.inverse.shape == state.coarse.lower.shape == (slabs[0], slabs[1], slabs[1])
     assert not np.any(np.asarray(state.coarse.inverse))
@@ -337,7 +337,7 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     kept = formed = 0
     for k in range(150):
         new, new_nbrs, diag = step(state, nbrs)
-        assert float(diag.cg_residual) <= model.solver.cg_tol, k
+        assert float(diag.cg_residual) <= model.solver.pressure.cg_tol, k
         rebuilt = bool(jnp.any(new_nbrs.reference_position != nbrs.reference_position))
         same = [bool(jnp.array_equal(a, b)) for a, b in zip(new.coarse, state.coarse)]
         if k == 0 or rebuilt:

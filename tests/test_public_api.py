@@ -38,7 +38,7 @@ def test_rollout_equals_the_checked_run_and_reports_ok():
     # float64 with a tight solve: the two paths compile differently (sum orders), and a float32
     # pressure solve at 1e-5 would leave differences of that size in the readings
     case = jaxmps.cases.get("still-water-2d").override({"scene.l0": 0.05, "time.dt": 0.005, "time.chunk_steps": 10,
-                                                        "solver.precision": "float64", "solver.cg_tol": 1e-12})
+                                                        "solver.compile.precision": "float64", "solver.pressure.cg_tol": 1e-12})
     sim = jaxmps.Simulation(case)
     out = jax.jit(lambda p: sim.rollout(p, 20))(sim.params())
     ran = sim.run(n_steps=20)

@@ -16,7 +16,7 @@ from jaxmps.step import make_model
 def dam_break(l0=0.02, dt=1e-3, **solver):
     c = cases.get("dam-break-2d").override({"scene.l0": l0})
     s = c.build_scene()
-    return s, make_model(s, c.fluid, Solver(**solver), dt)
+    return s, make_model(s, c.fluid, Solver().replace(**solver), dt)
 
 
 def test_neighbour_overflow_is_repaired_and_equals_ample_capacity():
@@ -42,7 +42,7 @@ def test_courant_bound_stops_before_blow_up():
     assert r.status == COURANT
     assert "Courant" in r.message and "stopped at step" in r.message and "t = " in r.message
     assert np.isfinite(np.asarray(r.state.position)).all()
-    assert r.diagnostics["courant"].max() <= m.solver.courant_max  # only accepted steps are kept
+    assert r.diagnostics["courant"].max() <= m.solver.checks.courant_max  # only accepted steps are kept
     assert len(r.time) == int(r.state.step)
     with pytest.raises(RunFailed, match="Courant"):
         Simulation(m, 20).run(t_end=1.0, throw=True)
@@ -111,7 +111,7 @@ def test_density_slots_hold_every_density_radius_pair():
     n = len(pos)
     valid = idx < n
     d = np.linalg.norm(pos[np.where(valid, idx, 0)] - pos[:, None, :], axis=-1)
-    inside = valid & (d < m.solver.re_density * s.l0)
+    inside = valid & (d < m.solver.operators.re_density * s.l0)
     assert inside.any(axis=1).all()
     assert not inside[:, nb.density_slots:].any()
     assert nb.density_slots < 0.5 * idx.shape[1]  # 2D: about 25 of 85 measured

@@ -40,20 +40,20 @@ def test_a_particle_thrown_out_is_frozen_counted_and_reported():
     assert bool(r.state.escaped[top]) and int(np.sum(np.asarray(r.state.escaped))) == 1
     assert np.all(np.asarray(r.state.velocity[top]) == 0.0)
     assert sim.model.neighbors.inside_domain(np.asarray(r.state.position[top])[None])[0]
-    assert np.all(r.diagnostics["cg_residual"] <= model.solver.cg_tol)
+    assert np.all(r.diagnostics["cg_residual"] <= model.solver.pressure.cg_tol)
     for v in r.probes.values():
         assert np.all(np.isfinite(v))
 
 
 def test_a_falling_drop_without_walls_stops_with_its_cause_and_a_finite_file(tmp_path):
     """A drop under gravity with no walls falls out of its domain: the run stops when more than
-    solver.max_escaped of it has left, says so with step and time, and its file holds only
+    solver.checks.max_escaped of it has left, says so with step and time, and its file holds only
     finite values up to the last good chunk."""
     r = subprocess.run([sys.executable, "-m", "jaxmps", "run", "drop-coarse-2d", "--set", "gravity=9.81",
                         "--set", "time.t_end=0.5", "--set", "time.dt=4e-4", "-o", "fall", "--quiet"],
                        cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stdout + r.stderr
-    assert "left the domain than solver.max_escaped allows" in r.stdout
+    assert "left the domain than solver.checks.max_escaped allows" in r.stdout
     assert "stopped at step" in r.stdout and "(t = " in r.stdout
     with h5py.File(tmp_path / "fall/run.h5") as f:
         assert f.attrs["status_code"] == ESCAPED and "left the domain" in f.attrs["status_message"]
@@ -83,7 +83,7 @@ def test_hard_forcing_completes_or_stops_clearly():
         for name, v in r.batch.diagnostics[m].items():
             assert np.all(np.isfinite(np.asarray(v, float))), (kappa, name)
         escaped = int(r.batch.diagnostics[m]["escaped"][-1])
-        assert escaped <= c.solver.max_escaped * 80 or r.batch.status[m] == ESCAPED
+        assert escaped <= c.solver.checks.max_escaped * 80 or r.batch.status[m] == ESCAPED
     assert r.batch.status[0] == OK, r.batch.message[0]  # the paper's amplitude survives at this size
 
 

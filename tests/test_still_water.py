@@ -9,7 +9,7 @@ dt = 2e-3 s, l0 = 0.02 m, 5 s; tolerances and what was measured:
   of that (measured 1.3e-4%; the paper's scheme alternates by about 25%);
 - particle velocities averaged over the last second below 0.3% of sqrt(g h) (spurious flow;
   measured 0.085%), the largest speed over the last 2 s below 1% (measured 0.20%). The paper's
-  scheme (`solver.scheme = "paper"`) fails both: a particle-scale jitter of 4-10% that regrows
+  scheme (`solver.method.scheme = "paper"`) fails both: a particle-scale jitter of 4-10% that regrows
   after any settling (benchmarks/results/still_water.md); the stable scheme unsettled, from the
   lattice, keeps 7.1% (why the case settles);
 - the surface (highest particle in each 2 l0 wide column) within 0.5 l0 of its median

@@ -29,9 +29,9 @@ def mean_surface_curvature(dimension, per_radius):
     model = make_model(s, Fluid(), solver, 1e-3)
     r = jnp.asarray(s.position, jnp.float32)
     nbrs = builder_for(s, solver).allocate(r)
-    p = ops.pairs(r, nbrs.idx[: s.n_fluid], l0, solver.re_density * l0, solver.re_laplacian * l0, solver.kernel)
+    p = ops.pairs(r, nbrs.idx[: s.n_fluid], l0, solver.operators.re_density * l0, solver.operators.re_laplacian * l0, solver.operators.kernel)
     lref, dref = model.laplacian_ref, model.density_ref
-    ref = st.flat_surface_reference(dimension, l0, solver.re_laplacian * l0, solver.kernel, lref.n0)
+    ref = st.flat_surface_reference(dimension, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, lref.n0)
     _, kappa = st.acceleration_and_curvature(p, s.n_fluid, dimension, l0, lref.n0, ref, 1.0)
     surface = free_surface(ops.number_density(p.w_density) / dref.n0, ops.surface_asymmetry(p, dref, dimension),
                            True, solver, dref.surface_asymmetry)

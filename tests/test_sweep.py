@@ -16,8 +16,8 @@ from jaxmps.checks import COURANT, ESCAPED, NONFINITE, OK
 # 80 fluid particles at l0 = 0.05 m, 5 ms steps, heave on: small enough for a unit test; float64
 # with the pressure solved to 1e-12, so that "equal" can be checked tightly; the two-level solve
 # forced (the tank is 20 spacings wide), whose coarse space each member forms at its own rebuilds
-TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0", 'solver.precision="float64"',
-        "solver.cg_tol=1e-12", 'solver.preconditioner="two-level"']
+TINY = ["scene.l0=0.05", "time.dt=0.005", "time.chunk_steps=20", "time.settle=0.0", 'solver.compile.precision="float64"',
+        "solver.pressure.cg_tol=1e-12", 'solver.pressure.preconditioner="two-level"']
 OMEGAS = [7.0, 8.0, 9.0, 10.0]  # rad/s, around 2 omega_1 = 8.3 rad/s
 T_END = 1.0
 # Tolerances (float64, cg_tol 1e-12). vmap may evaluate the same arithmetic in another order
@@ -197,7 +197,7 @@ def test_a_sweep_in_batches_resumes_and_equals_one_batch(tmp_path):
                 assert list(b["status"][:]) == [0] * 5 and list(b["steps"][:]) == list(a["steps"][:])
                 for name in ("probes/side", "probes/wall-max", "diagnostics/cg_iterations", "summary/growth_rate"):
                     np.testing.assert_allclose(b[name][:], a[name][:], rtol=0, atol=ATOL_M, err_msg=f"{other} {name}")
-    bad = sweep("cut", "--resume", "--set", "solver.gamma=0.02")
+    bad = sweep("cut", "--resume", "--set", "solver.method.gamma=0.02")
     assert bad.returncode == 2 and "another case or other settings" in bad.stderr
 
 

@@ -25,7 +25,7 @@ def test_held_rows_are_dirichlet_rows_of_an_spd_system(rng):
     p = 0 (their columns dropped, their couplings onto the wet neighbours' diagonals)."""
     c = cases.get("dam-break-2d").at_resolution(0.04)
     s = c.build_scene()
-    m = make_model(s, c.fluid, Solver(precision="float64"), c.time.dt)
+    m = make_model(s, c.fluid, Solver().replace(precision="float64"), c.time.dt)
     R = jnp.asarray(s.position, jnp.float64)
     nb = builder_for(s, m.solver).allocate(R)
     pr = ops.pairs(R, nb.idx[: s.n_rows], s.l0, 2.1 * s.l0, 4.01 * s.l0, "improved")
@@ -61,7 +61,7 @@ def dam_break(dimension: int, **solver):
         c = dataclasses.replace(c, scene=scene, time=dataclasses.replace(c.time, dt=1e-3, chunk_steps=50),
                                 probes=(cases.ProbeSpec("right-wall-pressure", "pressure", (0.6, 0.05, 0.01)),))
     if solver:
-        c = dataclasses.replace(c, solver=dataclasses.replace(c.solver, **solver))
+        c = dataclasses.replace(c, solver=c.solver.replace(**solver))
     return c
 
 
@@ -78,7 +78,7 @@ def run_with_reach(c, t_end=None, n_steps=None):
                                                                         st.pressure, jnp.inf)))
     r = Simulation(model, c.time.chunk_steps, [*probes, gap, lowest, lowest_wall]).run(t_end, n_steps=n_steps)
     assert r.ok, r.message
-    return r, model.solver.re_laplacian * scene.l0
+    return r, model.solver.operators.re_laplacian * scene.l0
 
 
 @pytest.mark.parametrize("dimension, t_end", [(2, 0.5), (3, 0.35)])

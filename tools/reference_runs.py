@@ -23,7 +23,7 @@ import numpy as np
 
 import jaxmps
 
-F64 = {"solver.precision": "float64", "solver.cg_tol": 1e-12}
+F64 = {"solver.compile.precision": "float64", "solver.pressure.cg_tol": 1e-12}
 
 
 def dam_break():
@@ -59,7 +59,7 @@ def gradient():
 def resumed():
     with tempfile.TemporaryDirectory() as tmp:
         sets = ["--set", "scene.l0=0.05", "--set", "time.dt=0.005", "--set", "time.settle=0.1", "--set",
-                "time.chunk_steps=10", "--set", 'solver.precision="float64"', "--set", "solver.cg_tol=1e-12"]
+                "time.chunk_steps=10", "--set", 'solver.compile.precision="float64"', "--set", "solver.pressure.cg_tol=1e-12"]
         base = [sys.executable, "-m", "jaxmps", "run", "parametric-2d", "-o", tmp, "--quiet", "--no-plots", *sets]
         subprocess.run([*base, "--set", "time.t_end=0.1"], check=True, capture_output=True)
         subprocess.run([*base, "--set", "time.t_end=0.2", "--resume"], check=True, capture_output=True)
