@@ -53,6 +53,7 @@ import jax
 import numpy as np
 
 from jaxmps import analysis, casefile, cases, theory
+from jaxmps.coarse_grid import coarse_grid_for  # noqa: E402
 from jaxmps import pressure as ppe
 from jaxmps import probes as pb
 from jaxmps.results import RunFailed
@@ -167,7 +168,7 @@ def dam_break(case):
 
 def _other_preconditioner(case, l0):
     """The case with the preconditioner "auto" did not pick for it (same answer to the tolerance)."""
-    other = "jacobi" if ppe.coarse_grid_for(case.build_scene(), case.solver) else "two-level"
+    other = "jacobi" if coarse_grid_for(case.build_scene(), case.solver) else "two-level"
     return f"l0 = {l0}, {other} preconditioner", casefile.apply_sets(case, [f'solver.pressure.preconditioner="{other}"'])
 
 

@@ -14,7 +14,7 @@
    least-squares slope over 10 s, and analysis.floquet_fit (the growing exponent of the averaged
    equation fitted to the demodulated probe: the start from rest is half the decaying solution,
    which lowers the envelope's slope).
-`--set` applies case-file assignments to every case (e.g. solver.method.scheme="stable"); `--tag NAME`
+`--set` applies case-file assignments to every case (e.g. solver.method.scheme="stable"); `--tag NAME` (files in results/NAME/)
 writes results/faraday_2d_NAME.md and faraday_validation_probe_2d_NAME.png instead.
 """
 from __future__ import annotations
@@ -64,8 +64,8 @@ def main():
     ap.add_argument("--tag", default="")
     args = ap.parse_args()
     SETS[:] = args.sets
-    tag = f"_{args.tag}" if args.tag else ""
-    OUT.mkdir(exist_ok=True)
+    out = OUT / args.tag.strip("_") if args.tag else OUT  # a variant's files: results/<tag>/
+    out.mkdir(parents=True, exist_ok=True)
     cmd = " ".join(["benchmarks/faraday_2d.py", "--t-end", str(args.t_end), "--probe-l0", *map(str, args.probe_l0),
                     "--parametric-l0", *map(str, args.parametric_l0), *(f"--set '{s}'" for s in args.sets),
                     *(["--tag", args.tag] if args.tag else [])])
@@ -103,7 +103,7 @@ def main():
         if l0 == min(args.probe_l0):  # the figure shows the finest resolution run
             fig.suptitle(f"faraday-validation-probe-2d, l0 = {l0} m")
             fig.tight_layout()
-            fig.savefig(OUT / f"faraday_validation_probe_2d{tag}.png", dpi=100)
+            fig.savefig(out / "faraday_validation_probe_2d.png", dpi=100)
         plt.close(fig)
 
     if args.parametric_l0:
@@ -119,7 +119,7 @@ def main():
         fit = an.floquet_fit(par.time, par.probes["side-column"], 2 * W1, (0.0, 10.0))
         peak = an.dominant_frequency(par.time, par.probes["side-column"], unit=W1, min_omega=0.5)
         lines.append(f"| {l0} | {d:.3f} | {g:.3f} | {fit.growth:.3f} | {th.growth_rate(2 * W1, W1, 0.4, d):.3f} | {peak:.3f} |")
-    (OUT / f"faraday_2d{tag}.md").write_text("\n".join(lines) + "\n")
+    (out / "faraday_2d.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

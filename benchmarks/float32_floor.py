@@ -26,7 +26,8 @@ from jaxmps.params import of_model  # noqa: E402
 from jaxmps import pressure as ppe
 from jaxmps import scene as sc
 from jaxmps.compile import jit
-from jaxmps.config import Fluid, Solver
+from jaxmps.config import Solver
+from jaxmps.params import Fluid
 from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 from jaxmps.surface import free_surface

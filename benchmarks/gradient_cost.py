@@ -1,7 +1,7 @@
 """Gradients through a run: their cost, their memory, and how far they stay informative.
 
     .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick] [--sections growth,period]
-        [--set 'solver.method.scheme="stable"' --tag _stable]
+        [--set 'solver.method.scheme="stable"' --tag stable]
 
 1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
    rollout (targeted at <= 3x), plain and rematerialised, after warm-up,
@@ -18,8 +18,8 @@
 5. The twin experiment over a whole mode-2 period of drop-coarse-2d (150 steps), exact gradient.
 
 Writes benchmarks/results/gradient_cost.md and gradient_horizon.png (each section's part in
-results/gradient_cost/); `--set` applies assignments to every case and `--tag` names the files
-(gradient_cost_stable.md, gradient_horizon_stable.png, gradient_cost/growth_stable.md, ...).
+results/gradient_cost/); `--set` applies assignments to every case and `--tag NAME` writes the files to results/NAME/
+(stable/gradient_cost.md, stable/gradient_horizon.png, stable/gradient_cost/growth.md, ...).
 """
 from __future__ import annotations
 
@@ -229,7 +229,7 @@ def horizon_lines(quick):
     b.legend(fontsize=8)
     b.set_title("gradient size against horizon", fontsize=9)
     fig.tight_layout()
-    fig.savefig(RESULTS / f"gradient_horizon{TAG}.png", dpi=110)
+    fig.savefig(OUT / "gradient_horizon.png", dpi=110)
     plt.close(fig)
     return lines
 
@@ -250,7 +250,7 @@ SECTIONS = {
     "twin": ("Twin experiment, larger: drop-2d at R = 10 l0", "", None),
     "period": ("Twin experiment over a whole mode-2 period: drop-coarse-2d, 150 steps, exact gradient", "", None),
 }
-TAG = ""  # --tag: added to every file name this run writes
+OUT = RESULTS  # where this run writes: results/, or results/<tag>/ for a variant (--tag)
 
 
 def main():
@@ -261,11 +261,11 @@ def main():
                     "the others keep their last results")
     variants.add_arguments(ap)
     args = ap.parse_args()
-    global TAG
+    global OUT
     SETS.extend(args.sets)
-    TAG = args.tag
+    OUT = variants.results_dir(RESULTS, args.tag)
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
-    parts = RESULTS / "gradient_cost"
+    parts = OUT / "gradient_cost"
     parts.mkdir(parents=True, exist_ok=True)
     run = {"cost": lambda: cost_table(args.repeats, args.quick), "memory": lambda: memory_table(args.quick),
            "growth": lambda: growth_table(args.quick), "horizon": lambda: horizon_lines(args.quick),
@@ -280,13 +280,13 @@ def main():
                  f"{variants.flags(args)}` "
                  f"on {device} in {time.perf_counter() - t0:.0f} s; timings are medians of {args.repeats} calls "
                  "after a warm-up, compile times apart.")
-        (parts / f"{name}{TAG}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
+        (parts / f"{name}.md").write_text("\n".join([f"## {title}", "", stamp, "", *([intro, ""] if intro else []),
                                                     *lines]) + "\n")
     md = ["# Gradients through a run: cost, memory, horizon" + (f" ({', '.join(args.sets)})" if args.sets else ""), ""]
     for name in SECTIONS:
-        if (parts / f"{name}{TAG}.md").is_file():
-            md += [(parts / f"{name}{TAG}.md").read_text()]
-    (RESULTS / f"gradient_cost{TAG}.md").write_text("\n".join(md))
+        if (parts / f"{name}.md").is_file():
+            md += [(parts / f"{name}.md").read_text()]
+    (OUT / "gradient_cost.md").write_text("\n".join(md))
     print("\n".join(md))
 
 

@@ -1,7 +1,7 @@
 """Linear stability of the still-water step: the spectrum of the step's Jacobian.
 
     .venv/bin/python benchmarks/linear_stability.py [--quick] [--out results/linear_stability.md]
-    .venv/bin/python benchmarks/linear_stability.py --fine --only --out results/linear_stability_fine.md
+    .venv/bin/python benchmarks/linear_stability.py --fine --only --out results/fine/linear_stability.md
 
 The 2D still-water tank (1 m wide, 0.2 m deep; the last rows: still-water-3d, 0.2 m x 0.2 m x
 0.1 m at its coarsest l0, 0.02 m) is settled (2 s of damped steps) and one step
@@ -36,19 +36,11 @@ import argparse
 import datetime
 import pathlib
 import platform
-import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from jaxmps import casefile, cases
-from jaxmps.params import of_model  # noqa: E402
-from jaxmps.compile import jit
-from jaxmps.neighbors import builder_for
-from jaxmps.results import RunFailed
-from jaxmps.simulation import settle
-from jaxmps.step import stepper
+from jaxmps import casefile, cases, linearise
 
 HERE = pathlib.Path(__file__).parent
 STABLE = "stable scheme (hexagonal packing, ramp closure, surface_virtual 4 at the last pressure)"
@@ -73,65 +65,17 @@ VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless give
 FINE = (STABLE + ", dt 1 ms", ['solver.method.scheme="stable"', "time.dt=0.001"], 0.01)
 
 
+def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
+    """`linearise.spectrum` of a variant (its assignments at l0), linearised about the paper
+    scheme's settled state where the variant cannot settle."""
+    return linearise.spectrum(build(assignments, l0, case), settle_s, columns,
+                              fallback=build(['solver.method.scheme="paper"'], l0, case))
+
+
 def build(assignments, l0, case="still-water-2d"):
     # l0 among the assignments, checked once with them (a finer l0 needs its dt in the same change)
     return casefile.apply_sets(cases.get(case), [f"scene.l0={l0}", "solver.compile.precision=\"float64\"",
                                                  "solver.pressure.cg_tol=1e-12", *assignments])
-
-
-def spectrum(assignments, l0, case="still-water-2d", settle_s=2.0, columns=200):
-    c = build(assignments, l0, case)
-    scene, model, _ = c.build_parts()
-    builder = builder_for(scene, model.solver)
-    init_fn, step_fn = stepper(model)
-    # linearise about the variant's own equilibrium; a variant that cannot settle (it blows up
-    # within the 2 s) is linearised about the paper scheme's, and says so
-    note = ""
-    try:
-        settled = settle(model, settle_s).position
-    except RunFailed as e:
-        note = f" (its settling stopped at t = {e.result.time[-1]:.3f} s: linearised about the paper scheme's settled state)"
-        settled = settle(build(['solver.method.scheme="paper"'], l0, case).build()[1], settle_s).position
-    state = init_fn(settled)
-    neighbors = builder.allocate(state.position)
-    physics = of_model(model)
-    nf, dim = scene.n_fluid, scene.dimension
-    # a step that reads the last pressure has the pressure rows in its state (docstring)
-    rows = scene.n_rows if model.solver.reads_last_pressure else 0
-    for _ in range(20 if rows else 1):
-        state, neighbors, diag = jit(step_fn)(state, neighbors, physics)  # pressure, flags, rebuilt list
-
-    def step_map(x):
-        r = state.position.at[:nf].set(x[: nf * dim].reshape(nf, dim))
-        u = state.velocity.at[:nf].set(x[nf * dim: 2 * nf * dim].reshape(nf, dim))
-        p = state.pressure.at[:rows].set(x[2 * nf * dim:])
-        new, _, _ = step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, physics)
-        return jnp.concatenate([new.position[:nf].ravel(), new.velocity[:nf].ravel(), new.pressure[:rows]])
-
-    x0 = jnp.concatenate([state.position[:nf].ravel(), state.velocity[:nf].ravel(), state.pressure[:rows]])
-    tangent = jit(jax.vmap(lambda v: jax.jvp(step_map, (x0,), (v,))[1]))
-    eye = np.eye(x0.size)
-    t0 = time.perf_counter()
-    jac = np.concatenate([np.asarray(tangent(jnp.asarray(eye[i:i + columns]))) for i in range(0, x0.size, columns)]).T
-    seconds = time.perf_counter() - t0
-    values, vectors = np.linalg.eig(jac)
-    pos = np.asarray(state.position[:nf])
-    surface = np.asarray(state.surface[:nf])
-    size = np.asarray(c.scene.tank[:-1])
-    near_wall = ((pos[:, :-1] < 2 * l0) | (pos[:, :-1] > size - 2 * l0)).any(axis=1)
-    modes = []
-    for i in np.argsort(-np.abs(values)):
-        if abs(values[i]) <= 1 + 1e-6:
-            break
-        v = vectors[:, i]
-        dr = v[: nf * dim].reshape(nf, dim)
-        du = v[nf * dim: 2 * nf * dim].reshape(nf, dim) * model.dt
-        weight = (np.abs(dr) ** 2).sum(1) + (np.abs(du) ** 2).sum(1)
-        weight /= weight.sum()
-        modes.append(dict(value=values[i], surface=weight[surface].sum(), wall=weight[near_wall].sum(),
-                          ratio=np.linalg.norm(dr) / max(np.linalg.norm(du), 1e-300)))
-    return dict(note=note, n=x0.size, fluid=nf, surface_count=int(diag.surface_count), seconds=seconds, modes=modes,
-                radius=np.abs(values).max(), dt=model.dt)
 
 
 def fmt(z):

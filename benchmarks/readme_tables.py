@@ -76,9 +76,8 @@ def section() -> str:
             "(`all slots`: the same step reading all K; `XLA defaults ms`: the same step compiled by plain "
             "jax.jit, with XLA's YNNPACK fusions, which jaxmps/compile.py turns off; both timed in turn with "
             "the step in the same run). Absolute times on this shared machine move by up to a factor of two "
-            "between hours, so compare within a table. term_cost.py calls its variants in turn: so timed, heave "
-            "and sway, which add no work, read 1.00 and 0.99 of the bare tank, where timed one after another in "
-            "the same hour they had read 1.27 and 1.46 (2026-12-18).", ""]
+            "between hours, so compare within a table. term_cost.py calls its variants in turn, so that "
+            "heave and sway, which add no work, read about 1.00 of the bare tank.", ""]
     if (RESULTS / "term_cost.md").is_file():
         out += ["", "What each optional term costs (`benchmarks/term_cost.py`, 2D tank, 848 particles):", "",
                 "| variant | ms per step | / bare tank |", "|---|---|---|"]

@@ -30,7 +30,8 @@ import timing  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.params import of_model  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
-from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.config import Solver
+from jaxmps.params import Fluid  # noqa: E402
 from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 

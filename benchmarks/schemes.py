@@ -18,7 +18,7 @@ the density mixing gamma, and which density deviation sources pressure,
   largest speed and rms speed over sqrt(g h), the bottom pressure against rho g (h + l0/2), its
   step-to-step change, CG iterations.
 About 2 min per row on 2 cores, 30 min in all. `results/schemes.md` holds rows 0-8 (the
-excess weight at the atmosphere), `results/schemes_last_pressure.md` rows 9-16
+excess weight at the atmosphere), `results/last_pressure/schemes.md` rows 9-16
 (`--only 9 10 11 12 13 14 15 16 --out ...`; 15-16: the compression-only density source).
 """
 from __future__ import annotations

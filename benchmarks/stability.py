@@ -2,7 +2,7 @@
 and 60 s runs with their conservation figures.
 
     .venv/bin/python benchmarks/stability.py [--t-map 5] [--t-long 60] [--skip-long]
-    .venv/bin/python benchmarks/stability.py --set 'solver.method.scheme="stable"' --tag _stable
+    .venv/bin/python benchmarks/stability.py --set 'solver.method.scheme="stable"' --tag stable
 
 1. Envelope: the 2D tank (parametric-2d: 1 m x 0.2 m water, heave at 2 omega_1 on an initial
    3 mm mode-1 surface, settled 1 s) at l0 = 0.05 and 0.025 m, dt = 0.5, 1 and 2 times the
@@ -14,7 +14,7 @@ and 60 s runs with their conservation figures.
    the number density, V / V0 = mean over fluid particles of min(n0 / n_i, 1) (1: no
    compression; surface particles count as 1), and for still water the mechanical energy
    per unit mass, 0.5 |u|^2 + g z, against its start.
-Writes benchmarks/results/stability.md and stability_map.png (`--tag _T`: stability_T.md ...);
+Writes benchmarks/results/stability.md and stability_map.png (`--tag T`: the same in results/T/);
 docs/stability.md quotes them. `--set` adds case assignments to every run (another scheme).
 """
 from __future__ import annotations
@@ -111,7 +111,7 @@ def main():
     ap.add_argument("--skip-long", action="store_true")
     variants.add_arguments(ap)
     args = ap.parse_args()
-    tag, sets = args.tag, args.sets
+    out, sets = variants.results_dir(RESULTS, args.tag), args.sets
     device = f"{jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}"
     RESULTS.mkdir(exist_ok=True)
     made = variants.flags(args)
@@ -122,7 +122,7 @@ def main():
     for l0, dt, k, outcome, t, esc, note in rows:
         md.append(f"| {l0} | {dt:.4g} | {k} | {outcome} | {t:.3g} | {esc} | {note} |")
     md += ["", "Causes: " + "; ".join(f"{SHORT[c]}: {CAUSES[c]}" for c in CAUSES), ""]
-    (RESULTS / f"stability{tag}.md").write_text("\n".join(md) + "\n")
+    (out / "stability.md").write_text("\n".join(md) + "\n")
 
     import matplotlib
     matplotlib.use("Agg")
@@ -145,7 +145,7 @@ def main():
     axes[1].legend(fontsize=7, loc="upper right")
     fig.suptitle(f"stable envelope, parametric-2d, {args.t_map:g} s (label: time reached)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(RESULTS / f"stability_map{tag}.png", dpi=110)
+    fig.savefig(out / "stability_map.png", dpi=110)
     plt.close(fig)
 
     if not args.skip_long:
@@ -169,9 +169,9 @@ def main():
             ax.set_ylabel(lab)
             ax.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(RESULTS / f"stability_long{tag}.png", dpi=110)
+        fig.savefig(out / "stability_long.png", dpi=110)
         plt.close(fig)
-    (RESULTS / f"stability{tag}.md").write_text("\n".join(md) + "\n")
+    (out / "stability.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 
 

@@ -25,13 +25,14 @@ rebuilt every few tens of steps, whatever the step keeps between rebuilds paid w
 version runs case NAME at spacing L for N steps from its start, the versions in turn, `--repeats`
 rounds (default 2); ms per step is the run's wall time over N (compile excluded: each version
 runs one chunk first), with the mean CG iterations per step.
-Writes benchmarks/results/step_against.md (or --out; --own: step_against_own.md; --case:
+Writes benchmarks/results/step_against.md (or --out; --own: own/step_against.md; --case:
 run_against.md).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import os
 import platform
 import subprocess
@@ -80,30 +81,53 @@ class Version(NamedTuple):
     state: list  # the leaves of the state it steps from, less a coarse inverse (the versions' grids differ)
 
 
+class _Api(NamedTuple):
+    """What differs between package versions: where Simulation and Fluid live, how a model's
+    step reads its parameters and finds its neighbour build, how a case gives its model."""
+
+    Simulation: object
+    Fluid: object
+    params: Callable  # sim -> the step's parameter argument
+    builder: Callable  # sim -> the neighbour build
+    scene_and_model: Callable  # case -> (scene, model)
+
+
+def _api(name: str) -> _Api:
+    if importlib.util.find_spec(f"{name}.simulation") is not None:  # the functional core
+        simulation = importlib.import_module(f"{name}.simulation")
+        params = importlib.import_module(f"{name}.params")
+        return _Api(simulation.Simulation, params.Fluid, lambda sim: sim.params(), lambda sim: sim.model.neighbors,
+                    lambda case: case.build_parts()[:2])
+    simulate = importlib.import_module(f"{name}.simulate")
+    config = importlib.import_module(f"{name}.config")
+    return _Api(simulate.Simulation, config.Fluid, lambda sim: sim.model.physics(), lambda sim: sim.builder,
+                lambda case: case.build()[:2])
+
+
 def version_step(name: str, extent, depth, l0, dt, start=None, own_packing=False) -> Version:
     """Package `name`'s step on one tank, from `start` (another version's state leaves) when
     given, else from its own settled tank; the tank square, or with `own_packing` packed as the
     version's default scheme packs it (--own)."""
     sc = importlib.import_module(f"{name}.scene")
     config = importlib.import_module(f"{name}.config")
-    simulate = importlib.import_module(f"{name}.simulate")
     step = importlib.import_module(f"{name}.step")
     compile_ = importlib.import_module(f"{name}.compile")
+    api = _api(name)
     solver = config.Solver()
     # versions before the packings build square tanks only
     packing = ({"packing": solver.fluid_packing(len(extent))} if own_packing and hasattr(solver, "fluid_packing")
                else {})
     scene = sc.tank(extent, depth, l0, **packing)
-    model = step.make_model(scene, config.Fluid(), solver, dt)
-    sim = simulate.Simulation(model, 40)
+    model = step.make_model(scene, api.Fluid(), solver, dt)
+    sim = api.Simulation(model, 40)
     if start is None:
         state = sim.run(n_steps=40).state
     else:  # the same fields in this version's own types (`start` carries no coarse inverse or space)
         template = sim.init_fn()
         template = template._replace(coarse=None) if hasattr(template, "coarse") else template
         state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), start)
-    nbrs = sim.builder.allocate(state.position)  # the build depends on the positions alone
-    physics = model.physics()
+    nbrs = api.builder(sim).allocate(state.position)  # the build depends on the positions alone
+    physics = api.params(sim)
     fn = compile_.jit(lambda st, nb: sim.step_fn(st, nb, physics))
     if start is not None and hasattr(state, "coarse"):
         # the coarse inverse or space this version's step forms from the shared start, so that the timed
@@ -120,9 +144,9 @@ def version_run(name: str, case_name: str, l0: float, n_steps: int) -> Callable:
     """Package `name`'s run of case `case_name` at spacing `l0`: a call runs `n_steps` steps from
     the case's start and returns (wall seconds, mean CG iterations, particles); compiled first."""
     cases = importlib.import_module(f"{name}.cases")
-    simulate = importlib.import_module(f"{name}.simulate")
-    scene, model, _, _ = cases.get(case_name).at_resolution(l0).build()
-    sim = simulate.Simulation(model, min(n_steps, 100))
+    api = _api(name)
+    scene, model = api.scene_and_model(cases.get(case_name).at_resolution(l0))
+    sim = api.Simulation(model, min(n_steps, 100))
     sim.run(n_steps=min(n_steps, 100))  # compiles the chunk
 
     def call():
@@ -179,7 +203,7 @@ def main():
     args = ap.parse_args()
     if args.repeats is None:
         args.repeats = 2 if args.case is not None else 15
-    out = args.out or str(Path(__file__).parent / "results" / ("step_against_own.md" if args.own else "step_against.md"))
+    out = args.out or str(Path(__file__).parent / "results" / ("own/step_against.md" if args.own else "step_against.md"))
     versions = [*args.commits, "worktree"]
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                           text=True).stdout.strip()

@@ -29,12 +29,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import casefile, cases  # noqa: E402
+from jaxmps.coarse_grid import coarse_grid_for  # noqa: E402
 from jaxmps.params import of_model  # noqa: E402
 from jaxmps import operators as ops  # noqa: E402
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
-from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.config import Solver
+from jaxmps.params import Fluid  # noqa: E402
 from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 from jaxmps.surface import free_surface  # noqa: E402
@@ -119,7 +121,7 @@ def measure(label, scene, dt, repeats, solver=Solver()):
     p_ref = rho * l0**2 / dt**2
     src = (1 - gamma) * rho / dt * div - gamma * rho / dt**2 * jnp.where(surf, 0.0, (n - dref.n0) / dref.n0)
     rhs = -src / (2 * D / (lref.n0 * lref.lam)) / p_ref  # as in step.py
-    coarse = ppe.coarse_grid_for(scene, solver)  # as step.py chooses it
+    coarse = coarse_grid_for(scene, solver)  # as step.py chooses it
     if coarse is not None:
         system = system._replace(aggregate=coarse.aggregate(state.position[:m]))
     n_agg = 0 if coarse is None else coarse.size

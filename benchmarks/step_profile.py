@@ -43,10 +43,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 import timing  # noqa: E402
 
 from jaxmps import pressure as ppe  # noqa: E402
+from jaxmps.coarse_grid import coarse_grid_for  # noqa: E402
 from jaxmps.params import of_model  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
-from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.config import Solver
+from jaxmps.params import Fluid  # noqa: E402
 from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import make_model  # noqa: E402
 
@@ -135,7 +137,7 @@ def measure(label, l0, variant, fields, repeats):
     cg_ms = sum(in_loop.values()) / 1e3
     total_ms = sum(per_op.values()) / 1e3
     top = [(k, v / 1e3, names.get(k, "")) for k, v in per_op.most_common(8)]
-    coarse = ppe.coarse_grid_for(scene, model.solver)
+    coarse = coarse_grid_for(scene, model.solver)
     return dict(label=label, variant=variant, particles=scene.n_particles, rows=scene.n_rows, step=medians["jaxmps"] * 1e3,
                 compile=compile_s, iters=iters, residual=float(diag.cg_residual), ops=total_ms, cg=cg_ms,
                 per_iter=cg_ms / max(iters, 1), rest=total_ms - cg_ms, top=top,

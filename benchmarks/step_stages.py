@@ -43,11 +43,13 @@ import timing  # noqa: E402
 from step_profile import op_names, profile  # noqa: E402
 
 from jaxmps import operators as ops  # noqa: E402
+from jaxmps.coarse_grid import coarse_grid_for  # noqa: E402
 from jaxmps.params import of_model  # noqa: E402
 from jaxmps import pressure as ppe  # noqa: E402
 from jaxmps import scene as sc  # noqa: E402
 from jaxmps.compile import jit  # noqa: E402
-from jaxmps.config import Fluid, Solver  # noqa: E402
+from jaxmps.config import Solver
+from jaxmps.params import Fluid  # noqa: E402
 from jaxmps.simulation import Simulation  # noqa: E402
 from jaxmps.step import coarse_reach, make_model  # noqa: E402
 
@@ -74,7 +76,7 @@ def solve_parts(model, state, neighbors):
                    solver.operators.re_laplacian * l0, solver.operators.kernel)
     n_lap = ops.number_density(pr.w_laplacian)
     surface = state.surface[:m].astype(r.dtype)
-    grid = ppe.coarse_grid_for(scene, solver)
+    grid = coarse_grid_for(scene, solver)
     dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, scene.n_fluid)
     system = ppe.assemble(pr.index, pr.w_laplacian, surface, n_lap, model.laplacian_ref.n0,
                           grid.aggregate(r[:m]), dry, solver.virtual_weight)

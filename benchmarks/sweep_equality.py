@@ -25,6 +25,8 @@ import time
 import jax
 import numpy as np
 
+from jaxmps.linearise import nudged
+
 from jaxmps import casefile, cases, sweep, theory
 
 HERE = pathlib.Path(__file__).parent
@@ -56,14 +58,6 @@ def compare(scheme, l0, t_end):
                 continue
             rows.append(dict(member=m, omega=omega, against=against, **differences(alone, probes)))
     return case.build_scene().n_fluid, rows, time.perf_counter() - t0
-
-
-def nudged(state, scene, size=NUDGE):
-    """`state` with its fluid positions moved by a random `size` l0 (float64's round-off on
-    positions of order 1 m is 1e-16 m): the start of a run that parts from `state`'s by round-off."""
-    kick = np.random.default_rng(0).normal(size=state.position.shape) * size * scene.l0
-    kick[scene.n_fluid:] = 0.0
-    return state._replace(position=state.position + kick)
 
 
 def run_nudged(case, t_end):

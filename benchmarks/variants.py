@@ -6,7 +6,15 @@ from __future__ import annotations
 def add_arguments(ap):
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                     help="a case assignment applied to every run (e.g. 'solver.method.scheme=\"stable\"')")
-    ap.add_argument("--tag", default="", help="added to the name of every file written (e.g. _stable)")
+    ap.add_argument("--tag", default="", help="a variant's name: its files go to results/<tag>/ (e.g. stable)")
+
+
+def results_dir(results, tag: str):
+    """Where a variant's files go: results/<tag>/ (the tag without a leading underscore), or
+    results/ itself for the benchmark's own run."""
+    out = results / tag.strip("_") if tag else results
+    out.mkdir(parents=True, exist_ok=True)
+    return out
 
 
 def flags(args) -> str:

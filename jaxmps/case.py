@@ -164,6 +164,11 @@ class Case:
         from .setup import build
         return build(self)
 
+    def run(self, t_end: float | None = None, *, progress: bool = False, **run_kwargs):
+        """Build and run to t_end (default time.t_end): `setup.run`."""
+        from .setup import run
+        return run(self, t_end, progress=progress, **run_kwargs)
+
     def override(self, changes: dict) -> "Case":
         """A copy with fields replaced; keys are "section.field", e.g. {"scene.l0": 0.01}."""
         # all changes first, one validation at the end: a change of l0 and dt together must not

@@ -79,10 +79,22 @@ class CellNeighbors:
                 "laplacian_slots": int(self.laplacian_slots)}
 
 
+def outgrown(position, neighbors: CellNeighbors, rows: int | None, cutoff: float):
+    """Whether a pair beyond some row's `laplacian_slots` lies within the Laplacian radius
+    `cutoff` at `position` (the first `rows` rows): then those slots no longer hold all its pairs."""
+    idx = neighbors.idx[:rows]
+    if neighbors.laplacian_slots >= idx.shape[1]:
+        return jnp.asarray(False)
+    n = position.shape[0]
+    tail = idx[:, neighbors.laplacian_slots:]
+    reach = jnp.sum((gather(position, jnp.minimum(tail, n - 1)) - position[: idx.shape[0], None, :]) ** 2, axis=-1)
+    return jnp.any(listed(tail, n) & (reach < cutoff**2))
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class CellListBuilder(ListGeometry):
     """Allocation (host) and update (jit) of the sorted cell-list build of one scene; the same
-    interface as `neighbors.NeighborBuilder`."""
+    interface as `jaxmd_list.NeighborBuilder`."""
 
     split: int = 3  # cells per list radius: 3 reads fewer candidates than 2 in 3D (the benchmark)
 
@@ -210,25 +222,13 @@ class CellListBuilder(ListGeometry):
                                     n.laplacian_slots)
         return CellNeighbors(idx, position, n.overflow | overflow, n.window, n.density_slots, n.laplacian_slots)
 
-    def outgrown(self, position, neighbors: CellNeighbors):
-        """Whether a pair beyond some row's `laplacian_slots` lies within the Laplacian radius at
-        `position` (rows `laplacian_rows`): then those slots no longer hold all its pairs."""
-        idx = neighbors.idx[: self.laplacian_rows]
-        if neighbors.laplacian_slots >= idx.shape[1]:
-            return jnp.asarray(False)
-        n = position.shape[0]
-        tail = idx[:, neighbors.laplacian_slots:]
-        reach = jnp.sum((gather(position, jnp.minimum(tail, n - 1)) - position[: idx.shape[0], None, :]) ** 2, axis=-1)
-        return jnp.any(listed(tail, n) & (reach < self.cutoff**2))
-
     def update(self, position, neighbors: CellNeighbors, batch_axis: str | None = None):
         """Inside jit: rebuild once a particle moved half the skin since the last build (as
         jax-md) or a row's Laplacian slots no longer hold its pairs (`outgrown`), shapes kept, an
-        overflow sets the sticky flag. With `batch_axis` (inside `jax.vmap`) the batch asks once,
-        as a scalar, whether any member needs it, and only then each member rebuilds or not
-        (`neighbors.NeighborBuilder.update`)."""
+        overflow sets the sticky flag. With `batch_axis` the batch decides once, as in
+        `jaxmd_list.NeighborBuilder.update`."""
         moved2 = jnp.max(jnp.sum((position - neighbors.reference_position) ** 2, axis=-1))
-        due = (moved2 > (0.5 * self.skin) ** 2) | self.outgrown(position, neighbors)
+        due = (moved2 > (0.5 * self.skin) ** 2) | outgrown(position, neighbors, self.laplacian_rows, self.cutoff)
 
         def per_member(n):
             return jax.lax.cond(due, lambda m: self._rebuild(position, m), lambda m: m, n)

@@ -36,6 +36,7 @@ SCHEME_DEFAULTS = {
 
 
 def _number(name, value, low=None, high=None, strict_low=False, integer=False):
+    """Raise a ValueError naming the case key (`name`: "group.field"), the value and the range."""
     kind = int if integer else (int, float)
     ok = isinstance(value, kind) and not isinstance(value, bool)
     ok = ok and (low is None or (value > low if strict_low else value >= low)) and (high is None or value <= high)
@@ -70,20 +71,20 @@ class Method:
     ghost_pressure: str = "hydrostatic"  # p_ghost = p_wall + rho g_eff . (r_ghost - r_wall), or "copy"
 
     def __post_init__(self):
-        _one_of("scheme", self.scheme, SCHEMES)
-        _one_of("packing", self.packing, PACKINGS, optional=True)
+        _one_of("method.scheme", self.scheme, SCHEMES)
+        _one_of("method.packing", self.packing, PACKINGS, optional=True)
         if self.surface_virtual is not None:
-            _number("surface_virtual", self.surface_virtual, low=1.0)
-        _one_of("surface_closure", self.surface_closure, SURFACE_CLOSURES, optional=True)
-        _one_of("surface_virtual_excess", self.surface_virtual_excess, SURFACE_VIRTUAL_EXCESS, optional=True)
-        _one_of("density_deviation", self.density_deviation, DENSITY_DEVIATIONS, optional=True)
-        _number("gamma", self.gamma, 0.0, 1.0)
-        _one_of("ghost_pressure", self.ghost_pressure, GHOST_PRESSURES)
+            _number("method.surface_virtual", self.surface_virtual, low=1.0)
+        _one_of("method.surface_closure", self.surface_closure, SURFACE_CLOSURES, optional=True)
+        _one_of("method.surface_virtual_excess", self.surface_virtual_excess, SURFACE_VIRTUAL_EXCESS, optional=True)
+        _one_of("method.density_deviation", self.density_deviation, DENSITY_DEVIATIONS, optional=True)
+        _number("method.gamma", self.gamma, 0.0, 1.0)
+        _one_of("method.ghost_pressure", self.ghost_pressure, GHOST_PRESSURES)
         if not (0 < self.surface_low <= self.surface_high <= 1.0):
-            raise ValueError(f"solver.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
-        _number("surface_alpha", self.surface_alpha, 0.0, strict_low=True)
+            raise ValueError(f"solver.method.surface_low/high: need 0 < {self.surface_low} <= {self.surface_high} <= 1")
+        _number("method.surface_alpha", self.surface_alpha, 0.0, strict_low=True)
         if not isinstance(self.clamp_negative_pressure, bool):
-            raise ValueError(f"solver.clamp_negative_pressure: {self.clamp_negative_pressure!r} must be true or false")
+            raise ValueError(f"solver.method.clamp_negative_pressure: {self.clamp_negative_pressure!r} must be true or false")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,12 +99,12 @@ class Operators:
     correction_det_high: float = 0.9  # ... and applies in full above this
 
     def __post_init__(self):
-        _one_of("kernel", self.kernel, KERNELS)
-        _one_of("gradient", self.gradient, GRADIENTS)
+        _one_of("operators.kernel", self.kernel, KERNELS)
+        _one_of("operators.gradient", self.gradient, GRADIENTS)
         for f in ("re_density", "re_laplacian"):
-            _number(f, getattr(self, f), 1.0)
+            _number("operators." + f, getattr(self, f), 1.0)
         if not (0.0 < self.correction_det_low < self.correction_det_high):
-            raise ValueError(f"solver.correction_det_low/high: need 0 < {self.correction_det_low} < "
+            raise ValueError(f"solver.operators.correction_det_low/high: need 0 < {self.correction_det_low} < "
                              f"{self.correction_det_high}")
 
 
@@ -122,18 +123,18 @@ class PressureSolve:
     coarse_correction: str = "deflation"  # or "additive"
 
     def __post_init__(self):
-        _number("cg_tol", self.cg_tol, 0.0, strict_low=True)
-        _number("cg_maxiter", self.cg_maxiter, 1, integer=True)
-        _one_of("residual_precision", self.residual_precision, RESIDUAL_PRECISIONS)
-        _one_of("preconditioner", self.preconditioner, PRECONDITIONERS)
-        _one_of("coarse_correction", self.coarse_correction, COARSE_CORRECTIONS)
+        _number("pressure.cg_tol", self.cg_tol, 0.0, strict_low=True)
+        _number("pressure.cg_maxiter", self.cg_maxiter, 1, integer=True)
+        _one_of("pressure.residual_precision", self.residual_precision, RESIDUAL_PRECISIONS)
+        _one_of("pressure.preconditioner", self.preconditioner, PRECONDITIONERS)
+        _one_of("pressure.coarse_correction", self.coarse_correction, COARSE_CORRECTIONS)
         for f in ("coarse_from", "coarse_unknowns"):
-            _number(f, getattr(self, f), 0.0, strict_low=True)
+            _number("pressure." + f, getattr(self, f), 0.0, strict_low=True)
         if not (isinstance(self.coarse_face_cells, int) and 1 <= self.coarse_face_cells <= 4096):
-            raise ValueError(f"solver.coarse_face_cells: {self.coarse_face_cells!r} must be an integer in [1, 4096] "
+            raise ValueError(f"solver.pressure.coarse_face_cells: {self.coarse_face_cells!r} must be an integer in [1, 4096] "
                              "(each slab's factors cost its cells cubed to form at each neighbour-list rebuild)")
         if not (isinstance(self.coarse_max_cells, int) and 1 <= self.coarse_max_cells <= 262144):
-            raise ValueError(f"solver.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 262144] "
+            raise ValueError(f"solver.pressure.coarse_max_cells: {self.coarse_max_cells!r} must be an integer in [1, 262144] "
                              "(the coarse factors hold 2 x cells x cells-a-slab numbers, formed at each "
                              "neighbour-list rebuild)")
 
@@ -147,9 +148,9 @@ class Neighbours:
     capacity_multiplier: float = 1.25  # capacity over the count at allocation
 
     def __post_init__(self):
-        _one_of("neighbor_list", self.neighbor_list, NEIGHBOR_LISTS)
+        _one_of("neighbors.neighbor_list", self.neighbor_list, NEIGHBOR_LISTS)
         for f in ("neighbor_skin", "capacity_multiplier"):
-            _number(f, getattr(self, f), 0.0, strict_low=True)
+            _number("neighbors." + f, getattr(self, f), 0.0, strict_low=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,8 +161,8 @@ class Checks:
     max_escaped: float = 0.01  # fraction of the fluid that may leave the domain
 
     def __post_init__(self):
-        _number("courant_max", self.courant_max, 0.0, strict_low=True)
-        _number("max_escaped", self.max_escaped, 0.0, 1.0)
+        _number("checks.courant_max", self.courant_max, 0.0, strict_low=True)
+        _number("checks.max_escaped", self.max_escaped, 0.0, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -172,9 +173,9 @@ class Compile:
     cpu_ynn_fusions: bool = False  # XLA's YNNPACK fusions in CPU compiles [choice: jaxmps/compile.py]
 
     def __post_init__(self):
-        _one_of("precision", self.precision, PRECISIONS)
+        _one_of("compile.precision", self.precision, PRECISIONS)
         if not isinstance(self.cpu_ynn_fusions, bool):
-            raise ValueError(f"solver.cpu_ynn_fusions: {self.cpu_ynn_fusions!r} must be True or False")
+            raise ValueError(f"solver.compile.cpu_ynn_fusions: {self.cpu_ynn_fusions!r} must be True or False")
 
 
 GROUPS = {"method": Method, "operators": Operators, "pressure": PressureSolve, "neighbors": Neighbours,

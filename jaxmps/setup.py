@@ -10,7 +10,7 @@ from . import scene as sc
 from . import theory
 from .motion import Motion
 from .params import of_case
-from .simulation import Setup, settle
+from .simulation import Setup, Simulation, settle
 from .step import make_model, stepper
 
 
@@ -112,3 +112,26 @@ def _mode2(x):
     else:
         shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
     return np.where(at_centre, 0.0, shape)
+
+
+def run(case, t_end: float | None = None, *, progress: bool = False, **run_kwargs):
+    """Build `case`, settle if it asks, start its initial wave and run to t_end (default
+    time.t_end); `progress` shows a bar (tqdm, in simulated seconds; also in Jupyter);
+    `run_kwargs` go to `Simulation.run` (on_chunk, throw, ...)."""
+    sim = Simulation(build(case))
+    t_end = case.time.t_end if t_end is None else t_end
+    if not progress:
+        return sim.run(t_end=t_end, **run_kwargs)
+    from tqdm.auto import tqdm  # an edge library: loaded when a bar is asked for
+    bar = tqdm(total=round(t_end, 6), unit="s", desc=case.name,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}]")
+    inner = run_kwargs.pop("on_chunk", None)
+
+    def on_chunk(chunk):
+        bar.update(round(float(chunk.state.time) - bar.n, 6))
+        if inner is not None:
+            inner(chunk)
+    try:
+        return sim.run(t_end=t_end, on_chunk=on_chunk, **run_kwargs)
+    finally:
+        bar.close()

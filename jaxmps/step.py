@@ -15,6 +15,7 @@ from jax import lax
 
 from . import operators as ops
 from . import pressure as ppe
+from .coarse_grid import coarse_grid_for
 from .config import Solver
 from .kernels import ReferenceValues, reference_values
 from .list_geometry import ListGeometry
@@ -106,7 +107,7 @@ class Model:
                 "precision": self.solver.compile.precision,
                 "residual_precision": self.solver.pressure.residual_precision,
                 "cpu_ynn_fusions": self.solver.compile.cpu_ynn_fusions,
-                "preconditioner": "two-level" if ppe.coarse_grid_for(self.scene, self.solver) else "jacobi"}
+                "preconditioner": "two-level" if coarse_grid_for(self.scene, self.solver) else "jacobi"}
 
     @property
     def escape_reach(self) -> float:
@@ -138,7 +139,7 @@ def with_carried(model: Model, state: State) -> State:
     """`state` with the fields `model`'s step carries: a coarse space not formed yet where the
     scene's solve is two-level and the state has none (a state built by hand, or read from a file
     written before it was carried), so that a run's carry keeps one structure from its start."""
-    grid = ppe.coarse_grid_for(model.scene, model.solver)
+    grid = coarse_grid_for(model.scene, model.solver)
     if grid is None or state.coarse is not None:
         return state
     # a batch's state (leading member axis on every field) gets one per member
@@ -179,7 +180,7 @@ def stepper(model: Model, batch_axis: str | None = None):
     corrected = solver.operators.gradient == "corrected"
     coefficient = 2.0 * D / (lref.n0 * lref.lam)  # the Laplacian's constant (eq. 7)
     p_ref = model.fluid.density * l0**2 / dt**2  # pressure scale of the non-dimensional solve
-    coarse = ppe.coarse_grid_for(scene, solver)
+    coarse = coarse_grid_for(scene, solver)
     reach = None if coarse is None else coarse_reach(model, coarse)
     deflation = solver.pressure.coarse_correction == "deflation"
     accumulate = jnp.float64 if solver.pressure.residual_precision == "float64" else None

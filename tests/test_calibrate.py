@@ -52,7 +52,7 @@ def test_stable_scheme_twin_over_a_whole_mode_2_period():
     """Reference: the twin data's own sigma. With the stable scheme the exact, untruncated
     gradient over a whole mode-2 period (150 steps) recovers sigma from 0.2 N/m: measured
     0.07298 (+0.25%, the lowest loss at iteration 14; from 0.03: +0.01%), where the paper's scheme
-    stops at 0.158 (benchmarks/results/gradient_cost_stable.md, gradient_cost.md). Bound: 2%."""
+    stops at 0.158 (benchmarks/results/stable/gradient_cost.md, gradient_cost.md). Bound: 2%."""
     from jaxmps import casefile
     case = casefile.apply_sets(cases.get("drop-coarse-2d"), ['solver.method.scheme="stable"', "time.t_end=0.3"])
     truth = case.run()

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from jaxmps import casefile, cases
-from jaxmps.rollout import rollout
 from jaxmps.neighbors import allocate
+from jaxmps.rollout import rollout
 from jaxmps.step import stepper
 
 F64 = ['solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-13"]

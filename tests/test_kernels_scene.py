@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from jaxmps import lattice
-from jaxmps import scene as sc
+from jaxmps import lattice, scene as sc
 from jaxmps.kernels import reference_values, weight
 
 

@@ -9,35 +9,25 @@ paper's 1.998 (period-2 modes at the surface rows, slow modes up to 1.014; 1.955
 table: the settled state is chaotic at the particle scale). Bound for the paper's scheme 1.5:
 the test shows the difference is the scheme.
 """
-import importlib.util
-import pathlib
 
 import jax
 import numpy as np
 import pytest
 
-from jaxmps import cases
-from jaxmps.params import of_model
+from jaxmps import cases, linearise
 from jaxmps.config import Solver
+from jaxmps.linearise import nudged
+from jaxmps.params import of_model
 
 
-def _benchmark(name):
-    """A script of benchmarks/ as a module (the folder is not a package)."""
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-linear_stability = _benchmark("linear_stability")
-sweep_equality = _benchmark("sweep_equality")
 
 
 @pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])
 def test_still_water_spectral_radius(scheme, low, high):
     jax.config.update("jax_enable_x64", True)
-    s = linear_stability.spectrum([f'solver.method.scheme="{scheme}"'], 0.04, columns=500)
+    case = cases.get("still-water-2d").override({"scene.l0": 0.04, "solver.method.scheme": scheme,
+                                                 "solver.compile.precision": "float64", "solver.pressure.cg_tol": 1e-12})
+    s = linearise.spectrum(case, columns=500)
     assert low < s["radius"] < high, s["modes"][:3]
 
 
@@ -84,7 +74,7 @@ def test_compression_only_density_source_leaves_an_expansion_unsourced():
     def pressure(deviation):
         sets = ['solver.method.scheme="stable"', "solver.method.gamma=1.0", "solver.method.clamp_negative_pressure=false",
                 "gravity=0.0", f'solver.method.density_deviation="{deviation}"']
-        scene, model, _, _ = casefile.apply_sets(base, sets).build()
+        scene, model, _ = casefile.apply_sets(base, sets).build_parts()
         init_fn, step_fn = stepper(model)
         state = init_fn(position=scene.position * 1.02)
         new, _, _ = jax.jit(step_fn)(state, allocate(model, state), of_model(model))
@@ -108,7 +98,7 @@ def test_excess_virtual_particles_at_the_last_pressure_keep_a_steady_pressure():
               "solver.method.clamp_negative_pressure=false"]
 
     def pressure(sets, previous=None):
-        scene, model, _, _ = casefile.apply_sets(base, [*common, *sets]).build()
+        scene, model, _ = casefile.apply_sets(base, [*common, *sets]).build_parts()
         init_fn, step_fn = stepper(model)
         state = init_fn()
         if previous is not None:
@@ -156,7 +146,7 @@ def test_round_off_stays_round_off_in_the_stable_scheme():
     sim = Simulation(setup, 125)
     state = setup.start
     a = sim.run(t_end=1.0, state=state)
-    b = sim.run(t_end=1.0, state=sweep_equality.nudged(state, setup.scene, 1e-14))
+    b = sim.run(t_end=1.0, state=nudged(state, setup.scene, 1e-14))
     assert a.ok and b.ok and len(a.time) == 500
     for name in ("probe-1-column", "side-column"):
         assert np.abs(np.asarray(a.probes[name]) - np.asarray(b.probes[name])).max() < 1e-12, name

@@ -5,8 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import analysis as an
-from jaxmps import cases
+from jaxmps import analysis as an, cases
 from jaxmps.motion import Motion, history_from_displacement
 from jaxmps.params import Params, of_case
 from jaxmps.theory import damped_mathieu, mathieu_floquet_rate

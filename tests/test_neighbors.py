@@ -1,17 +1,16 @@
 """The neighbour-list builders: the sorted cell-list build (the default) against brute force and
 against jax-md's, its row order, its rebuild rule and its overflow flag."""
-import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxmps import scene as sc
-from jaxmps.params import of_model
-from jaxmps.cell_list import CellNeighbors
-from jaxmps.config import Fluid, Solver
+from jaxmps.cell_list import CellNeighbors, outgrown
+from jaxmps.config import Solver
 from jaxmps.jaxmd_list import Neighbors
 from jaxmps.neighbors import builder_for
+from jaxmps.params import Fluid, of_model
 from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 
@@ -92,9 +91,9 @@ def test_sorted_update_rebuilds_at_half_the_skin_and_flags_overflow():
     assert bool(b.update(large, flagged.set(window=nb.window)).did_buffer_overflow)
     # a row whose Laplacian slots no longer hold its pairs is rebuilt before half the skin, and a
     # rebuild whose rows hold more pairs within the Laplacian radius than the slots overflows
-    assert not bool(b.outgrown(small, nb))
+    assert not bool(outgrown(small, nb, b.laplacian_rows, b.cutoff))
     tight = nb.set(laplacian_slots=nb.density_slots)
-    assert bool(b.outgrown(small, tight))
+    assert bool(outgrown(small, tight, b.laplacian_rows, b.cutoff))
     again = b.update(small, tight)
     assert np.array_equal(np.asarray(again.reference_position), np.asarray(small))
     assert bool(again.did_buffer_overflow)

@@ -10,8 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import operators as ops
-from jaxmps import scene as sc
+from jaxmps import operators as ops, scene as sc
 from jaxmps.config import Solver
 from jaxmps.kernels import reference_values
 from jaxmps.neighbors import builder_for

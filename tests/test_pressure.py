@@ -5,14 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import cases
-from jaxmps.params import of_model
-from jaxmps import operators as ops
-from jaxmps import pressure as ppe
-from jaxmps import scene as sc
+from jaxmps import cases, operators as ops, pressure as ppe, scene as sc
+from jaxmps.checks import CG_FAILED
+from jaxmps.coarse_grid import CoarseGrid, coarse_grid_for
 from jaxmps.config import Solver
 from jaxmps.neighbors import builder_for
-from jaxmps.checks import CG_FAILED
+from jaxmps.params import of_model
 from jaxmps.simulation import Simulation
 from jaxmps.step import make_model
 from jaxmps.surface import free_surface
@@ -39,7 +37,7 @@ def system_of(case_name, precision="float32", preconditioner="jacobi"):
 
 
 def _grid(scene):
-    return ppe.coarse_grid_for(scene, Solver().replace(preconditioner="two-level"))
+    return coarse_grid_for(scene, Solver().replace(preconditioner="two-level"))
 
 
 def coarse_size(scene, system):
@@ -141,7 +139,7 @@ def test_the_slab_factors_solve_a_3d_coarse_matrix_whose_cells_are_narrower_than
     for i in range(n):
         j = np.nonzero(near[i])[0]
         index[i, :len(j)], weight[i, :len(j)] = j, 1.0 - dist[i, j] / radius
-    grid = ppe.CoarseGrid((0.0, 0.0, 0.0), 0.2, (5, 5, 5))
+    grid = CoarseGrid((0.0, 0.0, 0.0), 0.2, (5, 5, 5))
     reach = grid.reach(radius)
     n_slabs, b = grid.slabs(reach)
     assert reach == 2 and (n_slabs, b) == (3, 50)  # the last slab padded with 25 empty cells
@@ -306,10 +304,10 @@ def test_coarse_cells_are_never_narrower_than_the_coupling_radius():
     wanted = (np.prod(np.asarray(deep.domain_hi) - np.asarray(deep.domain_lo)) * solver.pressure.coarse_unknowns
               / deep.n_rows) ** (1 / 3)
     assert wanted < radius  # the case the floor is for
-    grid = ppe.coarse_grid_for(deep, solver)
+    grid = coarse_grid_for(deep, solver)
     assert grid.cell >= radius and grid.reach(radius) == 1
     flat = sc.tank((1.0, 0.4), 0.2, 0.01, packing="hexagonal")
-    grid = ppe.coarse_grid_for(flat, solver)
+    grid = coarse_grid_for(flat, solver)
     assert grid.reach(radius) == 1
     assert flat.n_rows / grid.size == pytest.approx(solver.pressure.coarse_unknowns, rel=0.1)
 
@@ -326,7 +324,7 @@ def test_the_step_keeps_its_coarse_space_until_the_list_is_rebuilt():
     sim = Simulation(model, 10)
     step = jax.jit(lambda st, nb: sim.step_fn(st, nb, of_model(model)))
     state = sim.initial_state()
-    grid = ppe.coarse_grid_for(scene, model.solver)
+    grid = coarse_grid_for(scene, model.solver)
     width = 3 ** scene.dimension  # cells at least the Laplacian radius wide: reach 1
     assert grid.reach(model.solver.operators.re_laplacian * scene.l0) == 1
     slabs = grid.slabs(1)

@@ -3,8 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import probes as pb
-from jaxmps import scene as sc
+from jaxmps import probes as pb, scene as sc
 from jaxmps.step import State
 
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from jaxmps import cases
-from jaxmps.params import of_model
-from jaxmps.config import Solver
 from jaxmps.checks import COURANT, NONFINITE
+from jaxmps.config import Solver
+from jaxmps.params import of_model
 from jaxmps.results import RunFailed
 from jaxmps.simulation import Simulation
 from jaxmps.step import make_model

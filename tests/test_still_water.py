@@ -21,7 +21,6 @@ import pytest
 
 from jaxmps import cases
 from jaxmps.simulation import Simulation
-from jaxmps.step import make_model
 
 G = 9.81
 

@@ -7,12 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import analysis, cases
-from jaxmps import operators as ops
-from jaxmps import scene as sc
-from jaxmps import surface_tension as st
-from jaxmps.config import Fluid, Solver
+from jaxmps import analysis, cases, operators as ops, scene as sc, surface_tension as st
+from jaxmps.config import Solver
 from jaxmps.neighbors import builder_for
+from jaxmps.params import Fluid
 from jaxmps.probes import Probe
 from jaxmps.simulation import Simulation
 from jaxmps.step import make_model

@@ -9,10 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import cases
-from jaxmps import operators as ops
-from jaxmps import pressure as ppe
-from jaxmps import probes as pb
+from jaxmps import cases, operators as ops, pressure as ppe, probes as pb
 from jaxmps.config import Solver
 from jaxmps.neighbors import builder_for
 from jaxmps.scene import WALL

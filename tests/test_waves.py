@@ -5,9 +5,7 @@ matrix fixed it (docs/method-choices.md, "The corrective matrix")."""
 import numpy as np
 import pytest
 
-from jaxmps import analysis as an
-from jaxmps import cases
-from jaxmps import theory as th
+from jaxmps import analysis as an, cases, theory as th
 
 W1 = th.omega_n(1, 1.0, 0.2)
 
