@@ -49,7 +49,7 @@ def batch_ms(l0, repeats, members=64, steps=10):
     warm = sim.run(n_steps=steps)
     state = warm.state
     omegas = list(case.motion.heave_omega * np.linspace(0.9, 1.1, members))
-    mem = sweep.members(case, sim.model, {"motion.heave_omega": omegas})
+    mem = sweep.members(case, {"motion.heave_omega": omegas})
     states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (members, *jnp.shape(a))), state)
     nbrs = sim._allocate_batch(np.broadcast_to(np.asarray(state.position), (members, *state.position.shape)), 0)
     stops = jnp.full(members, int(state.step) + steps, jnp.int32)

@@ -49,7 +49,7 @@ def main():
     rows = []
     for b in (int(s) for s in args.sizes.split(",")):
         omegas = list(base * np.linspace(0.9, 1.1, b)) if b > 1 else [base]
-        mem = sweep.members(case, model, {"motion.heave_omega": omegas})
+        mem = sweep.members(case, {"motion.heave_omega": omegas})
         states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b, *jnp.shape(a))), state)
         nbrs = sim._allocate_batch(np.broadcast_to(np.asarray(state.position), (b, *state.position.shape)), 0)
         stops = jnp.full(b, stop)

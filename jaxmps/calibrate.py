@@ -352,3 +352,21 @@ def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
         state, neighbors, tangent, g = advance(state, neighbors, tangent)
         logs.append(float(g))
     return np.asarray(logs)
+
+
+def parameter_starts(items):
+    """NAME=START pairs into {"section.field": start}; short names (surface_tension) allowed."""
+    short = {k.rpartition(".")[2]: k for k in TRACED}
+    out = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        full = name if name in TRACED else short.get(name)
+        if not eq or full is None:
+            raise ValueError(f"--param: {item!r} must be NAME=START with NAME one of {', '.join(TRACED)} "
+                           f"(or the part after the dot)")
+        try:
+            out[full] = float(value)
+        except ValueError:
+            raise ValueError(f"--param: {item!r}: the start value {value!r} is not a number") from None
+    return out

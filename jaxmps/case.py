@@ -158,11 +158,11 @@ class Case:
         from .setup import build_parts
         return build_parts(self)
 
-    def build(self):
+    def build(self, settle_start: bool = True):
         """Everything a run needs, made once (`simulation.Setup`): scene, model, probes,
-        parameters and the settled start."""
+        parameters and the settled start (`settle_start=False`: unsettled, see `setup.build`)."""
         from .setup import build
-        return build(self)
+        return build(self, settle_start)
 
     def run(self, t_end: float | None = None, *, progress: bool = False, **run_kwargs):
         """Build and run to t_end (default time.t_end): `setup.run`."""

@@ -91,8 +91,7 @@ FIELDS = {
     "solver.neighbors.capacity_multiplier": ("", "neighbour-list capacity over the count at allocation"),
     "solver.neighbors.neighbor_list": ("", "neighbour-list build: \"sorted\" cell list (default) or \"jax-md\""),
     "solver.compile.precision": ("", "float32 | float64"),
-    "solver.compile.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: a 2D step about twice as "
-                               "fast, a 3D neighbour rebuild 1.8 times)"),
+    "solver.compile.cpu_ynn_fusions": ("", "keep XLA's YNNPACK fusions in CPU compiles (false: faster 2D steps and 3D rebuilds; docs/case-files.md)"),
     "output.frame_every": ("steps", "steps between saved frames, a multiple of time.chunk_steps; 0: every chunk"),
     "probes.name": ("", "probe name (the dataset /probes/<name>)"),
     "probes.kind": ("", "wave (highest particle) | wave-column (smooth) | wall-max | pressure (wall) | fluid-pressure"),

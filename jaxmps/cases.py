@@ -17,7 +17,7 @@ __all__ = ["CASES", "get", "Case", "SceneSpec", "TimeSpec", "ProbeSpec", "Output
 
 def _still_water_2d():
     # settled 1 s: the lattice is not the discrete equations' rest state, and the stable step,
-    # neutral about rest, keeps what the lattice start excites (7% of sqrt(g h) unsettled)
+    # neutral about rest, keeps what the lattice start excites
     return Case("still-water-2d", "2D tank at rest: hydrostatic pressure, no spurious flow",
                 SceneSpec("tank", 2, (1.0, 0.4), 0.2, 0.02), time=TimeSpec(2e-3, 5.0, 100, settle=1.0),
                 probes=(ProbeSpec("bottom-centre", "pressure", (0.5, -0.01)),

@@ -126,48 +126,11 @@ def cmd_show_case(args) -> int:
 
 
 def cmd_info(args) -> int:
-    import h5py
-    import numpy as np
     path = Path(args.run)
     if not path.is_file():
         return _fail(f"info: {str(path)!r} does not exist")
-    from .io import read_case
-    with h5py.File(path, "r") as f:
-        case = read_case(f)
-        if "members" in f:  # a sweep file
-            members = {k: f["members"][k][:] for k in f["members"]}
-            b = len(next(iter(members.values())))
-            print(f"{path}: sweep of case {case.name!r}, {b} members over {', '.join(members)}")
-            print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
-            steps = f["steps"][:] if "steps" in f else np.array([len(f["probes/time"])])
-            batch = f" in batches of {int(f.attrs['batch_size'])}" if "batch_size" in f.attrs else ""
-            print(f"  steps recorded: {int(steps.min())}-{int(steps.max())} of {case.n_steps()} per member{batch}")
-            if "status" in f:
-                for m in range(b):
-                    values = ", ".join(f"{k} = {v[m]:.4g}" for k, v in members.items())
-                    print(f"  member {m}: {values}: {f['message'][m].decode()}")
-            return 0
-        kind = f["kind"][:]
-        t = f["diagnostics/time"][:]
-        ft = f["frames/time"][:]
-        print(f"{path}: case {case.name!r} ({case.scene.dimension}D {case.scene.type}, l0 = {case.scene.l0} m, "
-              f"dt = {case.time.dt} s, {case.solver.compile.precision})")
-        print(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
-        print(f"  particles: {len(kind)} ({(kind == 0).sum()} fluid, {(kind == 1).sum()} wall, {(kind == 2).sum()} ghost)")
-        span = f"t = {t[0]:.6g} .. {t[-1]:.6g} s" if len(t) else "none"
-        print(f"  steps: {len(t)} of {case.n_steps()} ({span}); frames: {len(ft)}")
-        if len(t):
-            d = f["diagnostics"]
-            print(f"  max speed {d['max_speed'][:].max():.4g} m/s, max Courant {d['courant'][:].max():.3g}, "
-                  f"CG iterations median {int(sorted(d['cg_iterations'][:])[len(t) // 2])}, "
-                  f"max residual {d['cg_residual'][:].max():.3g}")
-        for n in f["probes"]:
-            if n != "time" and len(t):
-                v = f["probes"][n][:]
-                print(f"  probe {n}: min {v.min():.4g}, max {v.max():.4g}, last {v[-1]:.4g}")
-        print(f"  resumable: {'yes, from t = %.6g s' % f['restart/time'][()] if 'restart' in f else 'no'}")
-        print(f"  config: jaxmps {f['config'].attrs.get('jaxmps_version')}, jax {f['config'].attrs.get('jax_version')}; "
-              f"{f['config'].attrs.get('velocity_frame')}")
+    from .info import describe
+    print("\n".join(describe(path)))
     return 0
 
 
@@ -186,8 +149,7 @@ def cmd_plot(args) -> int:
 def cmd_run(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
-        case.build_probes(case.build_scene())  # a bad scene or probe answers before anything compiles
-    except (BadInput, ValueError) as e:
+    except BadInput as e:
         return _fail(str(e))
     out = Path(args.output or f"results/{case.name}")
     from .run_file import Interrupted, run_to_file
@@ -209,47 +171,6 @@ def cmd_run(args) -> int:
     return 0 if result.ok else 1
 
 
-def _numbers(text: str, field: str):
-    """START:STOP:COUNT (evenly spaced, both ends included) or a comma list, all finite."""
-    import math
-    try:
-        if ":" in text:
-            start, stop, count = text.split(":")
-            count = int(count)
-            if count < 1:
-                raise ValueError
-            start, stop = float(start), float(stop)
-            values = [start] if count == 1 else [start + (stop - start) * i / (count - 1) for i in range(count)]
-        else:
-            values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise BadInput(f"{field}: {text!r} must be START:STOP:COUNT (COUNT >= 1) or a comma list of numbers") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise BadInput(f"{field}: {text!r} must give at least one finite number")
-    if any(v <= 0 for v in values):
-        raise BadInput(f"{field}: {text!r} has values <= 0; frequencies and amplitudes must be positive")
-    return values
-
-
-def sweep_members(case, args):
-    """The (omega_v, a_v) grid of a sweep command line, with kappa_v beside it."""
-    from .theory import amplitude_from_kappa, omega_n
-    if case.scene.type != "tank":
-        raise BadInput(f"sweep: scene.type {case.scene.type!r}: a heave sweep needs a tank")
-    if case.motion.heave_amplitude <= 0:
-        raise BadInput("sweep: the case has no heave (motion.heave_amplitude = 0); give it one, e.g. "
-                       "--set motion.heave_amplitude=0.01 --set motion.heave_omega=8")
-    w1 = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
-    omegas = [w * (w1 if args.omega_unit == "omega_1" else 1.0) for w in _numbers(args.omega, "--omega")]
-    if args.kappa:
-        pairs = [(w, amplitude_from_kappa(k, w, case.gravity), k) for w in omegas for k in _numbers(args.kappa, "--kappa")]
-    else:
-        amps = _numbers(args.amplitude, "--amplitude") if args.amplitude else [case.motion.heave_amplitude]
-        pairs = [(w, a, a * w * w / case.gravity) for w in omegas for a in amps]
-    return ({"motion.heave_omega": [p[0] for p in pairs], "motion.heave_amplitude": [p[1] for p in pairs]},
-            [p[2] for p in pairs])
-
-
 def cmd_sweep(args) -> int:
     from . import distributed
     try:
@@ -259,7 +180,8 @@ def cmd_sweep(args) -> int:
     distributed.initialize(args.coordinator, processes)  # before JAX computes anything
     try:
         case = resolve_case(args.case, args.set)
-        changes, kappas = sweep_members(case, args)
+        from .sweep_file import heave_members
+        changes, kappas = heave_members(case, args.omega, args.omega_unit, args.amplitude, args.kappa)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
     from .sweep_file import Interrupted, sweep_to_file
@@ -292,30 +214,12 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _fit_parameters(items):
-    """NAME=START pairs into {"section.field": start}; short names (surface_tension) allowed."""
-    from .sweep import TRACED
-    short = {k.rpartition(".")[2]: k for k in TRACED}
-    out = {}
-    for item in items:
-        name, eq, value = item.partition("=")
-        name = name.strip()
-        full = name if name in TRACED else short.get(name)
-        if not eq or full is None:
-            raise BadInput(f"--param: {item!r} must be NAME=START with NAME one of {', '.join(TRACED)} "
-                           f"(or the part after the dot)")
-        try:
-            out[full] = float(value)
-        except ValueError:
-            raise BadInput(f"--param: {item!r}: the start value {value!r} is not a number") from None
-    return out
-
-
 def cmd_fit(args) -> int:
     import math
     try:
         case = resolve_case(args.case, args.set)
-        parameters = _fit_parameters(args.param)
+        from .calibrate import parameter_starts
+        parameters = parameter_starts(args.param)
         window = None
         if args.window:
             lo, _, hi = args.window.partition(":")
@@ -325,14 +229,14 @@ def cmd_fit(args) -> int:
                 raise BadInput(f"--window: {args.window!r} must be T0:T1 in seconds") from None
             if not (math.isfinite(window[0]) and math.isfinite(window[1]) and window[1] > window[0]):
                 raise BadInput(f"--window: {args.window!r} must have T0 < T1")
-    except BadInput as e:
+    except (BadInput, ValueError) as e:
         return _fail(str(e))
     if args.iterations < 1:
         return _fail(f"--iterations: {args.iterations} must be >= 1")
     from . import calibrate
     try:
         data = calibrate.load_data(args.data, args.probe)
-        calibrate.check_parameters(case, parameters)  # before jax loads: bad input answers at once
+        calibrate.check_parameters(case, parameters)  # before anything compiles: bad input answers at once
         calibrate.check_data(case, data)
     except ValueError as e:
         return _fail(str(e))

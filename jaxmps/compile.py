@@ -13,6 +13,8 @@ scene loads its step instead of compiling it (benchmarks/results/startup.md).
 from __future__ import annotations
 
 import functools
+import os
+from pathlib import Path
 
 import jax
 
@@ -49,8 +51,6 @@ CACHE_ENV = "JAXMPS_CACHE_DIR"
 def default_cache_dir():
     """Where compiled programs are kept between runs: $JAXMPS_CACHE_DIR, else
     $XDG_CACHE_HOME/jaxmps/xla (~/.cache/jaxmps/xla); None when $JAXMPS_CACHE_DIR is "off"."""
-    import os
-    from pathlib import Path
     value = os.environ.get(CACHE_ENV)
     if value is not None:
         return None if value.strip().lower() in ("", "off", "0", "false", "none") else Path(value).expanduser()
@@ -73,7 +73,7 @@ def use_persistent_cache():
     except OSError:  # a read-only home: run without the cache rather than fail
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
-    # every program, the small ones too: jax-md's list allocation runs some 90 eager operations,
-    # each a compile of about 30 ms, which are most of a second run's start-up without them
+    # every program, the small ones too: the list allocation's many small eager operations each
+    # compile, and they are most of a second run's start-up without the cache (startup.md)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return str(folder)

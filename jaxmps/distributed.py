@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
+from jax.experimental import multihost_utils
+
 
 class Processes(NamedTuple):
     """Which share of a sweep this process runs."""
@@ -40,7 +43,6 @@ def check(coordinator: str | None, count: int, index: int) -> Processes:
 
 def initialize(coordinator: str, processes: Processes) -> None:
     """Join the processes (blocks until all have joined)."""
-    import jax
     if processes.count == 1:
         return
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
@@ -51,7 +53,6 @@ def barrier(name: str, processes: Processes) -> None:
     """Wait until every process has reached the barrier `name`."""
     if processes.count == 1:
         return
-    from jax.experimental import multihost_utils
     multihost_utils.sync_global_devices(name)
 
 

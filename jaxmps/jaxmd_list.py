@@ -5,10 +5,9 @@ One Dense (N x K) list at the larger (Laplacian) radius serves both radii. Each 
 at every rebuild so that the pairs within the density radius plus the skin come first: until
 the next rebuild no pair moves by more than the skin, so the first `density_slots` columns hold
 every pair within the density radius, and the operators at that radius (number density,
-surface detection, corrective matrix, divergence, gradient) read those columns only (about 25
-of 85 in 2D) [choice: benchmarks/results/step_cost.md]. A row with more such pairs than
-`density_slots` at a rebuild sets the overflow flag, and the host reallocates as for any
-overflow.
+surface detection, corrective matrix, divergence, gradient) read those columns only [choice:
+benchmarks/results/step_cost.md]. A row with more such pairs than `density_slots` at a rebuild
+sets the overflow flag, and the host reallocates as for any overflow.
 jax-md's cell list needs positions inside [0, box), so positions are shifted by the scene's
 lower domain corner; free space means displacements need no wrapping.
 """

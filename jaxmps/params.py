@@ -102,7 +102,7 @@ MotionSpec = _section("MotionSpec", "motion", "Tank motion (a case's [motion] se
 
 def of_case(case, dtype) -> Params:
     """The case's values, as arrays of the solver's precision."""
-    import jax.numpy as jnp
+    import jax.numpy as jnp  # params stays importable without jax (case files are checked before it loads)
     section = {"motion": case.motion, "fluid": case.fluid}
     value = lambda f: getattr(section[f.section], f.name) if f.section else getattr(case, f.name)
     return Params(*(jnp.asarray(value(f), dtype) for f in TRACED))
@@ -110,7 +110,7 @@ def of_case(case, dtype) -> Params:
 
 def as_arrays(params: Params, dtype) -> Params:
     """Every field as an array of `dtype`, all broadcast to one common leading shape (a batch's)."""
-    import jax.numpy as jnp
+    import jax.numpy as jnp  # params stays importable without jax (case files are checked before it loads)
     shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in params))
     return Params(*(jnp.broadcast_to(jnp.asarray(v, dtype), shape) for v in params))
 

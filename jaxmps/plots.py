@@ -6,6 +6,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from . import analysis, theory
+from .io import read_case
+
 
 def plot_run(path, out_dir=None, snapshots: int = 4) -> list[Path]:
     import matplotlib
@@ -72,16 +75,13 @@ def plot_run(path, out_dir=None, snapshots: int = 4) -> list[Path]:
 def _spectrum_plot(f, names, t, plt):
     """Amplitude spectra of the wave probes (the paper's Fig. 6 style): in units of omega_1 of
     the tank along x for a tank case, in rad/s otherwise. None without wave probes or samples."""
-    from . import analysis
-    from .io import read_case
     case = read_case(f)
     waves = [p.name for p in case.probes if p.kind in ("wave", "wave-column") and p.name in names]
     if not waves or len(t) < 16:
         return None
     unit, label = 1.0, "omega [rad/s]"
     if case.scene.type == "tank":
-        from .theory import omega_n
-        unit = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
+        unit = theory.omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
         label = "omega / omega_1"
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for n in waves:
@@ -106,8 +106,6 @@ def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from . import theory
-    from .io import read_case
     path = Path(path)
     out_dir = Path(out_dir or path.parent)
     written = []
@@ -147,7 +145,7 @@ def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
     x_lo, x_hi = min(omega.min(), 1.5) * 0.9, max(omega.max(), 2.5) * 1.05
     drawn = False
     for n in range(1, 7):
-        wn = theory.omega_n(n, B, h, case.gravity)
+        wn = theory.theory.omega_n(n, B, h, case.gravity)
         if not x_lo < 2 * wn / w1 < x_hi:
             continue
         edges = [theory.first_tongue(wn, k) for k in ks]

@@ -98,8 +98,8 @@ def assemble(index, w_laplacian, surface, n_laplacian, n0_laplacian, aggregate=N
 
 def matvec(system: PressureSystem, x):
     # the difference form keeps float32 round-off small for smooth x: diagonal * x minus the
-    # neighbour sum cancels to a few digits, (x_i - x_j) does not (this lowers the attainable
-    # residual by about an order of magnitude on 10^4 unknowns)
+    # neighbour sum cancels to a few digits, (x_i - x_j) does not, so float32 reaches a lower
+    # residual (docs/method-choices.md, "The pressure solve")
     return jnp.sum(system.weight * (x[:, None] - gather(x, system.index)), axis=1) + system.virtual * x
 
 

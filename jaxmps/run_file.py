@@ -41,6 +41,10 @@ def run_to_file(case, out, *, resume: bool = False, quiet: bool = False, plots: 
     started = time.perf_counter() if started is None else started
     if resume and not path.is_file():
         raise ValueError(f"--resume: {str(path)!r} does not exist; run without --resume first")
+    # built once, first: a bad scene or probe answers before anything is written; a resumed run's
+    # state comes from its file, so it is not settled again
+    setup = case.build(settle_start=not resume)
+    sim = Simulation(setup)
     out.mkdir(parents=True, exist_ok=True)
     if resume:
         writer, stored, restart = RunWriter.resume(path)
@@ -50,8 +54,6 @@ def run_to_file(case, out, *, resume: bool = False, quiet: bool = False, plots: 
             writer.close()
             raise ValueError(f"--resume: {str(path)!r} holds case {stored.name!r}; only time.t_end may change on "
                              f"resume (differs: {', '.join(changed) or 'name or time.dt'})")
-    setup = case.build()
-    sim = Simulation(setup)
     if resume:
         state = restart_state(restart, setup.model.solver.dtype)
         nbrs = setup.model.neighbors.restore(state.position, restart["neighbors"])

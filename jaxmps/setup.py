@@ -70,12 +70,13 @@ def build_parts(case):
     return scene, model, tuple(build_probes(case, scene))
 
 
-def build(case) -> Setup:
+def build(case, settle_start: bool = True) -> Setup:
     """Everything a run needs, made once: scene, model, probes, parameters and the start
     (the lattice, settled for `time.settle` seconds if asked, with the initial wave's
-    velocity field)."""
+    velocity field). `settle_start=False` leaves the lattice unsettled: for a run whose state
+    comes from elsewhere (a resumed file), where settling would be work thrown away."""
     scene, model, probes = build_parts(case)
-    settled = settle(model, case.time.settle)
+    settled = settle(model, case.time.settle if settle_start else 0.0)
     init_fn, _ = stepper(model)
     start = init_fn(position=settled.position, velocity=initial_velocity(case, scene), pressure=settled.pressure)
     return Setup(case, scene, model, probes, of_case(case, model.solver.dtype), start, case.time.chunk_steps)

@@ -23,6 +23,7 @@ from .neighbors import builder_for
 from .params import Fluid
 from .scene import Scene
 from .surface import closure_share, free_surface
+from .surface_tension import make_force
 
 
 class State(NamedTuple):
@@ -129,7 +130,6 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     lref = reference_values(scene.dimension, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, scene.packing)
     forces = tuple(forces)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
-        from .surface_tension import make_force
         forces = (make_force(scene, solver, lref), *forces)
     return Model(scene, fluid, solver, float(dt), dref, lref, builder_for(scene, solver), forces, float(gravity),
                  tank_acceleration)

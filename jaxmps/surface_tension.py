@@ -90,9 +90,8 @@ def acceleration_and_curvature(pairs, n_fluid, dimension, l0, n0, ref, sigma_ove
     for _ in range(smoothing_passes):
         # smooth the normals along the band: a particle staircase has flat runs of several l0
         # whose corners carry all the turning, which a 4 l0 stencil sees as zero curvature
-        # between spikes; two passes of kernel averaging spread it (measured: the mean
-        # curvature of a disc of R = 40 l0 went from 0.87 to 1.04 of 1/R, its scatter from
-        # 0.73 to 0.23 of 1/R)
+        # between spikes; two passes of kernel averaging spread it (tests/test_surface_tension.py
+        # reads the curvature of discs against 1/R)
         mj = m[jj]
         same = j_fluid & band[jj] & (jnp.sum(mj * m[:, None, :], axis=-1) > 0.0)
         ms = m + jnp.sum(jnp.where(same, w, 0.0)[..., None] * mj, axis=1) / jnp.maximum(jnp.max(w), 1e-30)

@@ -52,7 +52,7 @@ def grid(**axes) -> dict:
     return {k: [c[i] for c in combos] for i, k in enumerate(keys)}
 
 
-def members(case: Case, model, changes: dict) -> Members:
+def members(case: Case, changes: dict) -> Members:
     """Validate the members' values and build the batched parameter pytree."""
     if not changes:
         raise ValueError("sweep: give at least one field to vary, e.g. {'motion.heave_omega': [...]}")
@@ -87,15 +87,15 @@ def members(case: Case, model, changes: dict) -> Members:
         if ((case.fluid.surface_tension > 0) != (fluid["surface_tension"] > 0)) and "fluid.surface_tension" in values:
             raise ValueError(f"sweep member {m}: fluid.surface_tension = {fluid['surface_tension']}: surface tension "
                              "on or off is compiled in; vary it within > 0 for a case with surface tension")
-    return Members(values, traced(case, model, {k: np.asarray(v) for k, v in values.items()}), b)
+    return Members(values, traced(case, {k: np.asarray(v) for k, v in values.items()}), b)
 
 
-def traced(case: Case, model, values: dict) -> Params:
+def traced(case: Case, values: dict) -> Params:
     """The case's parameter pytree with the given fields replaced: `values` maps "section.field"
     names of TRACED to arrays of one common shape S (a batch (B,), or () for one run, traced
     values included); the other fields take the case's value, broadcast to S."""
-    base = of_case(case, model.solver.dtype)
-    return as_arrays(base._replace(**{CASE_FIELDS[k]: v for k, v in values.items()}), model.solver.dtype)
+    dtype = case.solver.dtype
+    return as_arrays(of_case(case, dtype)._replace(**{CASE_FIELDS[k]: v for k, v in values.items()}), dtype)
 
 
 def default_sharding(size: int):
@@ -161,9 +161,9 @@ def _slice(tree, lo, hi):
 def member_bytes(scene, solver) -> int:
     """An estimate of one member's memory in a batch: the pair arrays dominate (neighbour ids,
     offsets, distances and weights of every slot of every row, a few of each alive at once),
-    about 128 bytes per slot in float32, twice that in float64, plus the state: 9.5 MiB at 848
-    particles in 2D, where XLA's memory analysis of the compiled batch gives 6.6 MiB per member
-    (benchmarks/results/sweep_cost.md), so the estimate errs on the safe side."""
+    about 128 bytes per slot in float32, twice that in float64, plus the state; above XLA's own
+    memory analysis of the compiled batch (benchmarks/results/sweep_cost.md), so that the
+    estimate errs on the safe side."""
     slots = math.ceil(solver.neighbors.capacity_multiplier * (math.pi if scene.dimension == 2 else 4.19) *
                       solver.operators.re_laplacian ** scene.dimension * 1.3) + 8
     width = 8 if solver.compile.precision == "float64" else 4
@@ -199,7 +199,7 @@ def batches(size: int, batch_size: int) -> list:
 
 def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto",
         on_chunk: Callable | None = None, response: str | None = None, batch_size: int | None = None,
-        skip: Callable | None = None, on_batch: Callable | None = None) -> SweepResult:
+        skip: Callable | None = None, on_batch: Callable | None = None, setup=None) -> SweepResult:
     """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case.
 
     The members run as vmapped batches of `batch_size` (default `default_batch_size`: one member
@@ -209,10 +209,11 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
     as each batch ends, with its BatchResult (the sweep file records it). A process of a sweep
-    spread over several (`jaxmps.distributed`) skips the batches of the others."""
-    setup = case.build()
+    spread over several (`jaxmps.distributed`) skips the batches of the others. `setup`: the
+    case's `Setup` when the caller has built it already."""
+    setup = case.build() if setup is None else setup
     model = setup.model
-    batch_members = members(case, model, changes)
+    batch_members = members(case, changes)
     b = batch_members.size
     batch_size = default_batch_size(setup.scene, model.solver, b) if batch_size is None else batch_size
     if not (isinstance(batch_size, int) and batch_size >= 1):

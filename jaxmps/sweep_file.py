@@ -4,6 +4,7 @@ part files of a sweep spread over several JAX processes, and plots. `jaxmps swee
 its arguments parsed."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import NamedTuple
 
@@ -12,6 +13,49 @@ from .io import INTERRUPTED, SweepWriter
 from .plots import plot_sweep
 from .progress import Interrupts, Progress, StopAfterChunk
 from .step import Diagnostics
+from .theory import amplitude_from_kappa, omega_n
+
+
+def _numbers(text: str, field: str):
+    """START:STOP:COUNT (evenly spaced, both ends included) or a comma list, all finite."""
+    try:
+        if ":" in text:
+            start, stop, count = text.split(":")
+            count = int(count)
+            if count < 1:
+                raise ValueError
+            start, stop = float(start), float(stop)
+            values = [start] if count == 1 else [start + (stop - start) * i / (count - 1) for i in range(count)]
+        else:
+            values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{field}: {text!r} must be START:STOP:COUNT (COUNT >= 1) or a comma list of numbers") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{field}: {text!r} must give at least one finite number")
+    if any(v <= 0 for v in values):
+        raise ValueError(f"{field}: {text!r} has values <= 0; frequencies and amplitudes must be positive")
+    return values
+
+
+def heave_members(case, omega: str, omega_unit: str = "omega_1", amplitude: str | None = None,
+                  kappa: str | None = None):
+    """The (omega_v, a_v) grid of a heave sweep as `jaxmps sweep` takes it (`omega`
+    START:STOP:COUNT or a comma list, in units of omega_1 or rad/s; amplitudes a_v in m or
+    accelerations kappa_v), with kappa_v beside it: ({field: values}, kappas)."""
+    if case.scene.type != "tank":
+        raise ValueError(f"sweep: scene.type {case.scene.type!r}: a heave sweep needs a tank")
+    if case.motion.heave_amplitude <= 0:
+        raise ValueError("sweep: the case has no heave (motion.heave_amplitude = 0); give it one, e.g. "
+                       "--set motion.heave_amplitude=0.01 --set motion.heave_omega=8")
+    w1 = omega_n(1, case.scene.tank[0], case.scene.depth, case.gravity)
+    omegas = [w * (w1 if omega_unit == "omega_1" else 1.0) for w in _numbers(omega, "--omega")]
+    if kappa:
+        pairs = [(w, amplitude_from_kappa(k, w, case.gravity), k) for w in omegas for k in _numbers(kappa, "--kappa")]
+    else:
+        amps = _numbers(amplitude, "--amplitude") if amplitude else [case.motion.heave_amplitude]
+        pairs = [(w, a, a * w * w / case.gravity) for w in omegas for a in amps]
+    return ({"motion.heave_omega": [p[0] for p in pairs], "motion.heave_amplitude": [p[1] for p in pairs]},
+            [p[2] for p in pairs])
 
 
 class SweepReport(NamedTuple):
@@ -36,11 +80,11 @@ def sweep_to_file(case, changes: dict, kappas, out, *, processes, resume: bool =
                   batch_size: int | None = None) -> SweepReport:
     """Sweep the members `changes` ({"motion.heave_omega": [...], ...}, with their kappa_v) of
     `case` into the folder `out`. Bad input raises ValueError before anything compiles."""
-    scene = case.build_scene()
-    model, probes = case.build_model(scene), case.build_probes(scene)
-    sweep.members(case, model, changes)  # every member checked before anything compiles
+    sweep.members(case, changes)  # every member checked before anything compiles
     if batch_size is not None and batch_size < 1:
         raise ValueError(f"--batch-size: {batch_size} must be an integer >= 1")
+    setup = case.build()  # once: scene, model, probes and the settled start the members share
+    scene, model, probes = setup.scene, setup.model, setup.probes
     out = Path(out)
     final = out / "sweep.h5"
     # with several processes each writes its own batches to its own part file
@@ -70,7 +114,7 @@ def sweep_to_file(case, changes: dict, kappas, out, *, processes, resume: bool =
     try:
         with Interrupts() as interrupts:
             # a batch finished before, or another process's (batch k runs on process k mod P)
-            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size,
+            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size, setup=setup,
                                skip=lambda part: writer.done(part) or not processes.owns(part.start // batch_size),
                                on_batch=writer.batch_done)
     except (StopAfterChunk, KeyboardInterrupt):

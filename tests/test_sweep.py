@@ -96,18 +96,16 @@ def test_a_member_with_an_absurd_amplitude_fails_alone(batch):
 
 
 def test_members_are_checked_before_compiling():
-    c = tiny_case()
-    _, model, _ = c.build_parts()
+    c = tiny_case()  # checked as plain data: no scene or model is built
     with pytest.raises(ValueError, match="'scene.l0' cannot vary within one compiled batch"):
-        sweep.members(c, model, {"scene.l0": [0.05, 0.04]})
+        sweep.members(c, {"scene.l0": [0.05, 0.04]})
     with pytest.raises(ValueError, match=r"sweep member 1: motion.heave_amplitude: -0.01 must be a number >= 0"):
-        sweep.members(c, model, {"motion.heave_amplitude": [0.01, -0.01]})
+        sweep.members(c, {"motion.heave_amplitude": [0.01, -0.01]})
     with pytest.raises(ValueError, match="different lengths"):
-        sweep.members(c, model, {"motion.heave_omega": [7.0, 8.0], "motion.heave_amplitude": [0.01]})
+        sweep.members(c, {"motion.heave_omega": [7.0, 8.0], "motion.heave_amplitude": [0.01]})
     still = casefile.apply_sets(cases.get("still-water-2d"), TINY)
-    _, model, _ = still.build_parts()
     with pytest.raises(ValueError, match="the case has no heave"):
-        sweep.members(still, model, {"motion.heave_amplitude": [0.01, 0.02], "motion.heave_omega": [8.0, 8.0]})
+        sweep.members(still, {"motion.heave_amplitude": [0.01, 0.02], "motion.heave_omega": [8.0, 8.0]})
 
 
 def test_sharded_over_two_host_devices_equals_unsharded(tmp_path):
