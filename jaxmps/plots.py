@@ -145,7 +145,7 @@ def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
     x_lo, x_hi = min(omega.min(), 1.5) * 0.9, max(omega.max(), 2.5) * 1.05
     drawn = False
     for n in range(1, 7):
-        wn = theory.theory.omega_n(n, B, h, case.gravity)
+        wn = theory.omega_n(n, B, h, case.gravity)
         if not x_lo < 2 * wn / w1 < x_hi:
             continue
         edges = [theory.first_tongue(wn, k) for k in ks]

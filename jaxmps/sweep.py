@@ -53,7 +53,14 @@ def grid(**axes) -> dict:
 
 
 def members(case: Case, changes: dict) -> Members:
-    """Validate the members' values and build the batched parameter pytree."""
+    """Validate the members' values (`check_members`) and build the batched parameter pytree."""
+    values, b = check_members(case, changes)
+    return Members(values, traced(case, {k: np.asarray(v) for k, v in values.items()}), b)
+
+
+def check_members(case: Case, changes: dict):
+    """The members' values checked as plain data, field by field, before anything is built:
+    ({"section.field": (B,) array}, B)."""
     if not changes:
         raise ValueError("sweep: give at least one field to vary, e.g. {'motion.heave_omega': [...]}")
     sizes = set()
@@ -87,7 +94,7 @@ def members(case: Case, changes: dict) -> Members:
         if ((case.fluid.surface_tension > 0) != (fluid["surface_tension"] > 0)) and "fluid.surface_tension" in values:
             raise ValueError(f"sweep member {m}: fluid.surface_tension = {fluid['surface_tension']}: surface tension "
                              "on or off is compiled in; vary it within > 0 for a case with surface tension")
-    return Members(values, traced(case, {k: np.asarray(v) for k, v in values.items()}), b)
+    return values, b
 
 
 def traced(case: Case, values: dict) -> Params:

@@ -80,7 +80,7 @@ def sweep_to_file(case, changes: dict, kappas, out, *, processes, resume: bool =
                   batch_size: int | None = None) -> SweepReport:
     """Sweep the members `changes` ({"motion.heave_omega": [...], ...}, with their kappa_v) of
     `case` into the folder `out`. Bad input raises ValueError before anything compiles."""
-    sweep.members(case, changes)  # every member checked before anything compiles
+    sweep.check_members(case, changes)  # every member checked before anything is built
     if batch_size is not None and batch_size < 1:
         raise ValueError(f"--batch-size: {batch_size} must be an integer >= 1")
     setup = case.build()  # once: scene, model, probes and the settled start the members share

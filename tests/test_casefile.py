@@ -93,3 +93,33 @@ def test_surface_tension_brings_the_capillary_time_step_bound():
     with pytest.raises(ValueError, match=r"time.dt: 0.002 s is above the capillary bound"):
         casefile.loads(text, "drop.toml")
     assert casefile.loads(text.replace("0.002", "0.0005"), "drop.toml").time.dt == 0.0005
+
+
+def test_the_solver_groups_read_old_flat_keys_and_auto():
+    # a case file of the flat [solver] table (before the groups) still reads, "auto" and an unset
+    # weight of 0 are None (the scheme's value), and show-case writes the groups
+    old = casefile.loads('name = "old"\n[solver]\ncg_tol = 1e-6\nscheme = "paper"\nsurface_virtual = 0.0\n'
+                         'packing = "auto"\n')
+    assert old.solver.pressure.cg_tol == 1e-6 and old.solver.method.scheme == "paper"
+    assert old.solver.method.surface_virtual is None and old.solver.method.packing is None
+    assert old.solver.virtual_weight == 1.0 and old.solver.fluid_packing(2) == "square"  # the paper's
+    text = casefile.dumps(old)
+    assert "[solver.pressure]" in text and casefile.loads(text) == old
+    assert casefile.apply_sets(old, ["solver.cg_tol=1e-7"]).solver.pressure.cg_tol == 1e-7
+    assert casefile.apply_sets(old, ["solver.pressure.cg_tol=1e-8"]).solver.pressure.cg_tol == 1e-8
+    assert old.override({"solver.cg_maxiter": 7}).solver.pressure.cg_maxiter == 7
+    with pytest.raises(ValueError, match=r"solver.cg_tl: unknown key \(did you mean 'cg_tol'\?\)"):
+        casefile.loads('name = "x"\n[solver]\ncg_tl = 1e-6\n')
+    with pytest.raises(ValueError, match=r"solver.pressure.cg_tol: 'tight' must be a number"):
+        casefile.loads('name = "x"\n[solver.pressure]\ncg_tol = "tight"\n')
+
+
+def test_a_solver_is_its_groups_and_replace_names_a_field():
+    from jaxmps.config import Compile, PressureSolve, Solver
+    grouped = Solver(pressure=PressureSolve(cg_tol=1e-7), compile=Compile(precision="float64"))
+    assert Solver().replace(cg_tol=1e-7, precision="float64") == grouped
+    assert grouped.flat()["cg_tol"] == 1e-7 and grouped.method.scheme == "stable"
+    with pytest.raises(ValueError, match="solver.cg_tl: not a solver field"):
+        Solver().replace(cg_tl=1.0)
+    with pytest.raises(ValueError, match=r"solver.pressure.cg_maxiter: 0 must be an integer >= 1"):
+        PressureSolve(cg_maxiter=0)
