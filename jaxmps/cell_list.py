@@ -91,6 +91,26 @@ def outgrown(position, neighbors: CellNeighbors, rows: int | None, cutoff: float
     return jnp.any(listed(tail, n) & (reach < cutoff**2))
 
 
+def layout(geometry, split: int):
+    """The sort key's layout for a builder's box: the long axis, the other axes, the cell side, the
+    grid across, its strides, the stencil's row offsets, the long axis's quantisation and reach."""
+    d = len(geometry.box)
+    long = int(np.argmax(geometry.box))
+    lead = [a for a in range(d) if a != long]
+    side = (geometry.cutoff + geometry.skin) / split
+    grid = np.maximum(1, np.ceil(geometry.box[lead] / side).astype(np.int64))
+    if np.prod(grid) * QUANTUM >= 2**31:
+        raise ValueError(f"solver.neighbors.neighbor_list: 'sorted' cannot key {int(np.prod(grid))} rows of cells "
+                         f"(the domain is too many spacings across for its int32 sort key, at most "
+                         f"{2**31 // QUANTUM}); use solver.neighbors.neighbor_list = \"jax-md\"")
+    strides = np.array([int(np.prod(grid[k + 1:])) for k in range(d - 1)], np.int32)
+    offsets = np.stack(np.meshgrid(*[np.arange(-split, split + 1)] * (d - 1), indexing="ij"),
+                       -1).reshape(-1, d - 1).astype(np.int32)
+    scale = (QUANTUM - 1) / float(geometry.box[long])
+    reach = int(math.ceil((geometry.cutoff + geometry.skin) * scale)) + 1
+    return long, lead, side, grid.astype(np.int32), strides, offsets, scale, reach
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class CellListBuilder(ListGeometry):
     """Allocation (host) and update (jit) of the sorted cell-list build of one scene; the same
@@ -102,21 +122,7 @@ class CellListBuilder(ListGeometry):
         self._layout()  # a domain the sort key cannot hold is refused when the builder is made
 
     def _layout(self):
-        d = len(self.box)
-        long = int(np.argmax(self.box))
-        lead = [a for a in range(d) if a != long]
-        side = (self.cutoff + self.skin) / self.split
-        grid = np.maximum(1, np.ceil(self.box[lead] / side).astype(np.int64))
-        if np.prod(grid) * QUANTUM >= 2**31:
-            raise ValueError(f"solver.neighbors.neighbor_list: 'sorted' cannot key {int(np.prod(grid))} rows of cells (the domain "
-                             f"is too many spacings across for its int32 sort key, at most {2**31 // QUANTUM}); "
-                             "use solver.neighbors.neighbor_list = \"jax-md\"")
-        strides = np.array([int(np.prod(grid[k + 1:])) for k in range(d - 1)], np.int32)
-        offsets = np.stack(np.meshgrid(*[np.arange(-self.split, self.split + 1)] * (d - 1), indexing="ij"),
-                           -1).reshape(-1, d - 1).astype(np.int32)
-        scale = (QUANTUM - 1) / float(self.box[long])
-        reach = int(math.ceil((self.cutoff + self.skin) * scale)) + 1
-        return long, lead, side, grid.astype(np.int32), strides, offsets, scale, reach
+        return layout(self, self.split)
 
     def _runs(self, x):
         """Sort order, and per particle and row of cells the run [start, stop) of sorted ids."""
