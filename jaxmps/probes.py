@@ -20,6 +20,23 @@ class Probe(NamedTuple):
     reading: Callable  # state -> scalar
     unit: str = ""
     description: str = ""
+    # an elevation probe's height (state -> m): `reading` is it less its reading at rest
+    height: Callable | None = None
+
+    def at_rest(self, state) -> "Probe":
+        """This elevation probe with its zero on `state` (the scene at rest, e.g. a settled
+        start): it then reads 0 there; any other probe as it is."""
+        if self.height is None:
+            return self
+        zero = float(self.height(AtRest(state.position, state.escaped)))
+        return self._replace(reading=lambda s, height=self.height: height(s) - zero)
+
+
+class AtRest(NamedTuple):
+    """A state at rest as far as an elevation probe reads it: positions and the escaped mask."""
+
+    position: object
+    escaped: object
 
 
 def _horizontal(point, scene: Scene):
@@ -30,34 +47,37 @@ def _horizontal(point, scene: Scene):
     return point
 
 
-def _reference_level(scene: Scene) -> float:
-    """Elevations are read above still water; a scene without one (a drop) reads heights above
-    z = 0 (for a column probe: the column's height)."""
-    return 0.0 if scene.still_level is None else scene.still_level
+def _elevation(name: str, height: Callable, scene: Scene, description: str) -> Probe:
+    """An elevation probe: `height` above the scene's own still level, its reading on the scene
+    as packed (whatever its lattice and dimension; `Probe.at_rest` moves the zero to a settled
+    start); a scene without still water (a drop) reads the height itself."""
+    if scene.still_level is None:
+        return Probe(name, height, "m", description)
+    packed = AtRest(jnp.asarray(scene.position), jnp.zeros(scene.n_particles, bool))
+    return Probe(name, height, "m", description, height).at_rest(packed)
 
 
 def wave_highest(name: str, scene: Scene, point, half_width: float | None = None) -> Probe:
     """Classic wave probe: the highest fluid particle whose horizontal distance to the probe line
-    is below `half_width` (default l0), read as elevation above still water. A particle's top is
-    half a spacing above its centre, so still water reads 0. Piecewise constant in time: jumps
+    is below `half_width` (default l0), its top (half a spacing above its centre) read as
+    elevation above the scene's still level (`_elevation`). Piecewise constant in time: jumps
     when the top particle changes; not differentiable."""
     x = jnp.asarray(_horizontal(point, scene))
     hw = scene.l0 if half_width is None else half_width
     fluid = jnp.asarray(scene.kind == FLUID)
-    level = _reference_level(scene)
 
-    def reading(state):
+    def top(state):
         r = state.position
         near = fluid & ~state.escaped & (jnp.sqrt(jnp.sum((r[:, :-1] - x) ** 2, axis=-1)) < hw)
-        top = jnp.max(jnp.where(near, r[:, -1], -jnp.inf))
-        return top + 0.5 * scene.l0 - level
+        return jnp.max(jnp.where(near, r[:, -1], -jnp.inf)) + 0.5 * scene.l0
 
-    return Probe(name, reading, "m", "highest-particle wave probe")
+    return _elevation(name, top, scene, "highest-particle wave probe")
 
 
 def wave_column(name: str, scene: Scene, point, width: float | None = None) -> Probe:
     """Smooth wave probe: the fluid column height under the probe from a horizontal Gaussian
-    weighting of particle volumes, eta = l0^D sum_j K(x_j - x_p) / int K - h. Differentiable;
+    weighting of particle volumes, eta = l0^D sum_j K(x_j - x_p) / int K less its still level
+    (`_elevation`). Differentiable;
     counts every fluid particle in the column, droplets included, and reads a smoothed surface
     (width default 2 l0)."""
     x = jnp.asarray(_horizontal(point, scene))
@@ -66,14 +86,13 @@ def wave_column(name: str, scene: Scene, point, width: float | None = None) -> P
     dh = scene.dimension - 1
     volume = scene.l0 ** scene.dimension
     norm = (2.0 * np.pi * s * s) ** (dh / 2.0)  # integral of the Gaussian over the horizontal
-    level = _reference_level(scene)
 
-    def reading(state):
+    def column(state):
         d2 = jnp.sum((state.position[:, :-1] - x) ** 2, axis=-1)
         k = jnp.where(fluid & ~state.escaped, jnp.exp(-0.5 * d2 / (s * s)), 0.0)
-        return volume * jnp.sum(k) / norm - level
+        return volume * jnp.sum(k) / norm
 
-    return Probe(name, reading, "m", "column-height wave probe")
+    return _elevation(name, column, scene, "column-height wave probe")
 
 
 def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low", reach: float | None = None) -> Probe:
@@ -83,14 +102,13 @@ def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low"
     plane = fluid_r[:, axis].min() - 0.5 * scene.l0 if side == "low" else fluid_r[:, axis].max() + 0.5 * scene.l0
     reach = 1.5 * scene.l0 if reach is None else reach
     fluid = jnp.asarray(scene.kind == FLUID)
-    level = _reference_level(scene)
 
-    def reading(state):
+    def top(state):
         r = state.position
         near = fluid & ~state.escaped & (jnp.abs(r[:, axis] - plane) < reach)
-        return jnp.max(jnp.where(near, r[:, -1], -jnp.inf)) + 0.5 * scene.l0 - level
+        return jnp.max(jnp.where(near, r[:, -1], -jnp.inf)) + 0.5 * scene.l0
 
-    return Probe(name, reading, "m", "maximum elevation at a wall")
+    return _elevation(name, top, scene, "maximum elevation at a wall")
 
 
 def wall_pressure(name: str, scene: Scene, point, radius: float | None = None) -> Probe:

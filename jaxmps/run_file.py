@@ -7,10 +7,14 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
+import jax.numpy as jnp
+
 from .io import INTERRUPTED, RunWriter, restart_state
 from .plots import plot_run
+from .probes import AtRest
 from .progress import Interrupts, Progress, StopAfterChunk
 from .results import Result
+from .setup import probes_at_rest
 from .simulation import Simulation
 from .step import Diagnostics
 
@@ -44,7 +48,6 @@ def run_to_file(case, out, *, resume: bool = False, quiet: bool = False, plots: 
     # built once, first: a bad scene or probe answers before anything is written; a resumed run's
     # state comes from its file, so it is not settled again
     setup = case.build(settle_start=not resume)
-    sim = Simulation(setup)
     out.mkdir(parents=True, exist_ok=True)
     if resume:
         writer, stored, restart = RunWriter.resume(path)
@@ -55,9 +58,13 @@ def run_to_file(case, out, *, resume: bool = False, quiet: bool = False, plots: 
             raise ValueError(f"--resume: {str(path)!r} holds case {stored.name!r}; only time.t_end may change on "
                              f"resume (differs: {', '.join(changed) or 'name or time.dt'})")
     if resume:
+        # the probes' zero as the run began: its first frame is its start (setup.probes_at_rest)
+        first = AtRest(jnp.asarray(writer.f["frames/position"][0]), jnp.zeros(setup.scene.n_particles, bool))
+        sim = Simulation(setup._replace(probes=probes_at_rest(case, setup.probes, first)))
         state = restart_state(restart, setup.model.solver.dtype)
         nbrs = setup.model.neighbors.restore(state.position, restart["neighbors"])
     else:
+        sim = Simulation(setup)
         writer = RunWriter(path, case, setup.scene, [p.name for p in setup.probes], Diagnostics._fields,
                            terms=setup.model.terms)
         state, nbrs = setup.start, None

@@ -79,6 +79,8 @@ def build(case, settle_start: bool = True) -> Setup:
     settled = settle(model, case.time.settle if settle_start else 0.0)
     init_fn, _ = stepper(model)
     start = init_fn(position=settled.position, velocity=initial_velocity(case, scene), pressure=settled.pressure)
+    if settle_start:
+        probes = probes_at_rest(case, probes, start)
     return Setup(case, scene, model, probes, of_case(case, model.solver.dtype), start, case.time.chunk_steps)
 
 
@@ -113,6 +115,13 @@ def _mode2(x):
     else:
         shape = 0.5 * (3 * x[:, -1] ** 2 / rr2 - 1)
     return np.where(at_centre, 0.0, shape)
+
+
+def probes_at_rest(case, probes, start):
+    """The case's probes with each elevation probe's zero on its start: a case that settles
+    reads 0 on its settled still water (the lattice sinks by a fraction of a spacing as it
+    settles); one that does not keeps the zero of the scene as packed."""
+    return tuple(p.at_rest(start) for p in probes) if case.time.settle > 0 else tuple(probes)
 
 
 def run(case, t_end: float | None = None, *, progress: bool = False, **run_kwargs):
