@@ -1,7 +1,8 @@
 """Gradients through a whole run (`rollout.rollout`), in float64: reverse mode equals forward
 mode, and both equal central finite differences, for each traced parameter.
 
-Loss: the mean square of a smooth probe over 40 steps, over its first value. Tolerances: grad
+Loss: the mean square of a smooth probe over 40 steps, over the initial wave's amplitude squared
+(the probe reads 0 on the flat surface the velocity-started wave begins from). Tolerances: grad
 against jvp 1e-6 (the same derivative two ways, through a forward tangent solve and an adjoint
 solve, each to cg_tol 1e-13: measured 3e-10 for a_v, 3e-7 for sigma with the paper's scheme), grad against central
 differences 1e-4 with a relative step of 1e-5 (1e-3 for viscosity, whose effect over 40 steps
@@ -20,13 +21,14 @@ from jaxmps.neighbors import allocate
 from jaxmps.rollout import rollout
 from jaxmps.step import stepper
 
+AMPLITUDE = 0.005  # m: the tank's initial mode-1 wave
 F64 = ['solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-13"]
 STEPS = 40
 
 
 def tank(*extra):
     return casefile.apply_sets(cases.get("parametric-2d"), ["scene.l0=0.05", "time.dt=0.005", "time.settle=0.0",
-                                                            "scene.initial_amplitude=0.005", *F64, *extra])
+                                                            f"scene.initial_amplitude={AMPLITUDE}", *F64, *extra])
 
 
 def tank_with_surface_tension():
@@ -49,7 +51,7 @@ def loss_of(build, parameter):
     def loss(value):
         _, readings, diags, overflow = rollout(step_fn, probes, state, nbrs, params._replace(**{parameter: value}),
                                                STEPS)
-        return jnp.mean(readings[name] ** 2) / jnp.mean(readings[name][:1] ** 2 + 1e-30), overflow, diags
+        return jnp.mean(readings[name] ** 2) / AMPLITUDE**2, overflow, diags
 
     return loss, getattr(params, parameter)
 
