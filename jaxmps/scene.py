@@ -171,10 +171,10 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     given as a velocity field, `setup.initial_velocity`, which keeps the spacing exact.)
     A close packing (hexagonal, fcc) keeps its lattice of one particle per l0^D with
     round(depth / layer) layers, within half a layer of `depth`, centred on the tank's middle.
-    The still level (`Scene.still_level`, what wave probes read elevations from) is the fluid's
-    volume over the floor's area, the level it settles to once it fills the tank: `depth` for
-    the square lattice; for a close packing within a few per cent of it (its layers keep half a
-    pitch clear of the side walls).
+    The still level (`Scene.still_level`) is the fluid's volume over the floor's area, the level
+    it settles to once it fills the tank: `depth` for the square lattice; for a close packing
+    within a few per cent of it (its layers keep half a pitch clear of the side walls). Wave
+    probes take their zero from their own reading of the still water, not from it (`probes`).
     (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
     the density radius and were measured unstable: docs/method-choices.md.)
     """
