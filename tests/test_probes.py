@@ -42,11 +42,12 @@ def test_elevation_probes_read_zero_on_the_scene_as_packed(dimension, packing):
 # run): the stable scheme's 2D tank within 0.02 l0 on every probe at every step; the column and
 # wall probes of the paper's scheme and of 3D within 0.03 l0 on average. Not asserted: the
 # highest-particle probes of the paper's scheme (0.07-0.14 l0 on average) and of 3D (0.03-0.09),
-# whose surface particles jitter (their steps are not still at rest: docs/status.md).
+# whose surface particles jitter (their steps are not still at rest: docs/status.md). The 3D
+# case (40 s) runs with `make test-slow`; the packed 3D lattices are checked above.
 @pytest.mark.parametrize("name, scheme, held", [
     ("still-water-2d", "stable", ("wave", "column", "wave-side", "column-side", "wall-max")),
     ("still-water-2d", "paper", ("column", "column-side", "wall-max")),
-    ("still-water-3d", "stable", ("column", "column-side", "wall-max"))])
+    pytest.param("still-water-3d", "stable", ("column", "column-side", "wall-max"), marks=pytest.mark.slow)])
 def test_elevation_probes_read_zero_on_settled_still_water(name, scheme, held):
     from jaxmps import cases
     from jaxmps.setup import probes_at_rest
