@@ -130,11 +130,12 @@ class Case:
         speed, why = expected_speed(self)
         if speed > 0:
             courant = speed * t.dt / s.l0
-            if courant > self.solver.checks.courant_max:
+            bound = self.solver.checks.courant_max
+            if courant > bound:
                 raise ValueError(
                     f"time.dt: {t.dt!r} s is too large for l0 = {s.l0} m: the expected speed {speed:.3g} m/s "
                     f"({why}) gives a Courant number {courant:.3g} above solver.checks.courant_max = "
-                    f"{self.solver.checks.courant_max}; use dt <= {self.solver.checks.courant_max * s.l0 / speed:.3g} s")
+                    f"{bound}; use dt <= {bound * s.l0 / speed:.3g} s")
 
     # building: `setup.py` (it imports jax; a case stays plain data that a case file is checked
     # into before jax loads, so these load it when called)
@@ -188,7 +189,7 @@ class Case:
             if name not in known:
                 raise ValueError(f"override: {key!r} is not a case field (section.field, e.g. 'scene.l0')")
             sections.setdefault(section, {})[name] = value
-        replaced = {sec: (self.solver.replace(**kv) if sec == "solver" else dataclasses.replace(getattr(self, sec), **kv))
+        replaced = {sec: self.solver.replace(**kv) if sec == "solver" else dataclasses.replace(getattr(self, sec), **kv)
                     for sec, kv in sections.items()}
         return dataclasses.replace(self, **top, **replaced)
 

@@ -306,7 +306,7 @@ def apply_sets(case, assignments):
         group, dot, leaf = name.rpartition(".")
         if group:  # section.group.field
             table = table.setdefault(group, {})
-        elif not isinstance(table.get(leaf), (str, int, float, bool, list)):  # a group's field, named flat
+        elif leaf not in table:  # a group's field named flat: the group that holds it
             table = next((t for t in table.values() if isinstance(t, dict) and leaf in t), table)
         table[leaf] = parse_value(text)
     return from_dict(data, "--set")

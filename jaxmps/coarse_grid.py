@@ -81,5 +81,6 @@ def coarse_grid_for(scene, solver) -> CoarseGrid | None:
     width = float(np.max(np.asarray(scene.domain_hi) - np.asarray(scene.domain_lo))) / scene.l0
     if not solver.two_level(width):
         return None
-    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, solver.pressure.coarse_unknowns, solver.pressure.coarse_max_cells,
-                       solver.pressure.coarse_face_cells, solver.operators.re_laplacian * scene.l0)
+    p = solver.pressure
+    return coarse_grid(scene.domain_lo, scene.domain_hi, scene.n_rows, p.coarse_unknowns, p.coarse_max_cells,
+                       p.coarse_face_cells, solver.operators.re_laplacian * scene.l0)

@@ -213,10 +213,6 @@ class Solver:
             groups[group] = dataclasses.replace(groups.get(group, getattr(self, group)), **changes)
         return dataclasses.replace(self, **groups)
 
-    def flat(self) -> dict:
-        """Every field by name (the case file's keys within [solver.<group>])."""
-        return {f: getattr(getattr(self, g), f) for f, g in GROUP_OF.items()}
-
     # the scheme's values of the fields left at None
     def _scheme_default(self, field: str):
         value = getattr(self.method, field)

@@ -150,8 +150,9 @@ class NeighborBuilder(ListGeometry):
 
         Under `jax.vmap` a `lax.cond` whose predicate differs between members becomes a select
         that evaluates both branches, so every member would pay a rebuild every step. With
-        `batch_axis` (the name of the vmap axis the step runs under) the batch first asks, as one scalar, whether any member is near the rebuild
-        threshold (98% of it, so never later than jax-md's own test); only then does each member
+        `batch_axis` (the name of the vmap axis the step runs under) the batch first asks, as one
+        scalar, whether any member is near the rebuild threshold (98% of it, so never later than
+        jax-md's own test); only then does each member
         take jax-md's update, which rebuilds exactly the members that need it. A member's list,
         and so its run, is the same as alone."""
         shifted = position - self.origin.astype(position.dtype)

@@ -16,16 +16,15 @@ __all__ = ["builder_for", "allocate", "capacity", "snapshot"]
 
 def builder_for(scene, solver):
     """The builder `solver.neighbors.neighbor_list` names for this scene."""
-    l0 = scene.l0
-    cutoff = max(solver.operators.re_laplacian, solver.operators.re_density) * l0
-    skin = solver.neighbors.neighbor_skin * l0
-    margin = cutoff + skin
-    origin = np.asarray(scene.domain_lo, float) - margin
-    box = np.asarray(scene.domain_hi, float) + margin - origin
-    if solver.neighbors.neighbor_list == "sorted":
-        return CellListBuilder(cutoff, solver.operators.re_density * l0, skin, origin, box, solver.neighbors.capacity_multiplier,
-                               scene.n_rows)
-    return NeighborBuilder(cutoff, solver.operators.re_density * l0, skin, origin, box, solver.neighbors.capacity_multiplier)
+    l0, ops, nb = scene.l0, solver.operators, solver.neighbors
+    density = ops.re_density * l0
+    cutoff = max(ops.re_laplacian * l0, density)
+    skin = nb.neighbor_skin * l0
+    origin = np.asarray(scene.domain_lo, float) - (cutoff + skin)
+    box = np.asarray(scene.domain_hi, float) + (cutoff + skin) - origin
+    if nb.neighbor_list == "sorted":
+        return CellListBuilder(cutoff, density, skin, origin, box, nb.capacity_multiplier, scene.n_rows)
+    return NeighborBuilder(cutoff, density, skin, origin, box, nb.capacity_multiplier)
 
 
 def allocate(model, state, headroom: int = 0):

@@ -14,7 +14,7 @@ class Progress:
     """One tqdm bar per run, in simulated seconds, updated per chunk with a rate figure."""
 
     def __init__(self, name, total_steps, dt, quiet, start_step=0, members=1):
-        from tqdm import tqdm  # an edge library: loaded when a bar is made
+        from tqdm.auto import tqdm  # an edge library, loaded when a bar is made; a widget in Jupyter
         self.dt, self.start, self.step, self.members = dt, start_step, start_step, members
         self.unit = "steps/s" if members == 1 else "member-steps/s"
         self.bar = tqdm(total=round(total_steps * dt, 6), initial=round(start_step * dt, 6), unit="s", disable=quiet,

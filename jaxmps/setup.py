@@ -3,6 +3,8 @@ scene, model, probes, parameters, and the start, settled for `time.settle` secon
 asks, with its initial wave); `build_parts` the compiled parts alone."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import probes as pb
@@ -10,6 +12,7 @@ from . import scene as sc
 from . import theory
 from .motion import Motion
 from .params import of_case
+from .progress import Progress
 from .simulation import Setup, Simulation, settle
 from .step import make_model, stepper
 
@@ -81,7 +84,7 @@ def build(case, settle_start: bool = True) -> Setup:
     start = init_fn(position=settled.position, velocity=initial_velocity(case, scene), pressure=settled.pressure)
     if settle_start:
         probes = probes_at_rest(case, probes, start)
-    return Setup(case, scene, model, probes, of_case(case, model.solver.dtype), start, case.time.chunk_steps)
+    return Setup(case, scene, model, probes, of_case(case, model.solver.dtype), start)
 
 
 def initial_velocity(case, scene):
@@ -132,13 +135,11 @@ def run(case, t_end: float | None = None, *, progress: bool = False, **run_kwarg
     t_end = case.time.t_end if t_end is None else t_end
     if not progress:
         return sim.run(t_end=t_end, **run_kwargs)
-    from tqdm.auto import tqdm  # an edge library: loaded when a bar is asked for
-    bar = tqdm(total=round(t_end, 6), unit="s", desc=case.name,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s [{elapsed}<{remaining}]")
+    bar = Progress(case.name, int(math.ceil(t_end / case.time.dt - 1e-9)), case.time.dt, quiet=False)
     inner = run_kwargs.pop("on_chunk", None)
 
     def on_chunk(chunk):
-        bar.update(round(float(chunk.state.time) - bar.n, 6))
+        bar.advance(int(chunk.state.step))
         if inner is not None:
             inner(chunk)
     try:

@@ -37,7 +37,6 @@ class Setup(NamedTuple):
     probes: tuple
     params: pm.Params  # the case's values, in the solver's precision
     start: State  # the state at t = 0 (settled, with the initial wave, where the case asks)
-    chunk_steps: int
 
 
 def _select(pred, new, old):
@@ -82,7 +81,8 @@ class Simulation:
         setup = setup.build() if hasattr(setup, "build") else setup  # a case builds its set-up
         self.setup = setup if isinstance(setup, Setup) else None
         if self.setup is not None:
-            model, chunk_steps = setup.model, setup.chunk_steps if chunk_steps is None else chunk_steps
+            model = setup.model
+            chunk_steps = setup.case.time.chunk_steps if chunk_steps is None else chunk_steps
             probes = setup.probes if probes is None else _named(probes, setup)
         else:
             model = setup
@@ -96,16 +96,16 @@ class Simulation:
             raise ValueError(f"probes: names must be unique, got {names}")
         self.init_fn, self.step_fn = stepper(model)
         ynn = model.solver.compile.cpu_ynn_fusions
-        self.chunk = jit(chunk_scan(self.step_fn, model, self.probes, chunk_steps), ynn_fusions=ynn)
+        scan = chunk_scan(self.step_fn, model, self.probes, chunk_steps)
+        self.chunk = jit(scan, ynn_fusions=ynn)
         # the batch's step: the same, with the rebuild decision taken once for all members
         batch_chunk = chunk_scan(stepper(model, BATCH_AXIS)[1], model, self.probes, chunk_steps)
         self.batch_chunk = jit(jax.vmap(batch_chunk, axis_name=BATCH_AXIS), ynn_fusions=ynn)
         # a batch of one runs the single-member program: the same arithmetic as a separate run,
         # without the batch dimension that vmap gives every gather (benchmarks/results/batch_gather.md)
         first = lambda tree: jax.tree_util.tree_map(lambda a: a[0], tree)
-        self.one_member_chunk = jit(lambda *a: jax.tree_util.tree_map(
-            lambda x: x[None], chunk_scan(self.step_fn, model, self.probes, chunk_steps)(*map(first, a))),
-            ynn_fusions=ynn)
+        self.one_member_chunk = jit(lambda *a: jax.tree_util.tree_map(lambda x: x[None], scan(*map(first, a))),
+                                    ynn_fusions=ynn)
         self._start = None if self.setup is None else self.setup.start
         self._rollout_neighbors = None  # a neighbour list with head-room for rollouts, made once
 
@@ -154,8 +154,8 @@ class Simulation:
         nbrs = allocate(self.model, state) if neighbors is None else neighbors
         out = advance(self, self.chunk, state, nbrs, params, total, on_chunk, batch=None)
         result = Result(out["state"], out["diagnostics"][0], out["time"][0], int(out["status"][0]),
-                        out["message"][0], out["reallocations"], out["wall"], {k: v[0] for k, v in out["probes"].items()},
-                        out["neighbors"])
+                        out["message"][0], out["reallocations"], out["wall"],
+                        {k: v[0] for k, v in out["probes"].items()}, out["neighbors"])
         if result.status != OK and throw:
             raise RunFailed(result)
         return result
@@ -247,8 +247,9 @@ def advance(sim, chunk_fn, state, nbrs, params, total, on_chunk, batch, put=lamb
     escaped = lead(jnp.sum(state.escaped, axis=-1))
     for m in range(b):
         if escaped[m]:
+            allowed = model.solver.checks.max_escaped * model.scene.n_fluid
             message[m] += (f"; {int(escaped[m])} fluid particle(s) left the domain and were frozen out of the "
-                           f"flow (solver.checks.max_escaped allows {model.solver.checks.max_escaped * model.scene.n_fluid:.0f})")
+                           f"flow (solver.checks.max_escaped allows {allowed:.0f})")
     wall = _time.perf_counter() - t0
     mask = np.concatenate(accepts, axis=1) if accepts else np.zeros((b, 0), bool)
     keep = [mask[m] for m in range(b)]

@@ -126,8 +126,9 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
         jax.config.update("jax_enable_x64", True)
     l0 = scene.l0
     # on the scene's own fluid lattice
-    dref = reference_values(scene.dimension, l0, solver.operators.re_density * l0, solver.operators.kernel, scene.packing)
-    lref = reference_values(scene.dimension, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, scene.packing)
+    operators = solver.operators
+    dref = reference_values(scene.dimension, l0, operators.re_density * l0, operators.kernel, scene.packing)
+    lref = reference_values(scene.dimension, l0, operators.re_laplacian * l0, operators.kernel, scene.packing)
     forces = tuple(forces)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         forces = (make_force(scene, solver, lref), *forces)

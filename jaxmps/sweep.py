@@ -28,7 +28,7 @@ from . import analysis
 from .case import Case
 from .params import CASE_FIELDS, Fluid, MotionSpec, Params, as_arrays, of_case
 from .results import BatchResult
-from .simulation import Simulation
+from .simulation import Setup, Simulation
 from .theory import omega_n
 
 MOTION_FIELDS = tuple(f.name for f in dataclasses.fields(MotionSpec))
@@ -204,10 +204,11 @@ def batches(size: int, batch_size: int) -> list:
     return [slice(lo, min(lo + batch_size, size)) for lo in range(0, size, batch_size)]
 
 
-def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto",
+def run(case, changes: dict, t_end: float | None = None, *, sharding="auto",
         on_chunk: Callable | None = None, response: str | None = None, batch_size: int | None = None,
-        skip: Callable | None = None, on_batch: Callable | None = None, setup=None) -> SweepResult:
-    """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case.
+        skip: Callable | None = None, on_batch: Callable | None = None) -> SweepResult:
+    """Run the members of `changes` ({"section.field": [values...]}, equal lengths) of one case
+    (a `Case`, or its `Setup` where the caller has built it).
 
     The members run as vmapped batches of `batch_size` (default `default_batch_size`: one member
     at a time on a CPU; on an accelerator as many as fit in half the free memory by
@@ -216,10 +217,9 @@ def run(case: Case, changes: dict, t_end: float | None = None, *, sharding="auto
     (a slice) may say that a batch is already done (`jaxmps sweep --resume`); its members are
     then absent from the result (status -2, no steps). `on_batch(members, batch)` is called
     as each batch ends, with its BatchResult (the sweep file records it). A process of a sweep
-    spread over several (`jaxmps.distributed`) skips the batches of the others. `setup`: the
-    case's `Setup` when the caller has built it already."""
-    setup = case.build() if setup is None else setup
-    model = setup.model
+    spread over several (`jaxmps.distributed`) skips the batches of the others."""
+    setup = case if isinstance(case, Setup) else case.build()
+    case, model = setup.case, setup.model
     batch_members = members(case, changes)
     b = batch_members.size
     batch_size = default_batch_size(setup.scene, model.solver, b) if batch_size is None else batch_size

@@ -114,7 +114,7 @@ def sweep_to_file(case, changes: dict, kappas, out, *, processes, resume: bool =
     try:
         with Interrupts() as interrupts:
             # a batch finished before, or another process's (batch k runs on process k mod P)
-            result = sweep.run(case, changes, on_chunk=on_chunk, batch_size=batch_size, setup=setup,
+            result = sweep.run(setup, changes, on_chunk=on_chunk, batch_size=batch_size,
                                skip=lambda part: writer.done(part) or not processes.owns(part.start // batch_size),
                                on_batch=writer.batch_done)
     except (StopAfterChunk, KeyboardInterrupt):

@@ -118,7 +118,7 @@ def test_a_solver_is_its_groups_and_replace_names_a_field():
     from jaxmps.config import Compile, PressureSolve, Solver
     grouped = Solver(pressure=PressureSolve(cg_tol=1e-7), compile=Compile(precision="float64"))
     assert Solver().replace(cg_tol=1e-7, precision="float64") == grouped
-    assert grouped.flat()["cg_tol"] == 1e-7 and grouped.method.scheme == "stable"
+    assert grouped.pressure.cg_tol == 1e-7 and grouped.method.scheme == "stable"
     with pytest.raises(ValueError, match="solver.cg_tl: not a solver field"):
         Solver().replace(cg_tl=1.0)
     with pytest.raises(ValueError, match=r"solver.pressure.cg_maxiter: 0 must be an integer >= 1"):
