@@ -169,7 +169,7 @@ def twin_large(quick):
         data = calibrate.data_from_arrays(res.time, {"column": res.probes["column"]})
         for start in (0.2, 0.03):
             r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=30 if quick else 80,
-                              segment_steps=segment)
+                              segment_steps=segment, method="adam", horizon=False, uncertainty=False)
             sigma = r.parameters["fluid.surface_tension"]
             lines.append(f"| {steps} | {segment or '-'} | {start} | {sigma:.5g} | {100 * (sigma / 0.0728 - 1):+.1f}% | "
                          f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
@@ -190,7 +190,8 @@ def twin_period(quick):
     lines = ["| window (steps) | start sigma | fitted sigma | error | iterations | message | loss start -> lowest | "
              "wall s |", "|---|---|---|---|---|---|---|---|"]
     for start in (0.2, 0.03):
-        r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=iterations)
+        r = calibrate.fit(case, data, {"fluid.surface_tension": start}, iterations=iterations, method="adam",
+                          horizon=False, uncertainty=False)
         sigma = r.parameters["fluid.surface_tension"]
         lines.append(f"| {steps} | {start} | {sigma:.5g} | {100 * (sigma / 0.0728 - 1):+.2f}% | "
                      f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "

@@ -14,7 +14,8 @@ The main names:
 - `Params`: the traced parameters as one pytree (tank motion, density, viscosity, surface
   tension, gravity).
 - `sweep`: batched sweeps over parameters (`sweep.run(case, {"motion.heave_omega": [...]})`).
-- `fit`, `load_data`: gradient fitting of parameters to probe data (`jaxmps.calibrate`).
+- `fit`, `load_data`: fitting parameters to probe records, with standard errors (`jaxmps.calibrate`);
+  `gradient_plan(sim, n_steps)`: the checkpoints that keep `jax.grad` of a rollout within memory.
 - `theory`: linear sloshing theory (natural frequencies, Mathieu tongues).
 - `casefile`: case files in TOML (`casefile.load`, `casefile.dumps`).
 
@@ -37,6 +38,7 @@ _LAZY = {
     "sweep": ("sweep", None),
     "fit": ("calibrate", "fit"),
     "load_data": ("calibrate", "load_data"),
+    "gradient_plan": ("gradient_memory", "plan"),
     "theory": ("theory", None),
     "casefile": ("casefile", None),
 }

@@ -1,31 +1,24 @@
-"""Fitting traced model parameters (the surface-tension coefficient first) to probe records by
-gradients through the whole run.
+"""Fitting traced model parameters (the surface-tension coefficient first) to probe records, with
+a standard error for each.
 
     data = calibrate.load_data("probe.csv", probe="side")        # or a run's run.h5, or arrays
     result = calibrate.fit(case, data, {"fluid.surface_tension": 0.03})
-    result.parameters, result.history["loss"]
+    result.summary(), result.uncertainty, result.correlation, result.history["loss"]
 
-The loss is the sum over the data's probes of mean((model - data)^2) / var(data) over the fit
-window, the model's readings interpolated linearly to the data's times. Parameters are
-optimised as theta = log(value) (they are all positive quantities: a coefficient, an amplitude,
-a frequency), which keeps them positive and makes the step sizes relative; the optimiser is
-an optax GradientTransformation (Adam by default). Gradients come from `rollout.rollout`:
-reverse mode through the scan and, by its adjoint, through each pressure solve.
-
-Long horizons: the tangent of the particle dynamics grows like e^(lambda k) over k steps
-(lambda measured per scene in docs/calibration.md), so the exact gradient of a long window is
-dominated by particle-scale sensitivity and stops pointing at the minimum. `segment_steps`
-truncates the gradient into short segments (each segment's start held as given), and
+The parameters are fitted as theta = log(value) (positive, with relative steps) to the misfit
+of `objective.py` (offsets and a clock shift profiled out). Optimisers: Gauss-Newton
+(Levenberg-Marquardt) on forward-mode Jacobians, the default (a few parameters, a few
+iterations, no stored residuals), or an optax GradientTransformation on reverse-mode gradients
+(`gradient_memory.plan` picks the rematerialisation for the memory there is). The standard
+errors are Gauss-Newton's (uncertainty.py). Long windows: the exact gradient stops pointing at
+the minimum past the scene's gradient horizon (horizon.py); `segment_steps` truncates it,
 `window` picks the part of the record to fit.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
-import math
 import time as _time
-from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import h5py
 import jax
@@ -34,87 +27,14 @@ import numpy as np
 
 from .case import Case
 from .compile import jit
+from .horizon import HORIZON_GROWTH, gradient_horizon, horizon_note, tangent_growth  # noqa: F401
 from .io import write_config
-from .neighbors import allocate
-from .params import CASE_FIELDS
-from .simulation import Simulation
-from .step import stepper
+from .objective import (METHODS, SMOOTH_PROBE_KINDS, Aux, Objective, check_data, check_options,  # noqa: F401
+                        check_parameters, compiled_once, objective, targets_of)
+from .params import BY_NAME, CASE_FIELDS
+from .records import ProbeData, data_from_arrays, load_data  # noqa: F401  (the calibration's inputs)
 from .sweep import TRACED
-
-SMOOTH_PROBE_KINDS = ("wave-column", "pressure", "fluid-pressure")
-
-
-class ProbeData(NamedTuple):
-    """Measured probe records on one time axis."""
-
-    time: np.ndarray  # (T,) s, increasing
-    values: dict  # probe name -> (T,)
-    source: str = "arrays"
-
-
-def data_from_arrays(time, values: dict, source: str = "arrays") -> ProbeData:
-    t = np.asarray(time, float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError(f"data: time must be a 1-D, finite, strictly increasing array of >= 2 values "
-                         f"(got shape {t.shape}) in {source}")
-    if not values:
-        raise ValueError(f"data: no probe records in {source}")
-    out = {}
-    for name, v in values.items():
-        v = np.asarray(v, float)
-        if v.shape != t.shape:
-            raise ValueError(f"data: probe {name!r} has shape {v.shape}, the time axis {t.shape} in {source}")
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"data: probe {name!r} holds non-finite values in {source}")
-        out[name] = v
-    return ProbeData(t, out, source)
-
-
-def load_data(path, probe: str | None = None) -> ProbeData:
-    """Probe records from a file: a CSV whose first column is t (s) and whose other columns are
-    probes (header names; a single column named `eta` or unnamed takes the name `probe`), '#'
-    lines skipped; or a run file (run.h5: /probes/time and /probes/<name>; `probe` picks one).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"data: {str(path)!r} is not a file")
-    if path.suffix in (".h5", ".hdf5"):
-        with h5py.File(path, "r") as f:
-            if "probes" not in f or "time" not in f["probes"]:
-                raise ValueError(f"data: {path} has no /probes/time: it is not a jaxmps run file")
-            names = [n for n in f["probes"] if n != "time"]
-            if probe is not None:
-                if probe not in names:
-                    raise ValueError(f"data: probe {probe!r} is not in {path}; it holds {', '.join(names)}")
-                names = [probe]
-            return data_from_arrays(f["probes/time"][:], {n: f["probes"][n][:] for n in names}, str(path))
-    rows = [r for r in csv.reader(line for line in path.read_text().splitlines()
-                                  if line.strip() and not line.lstrip().startswith("#"))]
-    if not rows:
-        raise ValueError(f"data: {path} holds no rows")
-    header = None
-    try:
-        [float(x) for x in rows[0]]
-    except ValueError:
-        header, rows = [h.strip() for h in rows[0]], rows[1:]
-    try:
-        table = np.asarray([[float(x) for x in r] for r in rows], float)
-    except ValueError as e:
-        raise ValueError(f"data: {path}: every row after the header must be numbers ({e})") from None
-    if table.ndim != 2 or table.shape[1] < 2:
-        raise ValueError(f"data: {path} must have a time column and at least one probe column")
-    names = header[1:] if header else ["eta"] * (table.shape[1] - 1)
-    if len(names) == 1 and names[0] in ("eta", ""):
-        if probe is None:
-            raise ValueError(f"data: {path} has one unnamed (eta) column: say which probe it is (probe=NAME, "
-                             "or name the column in the header)")
-        names = [probe]
-    values = {n: table[:, i + 1] for i, n in enumerate(names)}
-    if probe is not None and len(names) > 1:
-        if probe not in values:
-            raise ValueError(f"data: probe {probe!r} is not a column of {path}; columns: {', '.join(names)}")
-        values = {probe: values[probe]}
-    return data_from_arrays(table[:, 0], values, str(path))
+from .uncertainty import Uncertainty, gauss_newton
 
 
 @dataclasses.dataclass
@@ -126,95 +46,32 @@ class FitResult:
     message: str
     compile_seconds: float
     wall_seconds: float
-    model: dict  # probe name -> (T,) the fitted model's readings at the data times
+    model: dict  # probe name -> (T,) the fitted model's readings at `time`, offset added
+    time: np.ndarray | None = None  # (T,) the data times fitted (the window's)
+    uncertainty: dict = dataclasses.field(default_factory=dict)  # name -> one standard error (its unit)
+    correlation: np.ndarray | None = None  # (Z, Z) over `estimated`
+    estimated: tuple = ()  # the parameters, then "time_shift" and "offset:<probe>" where fitted
+    offsets: dict = dataclasses.field(default_factory=dict)  # probe -> the record's reading at the model's 0
+    time_shift: float | None = None  # record clock - model clock [s], where fitted
+    noise: dict = dataclasses.field(default_factory=dict)  # probe -> residual standard deviation
+    notes: tuple = ()  # what the fit said before it compiled (memory plan, gradient horizon)
 
     def case(self, case: Case) -> Case:
         """`case` with the fitted values."""
         return case.override(self.parameters)
 
-
-class Objective(NamedTuple):
-    """What `objective` builds: loss(theta) -> (loss, model readings at data times)."""
-
-    loss: Callable
-    names: tuple
-    theta0: object  # (P,) log start values
-    n_steps: int
-    data: ProbeData  # the windowed data
-
-
-def check_parameters(case: Case, parameters: dict):
-    if not parameters:
-        raise ValueError("fit: give at least one parameter, e.g. {'fluid.surface_tension': 0.05}")
-    for name, value in parameters.items():
-        if name not in TRACED:
-            raise ValueError(f"fit: {name!r} is not a fittable parameter; the traced fields are {', '.join(TRACED)}")
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"fit: {name} = {value!r}: a start value must be a positive number (parameters are "
-                             "fitted as log(value))")
-    for kind in ("heave", "sway"):
-        if any(n.startswith(f"motion.{kind}") for n in parameters) and getattr(case.motion, f"{kind}_amplitude") <= 0:
-            raise ValueError(f"fit: the case has no {kind} (motion.{kind}_amplitude = 0), so none is compiled: "
-                             f"give the case a {kind} before fitting its parameters")
-
-
-def check_data(case: Case, data: ProbeData):
-    """Every probe of the data is a smooth probe of the case (no jax: the CLI calls it first)."""
-    kinds = {p.name: p.kind for p in case.probes}
-    for name in data.values:
-        if name not in kinds:
-            raise ValueError(f"fit: the data's probe {name!r} is not a probe of case {case.name!r} "
-                             f"(its probes: {', '.join(kinds) or 'none'}); name the column after one, or pick "
-                             "one with probe=/--probe")
-        if kinds[name] not in SMOOTH_PROBE_KINDS:
-            raise ValueError(f"fit: probe {name!r} is a {kinds[name]!r} probe, piecewise constant in the particle "
-                             f"positions (zero gradient almost everywhere); fit a smooth probe: "
-                             f"{', '.join(SMOOTH_PROBE_KINDS)}")
-
-
-def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, segment_steps=None,
-              checkpoint_every=None) -> Objective:
-    """The loss as a pure function of theta = log(parameter values), ready for jax.grad."""
-    check_parameters(case, parameters)
-    check_data(case, data)
-    case = case.override(dict(parameters))  # compiles what the start values need (surface tension on)
-    t = data.time
-    lo, hi = (t[0], t[-1]) if window is None else (float(window[0]), float(window[1]))
-    keep = (t >= lo) & (t <= hi)
-    if keep.sum() < 2:
-        raise ValueError(f"fit: window [{lo}, {hi}] s holds {int(keep.sum())} data points of {data.source} "
-                         f"(its time axis runs {t[0]}..{t[-1]} s); it needs at least 2")
-    if lo < 0:
-        raise ValueError(f"fit: window starts at {lo} s; the model starts at t = 0")
-    windowed = ProbeData(t[keep], {k: v[keep] for k, v in data.values.items()}, data.source)
-    dt = case.time.dt
-    n_steps = int(math.ceil(windowed.time[-1] / dt - 1e-9))
-
-    sim = Simulation(case, probes=list(data.values))
-    model = sim.model
-    state0 = sim.initial_state()
-    dtype = model.solver.dtype
-    names = tuple(parameters)
-    base = sim.params()
-    t_model = jnp.arange(n_steps + 1, dtype=dtype) * dt
-    t_data = jnp.asarray(windowed.time, dtype)
-    targets = {k: jnp.asarray(v, dtype) for k, v in windowed.values.items()}
-    scales = {k: float(np.var(v)) or 1.0 for k, v in windowed.values.items()}
-    initial = {p.name: p.reading(state0) for p in sim.probes}
-
-    def loss(theta):
-        params = base._replace(**{CASE_FIELDS[n]: jnp.exp(theta[i]) for i, n in enumerate(names)})
-        out = sim.rollout(params, n_steps, checkpoint_every=checkpoint_every, segment_steps=segment_steps)
-        total = 0.0
-        at_data = {}
-        for name, target in targets.items():
-            series = jnp.concatenate([initial[name][None], out.probes[name]])
-            at_data[name] = jnp.interp(t_data, t_model, series)
-            total = total + jnp.mean((at_data[name] - target) ** 2) / scales[name]
-        return total, (at_data, ~out.ok)
-
-    theta0 = jnp.log(jnp.asarray([parameters[n] for n in names], dtype))
-    return Objective(loss, names, theta0, n_steps, windowed)
+    def summary(self) -> list[str]:
+        """One line per estimate: `surface_tension = 0.0731 +- 0.0012 N/m`."""
+        values = {**self.parameters, **({"time_shift": self.time_shift} if self.time_shift is not None else {}),
+                  **{f"offset:{k}": v for k, v in self.offsets.items() if f"offset:{k}" in self.estimated}}
+        lines = []
+        for name, value in values.items():
+            unit = BY_NAME[CASE_FIELDS[name]].unit if name in CASE_FIELDS else ("s" if name == "time_shift" else "")
+            se = self.uncertainty.get(name)
+            short = name.rpartition(".")[2]
+            lines.append(f"{short} = {value:.4g}" + (f" +- {se:.2g}" if se is not None and np.isfinite(se) else "")
+                         + (f" {unit}" if unit else ""))
+        return lines
 
 
 def default_optimizer(learning_rate: float = 0.1, decay: float = 0.97, clip: float = 10.0):
@@ -229,80 +86,329 @@ def default_optimizer(learning_rate: float = 0.1, decay: float = 0.97, clip: flo
                        optax.adam(optax.exponential_decay(learning_rate, transition_steps=1, decay_rate=decay)))
 
 
-def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, optimizer=None,
-        window=None, segment_steps: int | None = None, checkpoint_every: int | None = None,
-        xtol: float = 1e-3, patience: int = 3, on_iteration: Callable | None = None) -> FitResult:
+def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, method: str = "gauss-newton",
+        optimizer=None, window=None, segment_steps: int | None = None, checkpoint_every="auto",
+        memory_limit: float | None = None, compile_limit: float | None = None, offset=None, time_shift=None,
+        horizon: bool = True, uncertainty: bool = True, progress: bool = False, xtol: float = 1e-3,
+        patience: int = 3, on_iteration: Callable | None = None, on_note: Callable | None = None,
+        prepared: Objective | None = None) -> FitResult:
     """Fit `parameters` ({"fluid.surface_tension": start, ...}) of `case` to `data`.
 
-    optimizer: an optax GradientTransformation on theta = log(value); default
-      `default_optimizer()` (clipped Adam, 10% relative steps decaying by 3% per iteration).
+    method: "gauss-newton" (the default: Levenberg-Marquardt on forward-mode Jacobians, one
+      tangent per parameter; a few iterations, no stored residuals, so no memory that grows with
+      the window) or "adam" (reverse-mode gradients and `optimizer`, an optax
+      GradientTransformation on theta = log(value), default `default_optimizer()`: clipped Adam,
+      10% relative steps decaying by 3% per iteration; many parameters).
+    offset: None (the record reads 0 at the model's 0), {probe: value} (a known offset, removed
+      from the record) or "fit" (one per probe, fitted). time_shift: None, or (lo, hi) s, the
+      window in which the record's clock less the model's is fitted.
+    checkpoint_every: "auto" (chosen for `memory_limit` bytes, default half the device's free
+      memory: `gradient_memory.plan`), None, an int or a nested tuple. compile_limit: seconds a
+      compile may take before the fit is refused. horizon: measure the scene's gradient horizon
+      and say when the window is longer (a note). uncertainty: Gauss-Newton standard errors.
     Stops after `iterations`, or once every theta moved less than `xtol` (relative change of
-    the value) in `patience` consecutive iterations, or with a message when a forward run fails.
-    Returns the parameters (and model) of the lowest loss seen, not the last iterate: a loss of
-    a particle run is piecewise smooth (surface flags switch as a parameter moves), so near the
-    minimum its pathwise gradient can point the optimiser uphill for a while (docs/calibration.md).
-    on_iteration(k, values, loss) is called each iteration (a progress bar, a log)."""
-    import optax
+    the value) in `patience` consecutive iterations (Gauss-Newton: in one), or with a message
+    when a forward run fails. Returns the parameters (and model) of the lowest loss seen, not the
+    last iterate: a loss of a particle run is piecewise smooth (surface flags switch as a
+    parameter moves), so near the minimum its pathwise gradient can point the optimiser uphill
+    for a while (docs/calibration.md). on_iteration(k, values, loss) is called each iteration;
+    on_note(text) with each note (the memory plan, the horizon) before anything compiles.
+    Refuses (ValueError) bad input, a gradient that cannot fit in memory and a compile over
+    `compile_limit`, each in one line. `prepared` (an `objective(...)`) reuses one built and
+    compiled before, for records on the same samples with the same options (several noisy
+    records of one scene)."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"fit: iterations = {iterations!r} must be an integer >= 1")
-    obj = objective(case, data, parameters, window=window, segment_steps=segment_steps,
-                    checkpoint_every=checkpoint_every)
-    if optimizer is None:
-        optimizer = default_optimizer()
-    value_and_grad = jit(jax.value_and_grad(obj.loss, has_aux=True),
-                         ynn_fusions=case.solver.compile.cpu_ynn_fusions)
-    theta = obj.theta0
-    opt_state = optimizer.init(theta)
-    history = {"loss": [], **{n: [] for n in obj.names}, **{f"gradient:{n}": [] for n in obj.names}}
+    if compile_limit is not None and not (isinstance(compile_limit, (int, float)) and compile_limit > 0):
+        raise ValueError(f"fit: compile_limit = {compile_limit!r} must be None or a positive number of seconds")
+    check_parameters(case, parameters)
+    check_data(case, data)
+    windowed, _ = check_options(case, data, window=window, offset=offset, time_shift=time_shift, method=method)
+    notes = []
+
+    def note(text):
+        notes.append(text)
+        if on_note is not None:
+            on_note(text)
     t0 = _time.perf_counter()
-    (loss, (model, bad)), grad = value_and_grad(theta)
-    jax.block_until_ready(grad)
-    compile_seconds = _time.perf_counter() - t0
-    converged, message, quiet = False, f"stopped after {iterations} iterations (not converged)", 0
-    best = (theta, model, np.inf, -1)  # the lowest loss seen: theta, model, loss, iteration
+    obj = prepared or objective(case, data, parameters, window=window, segment_steps=segment_steps,
+                                checkpoint_every=checkpoint_every, memory_limit=memory_limit, offset=offset,
+                                time_shift=time_shift, reverse=method == "adam")
+    if tuple(parameters) != obj.names:
+        raise ValueError(f"fit: the parameters {tuple(parameters)} differ from the prepared objective's {obj.names}")
+    targets = targets_of(obj, windowed)
+    if obj.plan is not None:
+        note(obj.plan.describe())
+    if horizon and obj.segment_steps is None:
+        note(horizon_note(obj.n_steps, *gradient_horizon(case.override(dict(parameters)))))
+    fast = case.solver.compile.cpu_ynn_fusions
+    jacobian = jit(_model_and_jacobian(obj), ynn_fusions=fast)
+    log = _Log(obj.names, case.name if progress else None, iterations, on_iteration)
+    theta = jnp.log(jnp.asarray([parameters[n] for n in obj.names], obj.dtype))
+    try:
+        if method == "adam":
+            value_and_grad = compiled_once(obj, "value_and_grad", jit(jax.value_and_grad(obj.loss, has_aux=True),
+                                                                      ynn_fusions=fast),
+                                           (theta, targets), compile_limit, "the gradient")
+            compile_seconds = _time.perf_counter() - t0
+            best, converged, message = _adam(value_and_grad, targets, theta, optimizer or default_optimizer(), log,
+                                             iterations, xtol, patience)
+        else:
+            readings = compiled_once(obj, "readings", jit(obj.readings, ynn_fusions=fast),
+                                     (theta, jnp.zeros((), obj.dtype)), compile_limit, "the forward run")
+            shift = 0.0
+            if obj.shifts is not None:  # the start's shift: the best on the grid
+                forward = compiled_once(obj, "loss", jit(obj.loss, ynn_fusions=fast), (theta, targets),
+                                        compile_limit, "the forward run")
+                shift = _refined_shift(obj, forward(theta, targets)[1])
+            jac = compiled_once(obj, "jacobian", jacobian, (theta, jnp.zeros((), obj.dtype)), compile_limit,
+                                "the Jacobian")
+            compile_seconds = _time.perf_counter() - t0
+            best, converged, message = _gauss_newton(obj, readings, jac, targets, theta, shift, log, iterations,
+                                                     xtol)
+    finally:
+        log.close()
+    if best is None:
+        raise ValueError(f"fit: {message}")
+    best_loss, theta, aux, best_k = best
+    if 0 <= best_k < len(log.history["loss"]) - 1:
+        message += f"; the result is the lowest loss seen, {best_loss:.4g} at iteration {best_k}"
+    values = {n: float(jnp.exp(theta[i])) for i, n in enumerate(obj.names)}
+    shift = 0.0 if obj.shifts is None else (_refined_shift(obj, aux) if aux.grid is not None else float(aux.shift))
+    if uncertainty:
+        jac = compiled_once(obj, "jacobian", jacobian, (theta, aux.shift), compile_limit, "the Jacobian")
+        (d_theta, d_shift), at = jac(theta, jnp.asarray(shift, obj.dtype))
+    else:
+        at = aux.model
+    at = {k: np.asarray(v, float) for k, v in at.items()}
+    offsets = {k: float(np.nanmean(windowed.values[k] - at[k])) if obj.fit_offset else 0.0 for k in at}
+    known = offset if isinstance(offset, dict) else {}
+    result = FitResult(values, dict(parameters), {k: np.asarray(v) for k, v in log.history.items()}, converged,
+                       message, compile_seconds, 0.0, {k: at[k] + offsets[k] for k in at}, windowed.time,
+                       offsets={k: offsets[k] + known.get(k, 0.0) for k in at},
+                       time_shift=float(shift) if obj.shifts is not None else None, notes=tuple(notes))
+    if uncertainty:
+        _add_uncertainty(result, obj, windowed, targets, aux, d_theta, d_shift, at, offsets, shift)
+    result.wall_seconds = _time.perf_counter() - t0
+    return result
+
+
+class _Log:
+    """A fit's history, its progress bar and the caller's per-iteration hook."""
+
+    def __init__(self, names, bar_name, iterations, on_iteration):
+        self.names, self.on_iteration = names, on_iteration
+        self.history = {"loss": [], **{n: [] for n in names}, **{f"gradient:{n}": [] for n in names}}
+        self.bar = None
+        if bar_name is not None:
+            from .progress import FitProgress
+            self.bar = FitProgress(bar_name, iterations)
+
+    def record(self, k, theta, loss, grad):
+        self.history["loss"].append(float(loss))
+        for i, n in enumerate(self.names):
+            self.history[n].append(float(jnp.exp(theta[i])))
+            self.history[f"gradient:{n}"].append(float(grad[i]))
+        values = {n: self.history[n][-1] for n in self.names}
+        if self.bar is not None:
+            self.bar.advance(values, float(loss))
+        if self.on_iteration is not None:
+            self.on_iteration(k, values, float(loss))
+
+    def failed(self, k, theta) -> str:
+        values = ", ".join(f"{n} = {float(jnp.exp(theta[i])):.6g}" for i, n in enumerate(self.names))
+        return (f"iteration {k}: the forward run at {values} failed (non-finite state or loss, neighbour "
+                "overflow or pressure solve not converged); kept the good parameters of lowest loss")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _model_and_jacobian(obj: Objective):
+    """(theta, shift) -> ((d model / d theta, d model / d shift), model), each by probe: forward mode."""
+    def with_value(theta, shift):
+        r, _ = obj.readings(theta, shift)
+        return r, r
+
+    def model_and_jacobian(theta, shift):
+        jac, at = jax.jacfwd(with_value, argnums=(0, 1), has_aux=True)(theta, shift)
+        return ({k: v[0] for k, v in jac.items()}, {k: v[1] for k, v in jac.items()}), at
+    return model_and_jacobian
+
+
+def _adam(value_and_grad, targets, theta, optimizer, log: _Log, iterations, xtol, patience):
+    """The optax loop. Returns (best, converged, message), best = (loss, theta, Aux, iteration)."""
+    import optax
+    best, converged, message = None, False, f"stopped after {iterations} iterations (not converged)"
+    opt_state, quiet = optimizer.init(theta), 0
     for k in range(iterations):
-        if k:
-            (loss, (model, bad)), grad = value_and_grad(theta)
-        if bool(bad) or not bool(jnp.isfinite(loss)) or not bool(jnp.all(jnp.isfinite(grad))):
-            values = ", ".join(f"{n} = {float(jnp.exp(theta[i])):.6g}" for i, n in enumerate(obj.names))
-            message = (f"iteration {k}: the forward run at {values} failed (non-finite state or loss, neighbour "
-                       "overflow or pressure solve not converged); kept the good parameters of lowest loss")
-            break
-        if float(loss) < best[2]:
-            best = (theta, model, float(loss), k)
-        history["loss"].append(float(loss))
-        for i, n in enumerate(obj.names):
-            history[n].append(float(jnp.exp(theta[i])))
-            history[f"gradient:{n}"].append(float(grad[i]))
-        if on_iteration is not None:
-            on_iteration(k, {n: history[n][-1] for n in obj.names}, float(loss))
+        (loss, aux), grad = value_and_grad(theta, targets)
+        if bool(aux.bad) or not bool(jnp.isfinite(loss)) or not bool(jnp.all(jnp.isfinite(grad))):
+            return best, False, log.failed(k, theta)
+        if best is None or float(loss) < best[0]:
+            best = (float(loss), theta, aux, k)
+        log.record(k, theta, loss, grad)
         updates, opt_state = optimizer.update(grad, opt_state, theta)
         new = optax.apply_updates(theta, updates)
         quiet = quiet + 1 if float(jnp.max(jnp.abs(new - theta))) < xtol else 0
         theta = new
         if quiet >= patience:
-            if history["loss"][-1] < history["loss"][0] or k == 0:
-                converged, message = True, f"converged after {k + 1} iterations (relative steps below {xtol})"
-            else:  # small steps without any progress: noise, not a minimum
-                message = (f"stalled after {k + 1} iterations: the steps fell below {xtol} but the loss did not "
-                           f"fall ({history['loss'][0]:.4g} -> {history['loss'][-1]:.4g}); the gradient is not "
-                           "informative over this window (shorten it, or use segment_steps: docs/calibration.md)")
+            converged, message = _settled(log.history, k, xtol)
             break
-    theta, model, best_loss, best_k = best
-    if 0 <= best_k < len(history["loss"]) - 1:
-        message += f"; the result is the lowest loss seen, {best_loss:.4g} at iteration {best_k}"
-    return FitResult({n: float(jnp.exp(theta[i])) for i, n in enumerate(obj.names)}, dict(parameters),
-                     {k: np.asarray(v) for k, v in history.items()}, converged, message, compile_seconds,
-                     _time.perf_counter() - t0, {k: np.asarray(v) for k, v in model.items()})
+    return best, converged, message
+
+
+def _gauss_newton(obj: Objective, readings, jacobian, targets, theta, shift, log: _Log, iterations, xtol):
+    """Levenberg-Marquardt on (theta, shift where fitted), the offsets projected out: a step is
+    taken only where it lowers the loss, the damping raised until one does. Returns (best,
+    converged, message)."""
+    lo, hi = (obj.shifts[0], obj.shifts[-1]) if obj.shifts is not None else (0.0, 0.0)
+    p = len(obj.names)
+
+    def evaluate(theta, shift):
+        at, bad = readings(theta, jnp.asarray(shift, obj.dtype))
+        loss, offsets = _misfit(obj, targets, at)
+        return loss, Aux(at, bad, shift, offsets, None)
+    best, message = None, f"stopped after {iterations} iterations (not converged)"
+    loss, aux = evaluate(theta, shift)
+    damping = 1e-3
+    for k in range(iterations):
+        if bool(aux.bad) or not np.isfinite(loss):
+            return best, False, log.failed(k, theta)
+        if best is None or loss < best[0]:
+            best = (loss, theta, aux, k)
+        (d_theta, d_shift), _ = jacobian(theta, jnp.asarray(aux.shift, obj.dtype))
+        g, h = _normal_equations(obj, targets, aux, d_theta, d_shift if obj.shifts is not None else None)
+        log.record(k, theta, loss, g)
+        for _ in range(10):
+            delta = -np.linalg.solve(h + damping * np.diag(np.diag(h)) + 1e-12 * np.eye(len(g)), g)
+            trial = theta + jnp.asarray(delta[:p], obj.dtype)
+            trial_shift = float(np.clip(aux.shift + delta[p], lo, hi)) if obj.shifts is not None else 0.0
+            trial_loss, trial_aux = evaluate(trial, trial_shift)
+            if not bool(trial_aux.bad) and np.isfinite(trial_loss) and trial_loss <= loss:
+                theta, loss, aux, damping = trial, trial_loss, trial_aux, max(damping / 3, 1e-9)
+                break
+            damping *= 4
+        else:
+            return best, True, f"converged after {k + 1} iterations (no Gauss-Newton step lowers the loss)"
+        if float(np.max(np.abs(delta[:p]))) < xtol and (obj.shifts is None or abs(delta[p]) < 0.01 * obj.dt):
+            if loss < best[0]:
+                best = (loss, theta, aux, k + 1)
+            return best, True, f"converged after {k + 1} iterations (relative steps below {xtol})"
+    return best, False, message
+
+
+def _misfit(obj: Objective, targets, at):
+    """The loss of model readings `at` (numpy, float64) and the profiled offsets."""
+    total, offsets = 0.0, {}
+    for k, target in targets.items():
+        on = np.isfinite(obj.data.values[k])
+        diff = (np.asarray(target, float) - np.asarray(at[k], float))[on]
+        offsets[k] = float(diff.mean()) if obj.fit_offset else 0.0
+        total += float(np.sum((diff - offsets[k]) ** 2)) / (on.sum() * _scale(obj, k))
+    return total, offsets
+
+
+def _scale(obj: Objective, probe: str) -> float:
+    return float(np.nanvar(obj.data.values[probe])) or 1.0
+
+
+def _add_uncertainty(result: FitResult, obj, windowed, targets, aux, d_theta, d_shift, at, offsets, shift):
+    """Standard errors and correlation into `result`, and what they cannot vouch for into its message."""
+    values = result.parameters
+    u = _uncertainty(obj, windowed, values, d_theta, d_shift, at, offsets, shift)
+    result.uncertainty = dict(zip(u.names, (float(x) for x in u.standard_errors)))
+    result.correlation, result.estimated, result.noise = u.correlation, u.names, u.noise
+    if u.message:
+        result.message += f"; {u.message}"
+    # the standard errors hold at a minimum: say how far one Gauss-Newton step would still go
+    g, h = _normal_equations(obj, targets, aux, d_theta)
+    try:
+        step = -np.linalg.solve(h, g)
+    except np.linalg.LinAlgError:
+        return
+    far = [(n, values[n] * step[i], abs(values[n] * step[i]) / result.uncertainty[n])
+           for i, n in enumerate(obj.names) if 0 < result.uncertainty[n] < abs(values[n] * step[i])]
+    if far:
+        result.message += ("; not at the loss's minimum yet: a Gauss-Newton step would move " +
+                           ", ".join(f"{n} by {d:+.3g} ({k:.1f} standard errors)" for n, d, k in far) +
+                           " (more iterations, or method='gauss-newton')")
+
+
+def _settled(history, k, xtol):
+    if history["loss"][-1] < history["loss"][0] or k == 0:
+        return True, f"converged after {k + 1} iterations (relative steps below {xtol})"
+    # small steps without any progress: noise, not a minimum
+    return False, (f"stalled after {k + 1} iterations: the steps fell below {xtol} but the loss did not fall "
+                   f"({history['loss'][0]:.4g} -> {history['loss'][-1]:.4g}); the gradient is not informative over "
+                   "this window (shorten it, or use segment_steps: docs/calibration.md)")
+
+
+def _normal_equations(obj: Objective, targets, aux: Aux, d_theta, d_shift=None):
+    """Gauss-Newton's gradient g and matrix H of the loss in theta (and the shift, where given),
+    the offsets profiled out (each probe's Jacobian less its mean where they are fitted)."""
+    g = h = 0.0
+    for k, target in targets.items():
+        on = np.isfinite(obj.data.values[k])
+        r = (np.asarray(aux.model[k], float) + float(aux.offsets[k]) - np.asarray(target, float))[on]
+        jk = np.asarray(d_theta[k], float)[on]
+        if d_shift is not None:
+            jk = np.concatenate([jk, np.asarray(d_shift[k], float)[on][:, None]], axis=1)
+        if obj.fit_offset:
+            jk = jk - jk.mean(0)
+        w = 1.0 / (on.sum() * _scale(obj, k))
+        g = g + 2 * w * jk.T @ r
+        h = h + 2 * w * jk.T @ jk
+    return g, h
+
+
+def _refined_shift(obj: Objective, aux: Aux) -> float:
+    """The best grid shift refined by the parabola through it and its neighbours."""
+    grid, s = np.asarray(aux.grid, float), obj.shifts
+    j = int(np.argmin(grid))
+    if 0 < j < len(grid) - 1:
+        a, b, c = grid[j - 1: j + 2]
+        curvature = a - 2 * b + c
+        if curvature > 0:
+            return float(s[j] + 0.5 * (a - c) / curvature * (s[1] - s[0]))
+    return float(s[j])
+
+
+def _uncertainty(obj, windowed, values, d_theta, d_shift, at, offsets, shift) -> Uncertainty:
+    """Gauss-Newton standard errors of the parameters (value units), the shift and the offsets."""
+    probes = list(at)
+    names = list(obj.names) + (["time_shift"] if obj.shifts is not None else []) + \
+        ([f"offset:{k}" for k in probes] if obj.fit_offset else [])
+    estimates = [values[n] for n in obj.names] + ([shift] if obj.shifts is not None else []) + \
+        ([offsets[k] for k in probes] if obj.fit_offset else [])
+    rows, residuals, which = [], [], []
+    for i, k in enumerate(probes):
+        on = np.isfinite(windowed.values[k])
+        cols = [np.asarray(d_theta[k], float)[on] / np.asarray([values[n] for n in obj.names])]
+        if obj.shifts is not None:
+            cols.append(np.asarray(d_shift[k], float)[on][:, None])
+        if obj.fit_offset:
+            cols.append(np.eye(len(probes))[i][None, :].repeat(on.sum(), 0))
+        rows.append(np.concatenate(cols, axis=1))
+        residuals.append(at[k][on] + offsets[k] - windowed.values[k][on])
+        which.append(np.full(on.sum(), i))
+    return gauss_newton(names, estimates, np.concatenate(rows), np.concatenate(residuals), np.concatenate(which),
+                        probes)
 
 
 def write(path, result: FitResult, case: Case, data: ProbeData):
-    """fit.h5: /config (the fitted case as TOML), /history/*, /data/*, /model/*, attributes."""
+    """fit.h5: /config (the fitted case as TOML), /history/*, /data/*, /model/*, /uncertainty/*
+    (one standard error per estimate, in its unit), /correlation (attribute `names`),
+    /offset/<probe>, attributes (messages, notes, start and fitted values, time shift)."""
     with h5py.File(path, "w") as f:
         write_config(f, result.case(case))
         f.attrs["converged"] = result.converged
         f.attrs["message"] = result.message
         f.attrs["data_source"] = data.source
+        f.attrs["notes"] = "\n".join(result.notes)
+        if result.time_shift is not None:
+            f.attrs["time_shift"] = result.time_shift
         for n in result.parameters:
             f.attrs[f"start:{n}"] = result.start[n]
             f.attrs[f"fitted:{n}"] = result.parameters[n]
@@ -312,46 +418,18 @@ def write(path, result: FitResult, case: Case, data: ProbeData):
         d = f.create_group("data")
         d.create_dataset("time", data=data.time)
         m = f.create_group("model")
+        m.create_dataset("time", data=data.time if result.time is None else result.time)
         for k, v in data.values.items():
             d.create_dataset(k, data=v)
             m.create_dataset(k, data=result.model[k])
-
-
-def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:
-    """The per-step log growth of a random position tangent carried along the case's trajectory
-    by forward-mode differentiation of the step (renormalised each step): a finite-time Lyapunov
-    exponent of the discrete particle dynamics. Its mean lambda over the later steps sets how
-    long a window's exact gradient stays informative: over k steps, particle-scale sensitivity
-    is amplified by about e^(lambda k) (docs/calibration.md has lambda for the shipped scenes).
-    Norm: |dr| / l0 and |du| dt / l0 together. Returns (n_steps,) log growth factors."""
-    setup = case.build()
-    scene, model, state, params = setup.scene, setup.model, setup.start, setup.params
-    _, step_fn = stepper(model)
-    neighbors = allocate(model, state, headroom=64)
-    l0, dt = scene.l0, case.time.dt
-
-    # a step that reads the last pressure (Solver.reads_last_pressure) carries the pressure's
-    # tangent as well; the norm stays that of the particles
-    def advance(state, neighbors, tangent):
-        def f(r, u, p):
-            new, _, _ = step_fn(state._replace(position=r, velocity=u, pressure=p), neighbors, params)
-            return new.position, new.velocity, new.pressure
-        new, nb, _ = step_fn(state, neighbors, params)
-        _, t = jax.jvp(f, (state.position, state.velocity, state.pressure), tangent)
-        if not model.solver.reads_last_pressure:
-            t = (t[0], t[1], jnp.zeros_like(t[2]))
-        norm = jnp.sqrt(jnp.sum(t[0] ** 2) / l0**2 + jnp.sum(t[1] ** 2) * (dt / l0) ** 2)
-        return new, nb, tuple(x / norm for x in t), jnp.log(norm)
-
-    advance = jit(advance, ynn_fusions=model.solver.compile.cpu_ynn_fusions)
-    r = jax.random.normal(jax.random.PRNGKey(seed), state.position.shape, state.position.dtype)
-    r = r.at[scene.n_fluid:].set(0.0)
-    tangent = (r / (jnp.sqrt(jnp.sum(r**2)) / l0), jnp.zeros_like(state.velocity), jnp.zeros_like(state.pressure))
-    logs = []
-    for _ in range(n_steps):
-        state, neighbors, tangent, g = advance(state, neighbors, tangent)
-        logs.append(float(g))
-    return np.asarray(logs)
+        o = f.create_group("offset")
+        for k, v in result.offsets.items():
+            o.create_dataset(k, data=v)
+        u = f.create_group("uncertainty")
+        for k, v in result.uncertainty.items():
+            u.create_dataset(k, data=v)
+        if result.correlation is not None and len(result.estimated) > 1:
+            f.create_dataset("correlation", data=result.correlation).attrs["names"] = list(result.estimated)
 
 
 def parameter_starts(items):

@@ -67,8 +67,22 @@ def _parser():
                          "`fluid.surface_tension` or short)")
     ft.add_argument("--window", default=None, metavar="T0:T1", help="fit only data with T0 <= t <= T1 [s]")
     ft.add_argument("--iterations", type=int, default=40, help="optimiser iterations at most (default 40)")
+    ft.add_argument("--method", choices=("gauss-newton", "adam"), default="gauss-newton",
+                    help="Gauss-Newton on forward-mode Jacobians (default; few parameters) or Adam on reverse-mode "
+                         "gradients")
+    ft.add_argument("--fit-offset", action="store_true", help="fit each probe's offset (its reading at the model's 0)")
+    ft.add_argument("--offset", action="append", default=[], metavar="PROBE=VALUE",
+                    help="a known offset removed from a probe's record (its unit; repeatable)")
+    ft.add_argument("--time-shift", default=None, metavar="LO:HI",
+                    help="fit the record's clock less the model's within LO..HI [s]")
     ft.add_argument("--segment-steps", type=int, default=None, metavar="K",
                     help="truncate the gradient into segments of K steps (long windows; docs/calibration.md)")
+    ft.add_argument("--checkpoint-every", default="auto", metavar="auto|K|K1,K2",
+                    help="reverse mode's checkpoint blocks (Adam): chosen for the memory there is (auto), or given")
+    ft.add_argument("--memory-limit", default=None, metavar="SIZE",
+                    help="memory the gradient may use, e.g. 4GB (default half the device's free memory)")
+    ft.add_argument("--compile-limit", type=float, default=None, metavar="S",
+                    help="refuse the fit if compiling takes longer than S seconds")
     ft.add_argument("-o", "--output", default=None, help="output folder (default results/NAME-fit)")
     ft.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     ft.add_argument("--quiet", action="store_true", help="no per-iteration lines")
@@ -214,21 +228,63 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def cmd_fit(args) -> int:
+def _interval(option: str, text: str | None, what: str):
+    """'A:B' as two finite floats A < B, or None."""
     import math
+    if not text:
+        return None
+    lo, _, hi = text.partition(":")
+    try:
+        pair = (float(lo), float(hi))
+    except ValueError:
+        raise BadInput(f"{option}: {text!r} must be {what}") from None
+    if not (math.isfinite(pair[0]) and math.isfinite(pair[1]) and pair[1] > pair[0]):
+        raise BadInput(f"{option}: {text!r} must have its first value below its second")
+    return pair
+
+
+def _memory(text: str | None):
+    """'4GB', '500MB', '2e9' as bytes, or None."""
+    import re
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*([0-9.]+(?:[eE][-+]?[0-9]+)?)\s*([kmgt]?b?)\s*", text.lower())
+    if not match or float(match[1]) <= 0:
+        raise BadInput(f"--memory-limit: {text!r} must be a positive size such as 4GB, 500MB or a number of bytes")
+    return float(match[1]) * {"k": 1e3, "m": 1e6, "g": 1e9, "t": 1e12}.get(match[2][:1], 1.0)
+
+
+def _checkpoints(text: str):
+    if text == "auto":
+        return "auto"
+    if text == "none":
+        return None
+    try:
+        levels = tuple(int(k) for k in text.split(","))
+    except ValueError:
+        raise BadInput(f"--checkpoint-every: {text!r} must be auto, none, K or K1,K2 (decreasing)") from None
+    return levels[0] if len(levels) == 1 else levels
+
+
+def cmd_fit(args) -> int:
     try:
         case = resolve_case(args.case, args.set)
         from .calibrate import parameter_starts
         parameters = parameter_starts(args.param)
-        window = None
-        if args.window:
-            lo, _, hi = args.window.partition(":")
+        window = _interval("--window", args.window, "T0:T1 in seconds")
+        time_shift = _interval("--time-shift", args.time_shift, "LO:HI in seconds")
+        memory_limit = _memory(args.memory_limit)
+        checkpoints = _checkpoints(args.checkpoint_every)
+        offsets = {}
+        for item in args.offset:
+            name, eq, value = item.partition("=")
             try:
-                window = (float(lo), float(hi))
+                offsets[name.strip()] = float(value)
             except ValueError:
-                raise BadInput(f"--window: {args.window!r} must be T0:T1 in seconds") from None
-            if not (math.isfinite(window[0]) and math.isfinite(window[1]) and window[1] > window[0]):
-                raise BadInput(f"--window: {args.window!r} must have T0 < T1")
+                raise BadInput(f"--offset: {item!r} must be PROBE=VALUE with a number") from None
+        if offsets and args.fit_offset:
+            raise BadInput("--offset and --fit-offset: give a known offset or fit it, not both")
+        offset = "fit" if args.fit_offset else (offsets or None)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
     if args.iterations < 1:
@@ -238,19 +294,18 @@ def cmd_fit(args) -> int:
         data = calibrate.load_data(args.data, args.probe)
         calibrate.check_parameters(case, parameters)  # before anything compiles: bad input answers at once
         calibrate.check_data(case, data)
+        calibrate.check_options(case, data, window=window, offset=offset, time_shift=time_shift, method=args.method)
     except ValueError as e:
         return _fail(str(e))
     out = Path(args.output or f"results/{case.name}-fit")
     out.mkdir(parents=True, exist_ok=True)
     from .plots import plot_fit
-
-    def report(k, values, loss):
-        if not args.quiet:
-            print(f"iteration {k:3d}  loss {loss:.4e}  " + "  ".join(f"{n} = {v:.6g}" for n, v in values.items()),
-                  flush=True)
     try:
-        result = calibrate.fit(case, data, parameters, iterations=args.iterations, window=window,
-                               segment_steps=args.segment_steps, on_iteration=report)
+        result = calibrate.fit(case, data, parameters, iterations=args.iterations, method=args.method, window=window,
+                               segment_steps=args.segment_steps, checkpoint_every=checkpoints,
+                               memory_limit=memory_limit, compile_limit=args.compile_limit, offset=offset,
+                               time_shift=time_shift, progress=not args.quiet,
+                               on_note=None if args.quiet else (lambda text: print(f"note: {text}", flush=True)))
     except ValueError as e:
         return _fail(str(e))
     path = out / "fit.h5"
@@ -258,8 +313,10 @@ def cmd_fit(args) -> int:
     from .io import case_text
     (out / "fitted.toml").write_text(case_text(result.case(case)))
     pngs = plot_fit(path, out)
-    print(f"{case.name}: {result.message}; " + ", ".join(f"{n} = {v:.6g} (start {result.start[n]:.6g})"
-                                                         for n, v in result.parameters.items()))
+    print(f"{case.name}: {result.message}")
+    summary = result.summary()
+    for line, name in zip(summary, [*result.parameters, *[None] * len(summary)]):
+        print(f"  {line}" + (f" (start {result.start[name]:.6g})" if name in result.start else ""))
     print(f"results: {path}, {out / 'fitted.toml'} (compile {result.compile_seconds:.1f} s, "
           f"total {result.wall_seconds:.1f} s)")
     for p in pngs:

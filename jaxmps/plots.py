@@ -173,8 +173,8 @@ def plot_sweep(path, out_dir=None, grown_rate: float = 0.02) -> list[Path]:
 
 
 def plot_fit(path, out_dir=None) -> list[Path]:
-    """fit.png from a fit file (calibrate.write): loss and parameters against iteration, and the
-    data beside the fitted model."""
+    """fit.png from a fit file (calibrate.write): the loss against iteration, each parameter's
+    path with its fitted value's 2-standard-error band, and the data beside the fitted model."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -185,25 +185,32 @@ def plot_fit(path, out_dir=None) -> list[Path]:
         h = {k: f["history"][k][:] for k in f["history"]}
         names = [k for k in h if k != "loss" and not k.startswith("gradient:")]
         probes = [k for k in f["data"] if k != "time"]
-        fig, axes = plt.subplots(1, 2 + len(probes), figsize=(4.5 * (2 + len(probes)), 3.6), squeeze=False)
+        se = {k: float(f["uncertainty"][k][()]) for k in f["uncertainty"]} if "uncertainty" in f else {}
+        fig, axes = plt.subplots(1, 1 + len(names) + len(probes), figsize=(4.2 * (1 + len(names) + len(probes)), 3.6),
+                                 squeeze=False)
         ax = axes[0, 0]
         ax.semilogy(h["loss"], "k.-")
         ax.set_xlabel("iteration")
         ax.set_ylabel("loss (mean square misfit / data variance)")
-        ax = axes[0, 1]
-        for n in names:
-            ax.plot(h[n] / h[n][0], ".-", label=f"{n} (start {h[n][0]:.4g})")
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("value / start value")
-        ax.legend(fontsize=7)
+        for ax, n in zip(axes[0, 1:], names):
+            fitted = float(f.attrs.get(f"fitted:{n}", h[n][-1]))
+            ax.plot(h[n], "b.-", label="path")
+            if np.isfinite(se.get(n, np.nan)):
+                ax.axhspan(fitted - 2 * se[n], fitted + 2 * se[n], color="tab:orange", alpha=0.35,
+                           label=f"fitted {fitted:.4g} +- 2 x {se[n]:.2g}")
+            ax.axhline(fitted, color="tab:orange", lw=1)
+            ax.set_xlabel("iteration")
+            ax.set_ylabel(n)
+            ax.legend(fontsize=7)
         t = f["data/time"][:]
-        for ax, p in zip(axes[0, 2:], probes):
+        tm = f["model/time"][:] if "time" in f["model"] else t
+        for ax, p in zip(axes[0, 1 + len(names):], probes):
             ax.plot(t, f["data"][p][:], "k.", ms=3, label="data")
-            ax.plot(t, f["model"][p][:], "r-", label="fitted model")
-            ax.set_xlabel("t [s]")
+            ax.plot(tm, f["model"][p][:], "r-", label="fitted model")
+            ax.set_xlabel("t [s] (the record's clock)")
             ax.set_ylabel(p)
             ax.legend(fontsize=7)
-        fig.suptitle(str(f.attrs["message"]), fontsize=9)
+        fig.suptitle(str(f.attrs["message"])[:160], fontsize=8)
     fig.tight_layout()
     out = out_dir / "fit.png"
     fig.savefig(out, dpi=110)

@@ -58,3 +58,19 @@ class Interrupts:
         for s, h in self._old.items():
             signal.signal(s, h)
         return False
+
+
+class FitProgress:
+    """One tqdm bar over a fit's iterations, showing the loss and the current values."""
+
+    def __init__(self, name, iterations):
+        from tqdm.auto import tqdm
+        self.bar = tqdm(total=iterations, desc=f"{name} fit", unit="it")
+
+    def advance(self, values: dict, loss: float):
+        shown = ", ".join(f"{n.rpartition('.')[2]}={v:.5g}" for n, v in values.items())
+        self.bar.set_postfix_str(f"loss={loss:.3e}, {shown}")
+        self.bar.update(1)
+
+    def close(self):
+        self.bar.close()

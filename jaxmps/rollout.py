@@ -15,8 +15,11 @@ def rollout(step_fn, probes, state, neighbors, params, n_steps: int, *, checkpoi
 
     checkpoint_every: rematerialise in blocks of this many steps (`jax.checkpoint` on each
       block): reverse mode then stores one state per block and recomputes the block's steps,
-      so memory grows as n_steps / k + k states instead of n_steps (measured in
-      benchmarks/gradient_cost.py), for about one extra forward pass of compute.
+      so memory grows as n_steps / k states + k steps' residuals instead of n_steps steps'
+      residuals (measured in benchmarks/gradient_cost.py), for about one extra forward pass of
+      compute. A decreasing tuple (k1, k2, ...) nests the blocks:
+      blocks of k1 steps made of checkpointed blocks of k2, for one more forward pass per level
+      (`gradient_memory.plan` picks them for a memory budget).
     segment_steps: cut the derivative's path through the state every this many steps
       (`lax.stop_gradient` of the carried state): the gradient then holds each segment's start
       as given and sees only what the parameters do within a segment. The forward values are
@@ -24,11 +27,11 @@ def rollout(step_fn, probes, state, neighbors, params, n_steps: int, *, checkpoi
       dynamics' tangent grows by a factor e^(lambda k) over k steps (docs/calibration.md).
 
     Returns (final state, {probe name: (n_steps,)}, Diagnostics of (n_steps,), overflow flag)."""
-    for name, v in (("checkpoint_every", checkpoint_every), ("segment_steps", segment_steps),
-                    ("n_steps", n_steps)):
+    for name, v in (("segment_steps", segment_steps), ("n_steps", n_steps)):
         if v is not None and not (isinstance(v, int) and v >= 1):
             raise ValueError(f"rollout: {name} = {v!r} must be {'None or ' if name != 'n_steps' else ''}"
                              "an integer >= 1")
+    checkpoint_levels(checkpoint_every)
 
     def body(carry, k):
         st, nb = carry
@@ -41,16 +44,37 @@ def rollout(step_fn, probes, state, neighbors, params, n_steps: int, *, checkpoi
     def steps(carry, ks):
         return jax.lax.scan(body, carry, ks)
 
-    ks = jnp.arange(n_steps)
-    carry = (state, neighbors)
-    if checkpoint_every is None or checkpoint_every >= n_steps:
-        carry, out = steps(carry, ks)
-    else:
-        blocks, rest = divmod(n_steps, checkpoint_every)
-        carry, out = jax.lax.scan(jax.checkpoint(steps), carry, ks[: blocks * checkpoint_every].reshape(blocks, -1))
-        out = jax.tree_util.tree_map(lambda a: a.reshape(-1, *a.shape[2:]), out)
-        if rest:
-            carry, tail = steps(carry, ks[blocks * checkpoint_every:])
-            out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), out, tail)
+    def blocks_of(levels):
+        """The steps `ks` in checkpointed blocks of levels[0] steps, each block in blocks of
+        levels[1], and so on; the steps after the last whole block run in the next level's blocks."""
+        def run(carry, ks):
+            if not levels:
+                return steps(carry, ks)
+            k, inner = levels[0], blocks_of(levels[1:])
+            if k >= ks.shape[0]:
+                return inner(carry, ks)
+            blocks, rest = divmod(ks.shape[0], k)
+            carry, out = jax.lax.scan(jax.checkpoint(inner), carry, ks[: blocks * k].reshape(blocks, k))
+            out = jax.tree_util.tree_map(lambda a: a.reshape(-1, *a.shape[2:]), out)
+            if rest:
+                carry, tail = inner(carry, ks[blocks * k:])
+                out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), out, tail)
+            return carry, out
+        return run
+
+    levels = checkpoint_levels(checkpoint_every)
+    carry, out = blocks_of(levels)((state, neighbors), jnp.arange(n_steps))
     (state, neighbors), (readings, diags) = carry, out
     return state, readings, diags, neighbors.did_buffer_overflow
+
+
+def checkpoint_levels(checkpoint_every) -> tuple:
+    """`checkpoint_every` (None, an int, or a decreasing tuple of ints) as a tuple of block lengths."""
+    if checkpoint_every is None:
+        return ()
+    levels = tuple(checkpoint_every) if isinstance(checkpoint_every, (tuple, list)) else (checkpoint_every,)
+    if not levels or not all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in levels) \
+            or any(a <= b for a, b in zip(levels, levels[1:])):
+        raise ValueError(f"rollout: checkpoint_every = {checkpoint_every!r} must be None, an integer >= 1, or a "
+                         "decreasing tuple of them (nested blocks)")
+    return levels

@@ -2,6 +2,7 @@
 layout, --set in /config, an interrupt that keeps every completed chunk, a bit-identical
 --resume, bad input before any compile, and the XDMF read by ParaView's own reader."""
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -255,11 +256,19 @@ def test_fit_writes_history_fitted_case_and_plot(tmp_path):
     r = cli("fit", "drop-coarse-2d", "--data", "truth/run.h5", "--param", "surface_tension=0.1",
             "--iterations", "2", "-o", "fit", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert "iteration   1" in r.stdout
+    assert "drop-coarse-2d fit:" in r.stderr  # the progress bar over iterations
+    assert "note: the window's 40 steps" in r.stdout  # the gradient horizon, said before compiling
+    assert re.search(r"surface_tension = 0\.0\d+ \+- [0-9.e-]+ N/m \(start 0\.1\)", r.stdout), r.stdout
     for name in ("fit.h5", "fitted.toml", "fit.png"):
         assert (tmp_path / "fit" / name).is_file(), name
     import h5py
     with h5py.File(tmp_path / "fit/fit.h5") as f:
         assert len(f["history/loss"]) == 2 and f["history/loss"][1] < f["history/loss"][0]
+        assert f["uncertainty/fluid.surface_tension"][()] > 0
     r = cli("fit", "drop-coarse-2d", "--data", "truth/run.h5", "--param", "heave_omega=8", cwd=tmp_path)
     assert r.returncode == 2 and "has no heave" in r.stderr
+    # reverse mode that cannot fit in the memory given: one line, exit 2, before any compile
+    r = cli("fit", "drop-coarse-2d", "--data", "truth/run.h5", "--param", "surface_tension=0.1", "--method", "adam",
+            "--memory-limit", "1MB", cwd=tmp_path)
+    assert r.returncode == 2 and "the gradient over 40 steps needs about" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1

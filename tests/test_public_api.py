@@ -14,7 +14,7 @@ def test_import_is_cheap_and_names_load_on_use():
     code = "import sys, jaxmps; assert 'jax' not in sys.modules; jaxmps.Simulation; assert 'jax' in sys.modules"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
     for name in ("cases", "Case", "Simulation", "Setup", "Rollout", "Params", "stepper", "rollout", "allocate",
-                 "sweep", "fit", "load_data", "theory", "casefile"):
+                 "sweep", "fit", "load_data", "gradient_plan", "theory", "casefile"):
         assert getattr(jaxmps, name) is not None and name in dir(jaxmps)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         jaxmps.nope
