@@ -139,8 +139,11 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     targets = targets_of(obj, windowed)
     if obj.plan is not None:
         note(obj.plan.describe())
+    beyond = 0.0  # how many gradient horizons the window spans, where it spans more than one
     if horizon and obj.segment_steps is None:
-        note(horizon_note(obj.n_steps, *gradient_horizon(case.override(dict(parameters)))))
+        lam, steps = gradient_horizon(case.override(dict(parameters)))
+        note(horizon_note(obj.n_steps, lam, steps))
+        beyond = obj.n_steps / steps if obj.n_steps > steps else 0.0
     fast = case.solver.compile.cpu_ynn_fusions
     jacobian = jit(_model_and_jacobian(obj), ynn_fusions=fast)
     log = _Log(obj.names, case.name if progress else None, iterations, on_iteration)
@@ -171,7 +174,13 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     if best is None:
         raise ValueError(f"fit: {message}")
     best_loss, theta, aux, best_k = best
-    if 0 <= best_k < len(log.history["loss"]) - 1:
+    losses = log.history["loss"]
+    if beyond and best_loss > 0.9 * losses[0]:  # small steps, no progress: an exploding Jacobian, not a minimum
+        converged, message = False, (f"stalled after {len(losses)} iterations: the loss did not fall "
+                                     f"({losses[0]:.4g} -> {best_loss:.4g}) over a window {beyond:.1f} times the "
+                                     "gradient horizon, where the exact derivative follows particle-scale sensitivity "
+                                     "(the notes say what to change)")
+    if 0 <= best_k < len(losses) - 1:
         message += f"; the result is the lowest loss seen, {best_loss:.4g} at iteration {best_k}"
     values = {n: float(jnp.exp(theta[i])) for i, n in enumerate(obj.names)}
     shift = 0.0 if obj.shifts is None else (_refined_shift(obj, aux) if aux.grid is not None else float(aux.shift))

@@ -308,6 +308,11 @@ def cmd_fit(args) -> int:
                                on_note=None if args.quiet else (lambda text: print(f"note: {text}", flush=True)))
     except ValueError as e:
         return _fail(str(e))
+    except Exception as e:  # XLA failing at run time (out of memory after all): one line, not a traceback
+        if type(e).__name__ != "JaxRuntimeError":
+            raise
+        return _fail(f"fit: {str(e).splitlines()[0][:300]}; give --memory-limit below what there is free, so "
+                     "that more checkpoints are planned, or shorten the window (--window)")
     path = out / "fit.h5"
     calibrate.write(path, result, case, data)
     from .io import case_text

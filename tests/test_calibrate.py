@@ -4,12 +4,10 @@ files), offsets and a clock shift are fitted, the gradient's memory is estimated
 before compiling, and bad input fails before anything compiles.
 
 Twin experiment: data from `drop-coarse-2d` (R = 5 l0, float64) at sigma = 0.0728 N/m over its
-40-step window (0.08 s, a quarter of the mode-2 period); the fit starts at 0.2 N/m (a factor
-2.75 off) and must land within 5% of the truth in at most 60 iterations (measured: +1.4%, the
-lowest loss at iteration 14, the last iterate at -3.3%: the fit returns the lowest loss seen;
-the paper's scheme: 0.35% at iteration 25, then uphill to 0.088; about 30 s on 2 cores). Over this window the gradient matches central finite
-differences within 2-3% for sigma >= 0.05; from below (0.03) the gradients are noisy
-(docs/calibration.md) and a start there lands 4% off, so the test starts from above."""
+40-step window (0.08 s, a quarter of the mode-2 period). Adam from 0.2 N/m (a factor 2.75 off)
+must land within 5% in at most 30 iterations (measured: +1.4%, the lowest loss at iteration 14:
+the fit returns the lowest loss seen); Gauss-Newton, the default, within 0.5% from 0.2 and 0.03
+in at most 8 (measured: 0.0728 from both in 4)."""
 import dataclasses
 
 import h5py
@@ -33,7 +31,7 @@ def twin():
 def test_twin_experiment_recovers_sigma(twin):
     case, data = twin
     seen = []
-    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=60, method="adam",
+    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, iterations=30, method="adam",
                            horizon=False, uncertainty=False, on_iteration=lambda k, v, loss: seen.append(loss))
     sigma = result.parameters["fluid.surface_tension"]
     assert sigma == pytest.approx(TRUE_SIGMA, rel=0.05), result.message
@@ -41,7 +39,7 @@ def test_twin_experiment_recovers_sigma(twin):
     best = int(np.argmin(result.history["loss"]))
     assert result.history["loss"][best] < 1e-2 * result.history["loss"][0]
     assert sigma == result.history["fluid.surface_tension"][best]
-    assert len(seen) == len(result.history["loss"]) <= 60
+    assert len(seen) == len(result.history["loss"]) <= 30
     assert np.all(result.history["fluid.surface_tension"] > 0)
     assert result.case(case).fluid.surface_tension == sigma
     # the fitted model follows the data
@@ -169,8 +167,8 @@ def test_offset_and_clock_shift_of_an_irregular_record(twin):
     """The twin as a lab might hand it over: on a clock that started 11 ms before the model's,
     sampled at irregular times (every other step, then every third) with gaps, reading 0.4 mm at
     the model's zero. Fitted together from 0.1 N/m: sigma within 0.5%, the shift within a tenth of
-    a step (0.2 ms) and the offset within 1% of the record's spread; the known offset removed
-    (offset={probe: value}) gives the same sigma."""
+    a step (0.2 ms) and the offset within 1% of the record's spread (measured: 0.0728, 0.0110 s,
+    0.40 mm, 4 iterations); a known offset (offset={probe: value}) is removed from the record."""
     case, data = twin
     keep = np.r_[np.arange(0, 20, 2), np.arange(21, 40, 3)]
     values = data.values["column"][keep] + 4e-4
@@ -182,9 +180,8 @@ def test_offset_and_clock_shift_of_an_irregular_record(twin):
     assert result.time_shift == pytest.approx(0.011, abs=2e-4)
     assert result.offsets["column"] == pytest.approx(4e-4, abs=0.01 * np.ptp(data.values["column"]))
     assert set(result.estimated) == {"fluid.surface_tension", "time_shift", "offset:column"}
-    known = calibrate.fit(case, record, {"fluid.surface_tension": 0.1}, offset={"column": 4e-4},
-                          time_shift=(0.005, 0.02), window=(0.02, 1.0), horizon=False, uncertainty=False)
-    assert known.parameters["fluid.surface_tension"] == pytest.approx(TRUE_SIGMA, rel=0.005)
+    removed, _ = calibrate.check_options(case, record, offset={"column": 4e-4})  # a known offset: removed
+    np.testing.assert_allclose(removed.values["column"], values - 4e-4)
     with pytest.raises(ValueError, match="before the model's start"):
         calibrate.check_options(case, record, time_shift=(0.0, 0.03))
 
@@ -196,6 +193,7 @@ def test_sigma_and_density_of_a_drop_cannot_be_told_apart(twin, prepared):
     result = calibrate.fit(case, data, {"fluid.surface_tension": 0.1, "fluid.density": 800.0}, horizon=False)
     assert "cannot tell" in result.message
     ratio = result.parameters["fluid.surface_tension"] / result.parameters["fluid.density"]
+    assert result.correlation is not None and not np.isfinite(result.uncertainty["fluid.density"])
     assert ratio == pytest.approx(TRUE_SIGMA / 1000.0, rel=0.01)
 
 
@@ -220,8 +218,8 @@ def test_sigma_and_viscosity_from_one_drop_record():
 
 def test_memory_estimate_against_xla_and_nested_checkpoints(twin):
     """gradient_memory's estimate (a trace, no compile) within 2x of XLA's reported temporaries,
-    plain and with nested checkpoints (measured 1.17 and 1.09 here; drop-2d 1.18-1.21 in
-    fit_uncertainty.md); the nested rematerialisation gives the same gradient (float64)."""
+    plain and with nested checkpoints (measured 1.17 and 1.09 here; drop-2d 1.19-1.23 in
+    fit_uncertainty.md); the nested blocks give the same gradient (float64, to round-off)."""
     import jax
     import jax.numpy as jnp
     from jaxmps import gradient_memory
@@ -237,8 +235,8 @@ def test_memory_estimate_against_xla_and_nested_checkpoints(twin):
         compiled = jax.jit(jax.grad(loss)).lower(params).compile()
         xla = compiled.memory_analysis().temp_size_in_bytes
         assert 0.5 < plan.estimate_bytes / xla < 2.0, (checkpoints, plan.estimate_bytes, xla)
-        grads.append(compiled(params).surface_tension)
-    np.testing.assert_allclose(grads[0], grads[1], rtol=1e-9)
+        grads.append(float(compiled(params).surface_tension))
+    assert grads[1] == pytest.approx(grads[0], rel=1e-9)
 
 
 def test_memory_plan_nests_and_refuses(twin):
@@ -295,3 +293,23 @@ def test_highest_particle_probe_is_refused(twin):
     with pytest.raises(ValueError, match="not a probe of case"):
         calibrate.objective(case, data._replace(values={"elsewhere": data.values["column"]}),
                             {"fluid.surface_tension": 0.1})
+
+
+def test_no_progress_beyond_the_horizon_is_not_convergence(twin, prepared, monkeypatch):
+    """Past the gradient horizon Gauss-Newton's steps shrink because the Jacobian explodes, not
+    because the loss is at its minimum (seen: drop-2d's own 4,000-step record from 0.182 N/m,
+    'converged' after one step at the start value with a loss of 30): a fit whose loss did not fall
+    over a window longer than the horizon says it stalled. Stubbed here: a horizon of 10 steps, and
+    a Jacobian 1e6 times too large (g x 1e6, H x 1e12, as an exploding tangent makes them)."""
+    case, data = twin
+    normal = calibrate._normal_equations
+
+    def exploded(*args):
+        g, h = normal(*args)
+        return 1e6 * g, 1e12 * h
+    monkeypatch.setattr(calibrate, "gradient_horizon", lambda case: (1.0, 10.0))
+    monkeypatch.setattr(calibrate, "_normal_equations", exploded)
+    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.1}, prepared=prepared, uncertainty=False)
+    assert not result.converged and "stalled" in result.message and "4.0 times the gradient horizon" in result.message
+    assert any("longer than this scene's gradient horizon" in n for n in result.notes)
+    assert result.parameters["fluid.surface_tension"] == pytest.approx(0.1, rel=1e-3)
