@@ -33,7 +33,7 @@ from jaxmps import analysis, casefile, cases, theory  # noqa: E402
 from jaxmps.simulation import Simulation  # noqa: E402
 
 
-EXPLORE = ("time.dt=0.002", "solver.operators.re_laplacian=3.1", "fluid.viscosity=1e-9", "solver.method.gamma=0.0",
+EXPLORE = ("time.dt/2", "solver.operators.re_laplacian=3.1", "fluid.viscosity=1e-9", "solver.method.gamma=0.0",
            'solver.method.scheme="paper"')
 
 
@@ -54,7 +54,9 @@ def main():
             "damping / aim (0.1 kappa_v omega_1 / 4) | omega / omega_1 | ms per step | wall [s] |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     def measure(l0, t_end, sets):
-        case = casefile.apply_sets(base.at_resolution(l0), [f"time.t_end={t_end}", *sets])
+        at = base.at_resolution(l0)
+        sets = [f"time.dt={at.time.dt / 2}" if x == "time.dt/2" else x for x in sets]  # half the l0's own step
+        case = casefile.apply_sets(at, [f"time.t_end={t_end}", *sets])
         t0 = time.perf_counter()
         setup = case.build()
         marks = []
