@@ -197,7 +197,6 @@ def test_sigma_and_density_of_a_drop_cannot_be_told_apart(twin, prepared):
     assert ratio == pytest.approx(TRUE_SIGMA / 1000.0, rel=0.01)
 
 
-@pytest.mark.slow  # a 150-step record and two-parameter Gauss-Newton: about 40 s on 2 cores
 def test_sigma_and_viscosity_from_one_drop_record():
     """Over a whole mode-2 period (150 steps) with nu = 1e-4 m^2/s and 5% noise, sigma and
     viscosity are told apart (correlation 0.47 measured) and each lands within 3 standard errors
