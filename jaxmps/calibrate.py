@@ -312,15 +312,11 @@ def _misfit(obj: Objective, targets, at):
     """The loss of model readings `at` (numpy, float64) and the profiled offsets."""
     total, offsets = 0.0, {}
     for k, target in targets.items():
-        on = np.isfinite(obj.data.values[k])
+        on = obj.used[k]
         diff = (np.asarray(target, float) - np.asarray(at[k], float))[on]
         offsets[k] = float(diff.mean()) if obj.fit_offset else 0.0
-        total += float(np.sum((diff - offsets[k]) ** 2)) / (on.sum() * _scale(obj, k))
+        total += float(np.sum((diff - offsets[k]) ** 2)) / obj.norms[k]
     return total, offsets
-
-
-def _scale(obj: Objective, probe: str) -> float:
-    return float(np.nanvar(obj.data.values[probe])) or 1.0
 
 
 def _add_uncertainty(result: FitResult, obj, windowed, targets, aux, d_theta, d_shift, at, offsets, shift):
@@ -359,14 +355,14 @@ def _normal_equations(obj: Objective, targets, aux: Aux, d_theta, d_shift=None):
     the offsets profiled out (each probe's Jacobian less its mean where they are fitted)."""
     g = h = 0.0
     for k, target in targets.items():
-        on = np.isfinite(obj.data.values[k])
+        on = obj.used[k]
         r = (np.asarray(aux.model[k], float) + float(aux.offsets[k]) - np.asarray(target, float))[on]
         jk = np.asarray(d_theta[k], float)[on]
         if d_shift is not None:
             jk = np.concatenate([jk, np.asarray(d_shift[k], float)[on][:, None]], axis=1)
         if obj.fit_offset:
             jk = jk - jk.mean(0)
-        w = 1.0 / (on.sum() * _scale(obj, k))
+        w = 1.0 / obj.norms[k]
         g = g + 2 * w * jk.T @ r
         h = h + 2 * w * jk.T @ jk
     return g, h

@@ -42,6 +42,8 @@ class Objective(NamedTuple):
     readings: Callable  # (theta, shift) -> ({probe: model at the data times less shift}, a step failed)
     shifts: np.ndarray | None  # the candidate time shifts, or None
     fit_offset: bool
+    used: dict  # probe -> (T,) bool: the samples the record holds
+    norms: dict  # probe -> samples x variance of the (first) record: the loss's denominator
     plan: gradient_memory.GradientPlan | None  # reverse mode's checkpoints (None: forward mode only)
     dtype: object
     compiled: dict  # what `fit` compiled for this objective, by name
@@ -160,9 +162,10 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
     base = sim.params()
     t_model = jnp.arange(n_steps + 1, dtype=dtype) * dt
     t_data = jnp.asarray(windowed.time, dtype)
-    masks = {k: jnp.asarray(np.isfinite(v), dtype) for k, v in windowed.values.items()}
-    counts = {k: float(np.isfinite(v).sum()) for k, v in windowed.values.items()}
-    scales = {k: float(np.nanvar(v)) or 1.0 for k, v in windowed.values.items()}
+    used = {k: np.isfinite(v) for k, v in windowed.values.items()}
+    masks = {k: jnp.asarray(u, dtype) for k, u in used.items()}
+    counts = {k: float(u.sum()) for k, u in used.items()}
+    norms = {k: counts[k] * (float(np.nanvar(v)) or 1.0) for k, v in windowed.values.items()}
     initial = {p.name: p.reading(state0) for p in sim.probes}
     checkpoints = plan.checkpoint_every if plan is not None else None
     fit_offset = offset == "fit"
@@ -184,7 +187,7 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
         for k, target in targets.items():
             diff = masks[k] * (target - at[k])
             offsets[k] = jnp.sum(diff, -1) / counts[k] if fit_offset else jnp.zeros(diff.shape[:-1], dtype)
-            total = total + jnp.sum(masks[k] * (diff - offsets[k][..., None]) ** 2, -1) / (counts[k] * scales[k])
+            total = total + jnp.sum(masks[k] * (diff - offsets[k][..., None]) ** 2, -1) / norms[k]
         return total, offsets
 
     def loss(theta, targets):
@@ -201,7 +204,7 @@ def objective(case: Case, data: ProbeData, parameters: dict, *, window=None, seg
         return grid[j], Aux(at, bad, candidates[j], {k: v[j] for k, v in offsets_all.items()}, grid)
 
     theta0 = jnp.log(jnp.asarray([parameters[n] for n in names], dtype))
-    return Objective(names, theta0, n_steps, windowed, loss, readings, shifts, fit_offset, plan, dtype, {},
+    return Objective(names, theta0, n_steps, windowed, loss, readings, shifts, fit_offset, used, norms, plan, dtype, {},
                      segment_steps, dt)
 
 
