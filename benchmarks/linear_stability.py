@@ -59,6 +59,17 @@ VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless give
     ("3D: stable scheme on the fcc lattice", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"'], 0.02,
      "still-water-3d"),
     ("3D: paper scheme (cubic lattice, eq. 13)", ['solver.method.scheme="paper"'], 0.02, "still-water-3d"),
+    # walls as planes (scene.walls) beside wall particles on the same lattice
+    ("stable scheme on the square lattice, wall particles", ['solver.method.scheme="stable"', 'solver.method.packing="square"'], 0.04),
+    ("stable scheme on the square lattice, walls as planes", ['solver.method.scheme="stable"', 'solver.method.packing="square"',
+                                                              'scene.walls="planes"'], 0.04),
+    ("paper scheme, walls as planes", ['solver.method.scheme="paper"', 'scene.walls="planes"'], 0.04),
+    ("3D: stable scheme (cubic lattice), walls as planes", ['solver.method.scheme="stable"', 'scene.walls="planes"'], 0.02,
+     "still-water-3d"),
+    ("3D: stable scheme on the fcc lattice, walls as planes", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"',
+                                                               'scene.walls="planes"'], 0.02, "still-water-3d"),
+    ("3D: paper scheme (cubic lattice), walls as planes", ['solver.method.scheme="paper"', 'scene.walls="planes"'], 0.02,
+     "still-water-3d"),
 ]
 # the 2D stable scheme at l0 = 0.01 m (dt 1 ms: the Courant bound; about 25 min, 4 GB): not in the
 # full table's run; `--fine` adds it, `--fine --only` runs it alone

@@ -14,6 +14,8 @@ from .config import GROUP_OF, Solver
 from .params import Fluid, MotionSpec
 
 SCENE_TYPES = ("tank", "box", "drop")
+WALL_MODELS = ("particles", "planes")
+WALL_VELOCITIES = ("no-slip", "slip")
 PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure", "fluid-pressure")
 
 
@@ -30,6 +32,8 @@ class SceneSpec:
     deformation: float = 0.0  # drop (circle): mode-2 deformation eps, r = R (1 + eps P2) (cos 2 theta in 2D)
     initial_mode: int = 0  # tank: start with the linear standing wave of mode n along x (0: at rest)
     initial_amplitude: float = 0.0  # tank: its surface amplitude A, m (eta = A sin(omega_n t) cos(n pi x / B))
+    walls: str = "particles"  # tank, box: "particles" (a wall-particle lattice) or "planes" (walls.py)
+    wall_velocity: str = "no-slip"  # the viscous term at walls as planes: "no-slip" or "slip"
 
     def __post_init__(self):
         if self.type not in SCENE_TYPES:
@@ -40,6 +44,13 @@ class SceneSpec:
             raise ValueError(f"scene.l0: {self.l0!r} must be a positive length in m")
         if self.type in ("tank", "box") and len(self.tank) != self.dimension:
             raise ValueError(f"scene.tank: {list(self.tank)} must have {self.dimension} entries in {self.dimension}D")
+        if self.walls not in WALL_MODELS:
+            raise ValueError(f"scene.walls: {self.walls!r} is not one of {WALL_MODELS}")
+        if self.wall_velocity not in WALL_VELOCITIES:
+            raise ValueError(f"scene.wall_velocity: {self.wall_velocity!r} is not one of {WALL_VELOCITIES}")
+        if self.wall_velocity == "slip" and self.walls != "planes":
+            raise ValueError("scene.wall_velocity: 'slip' needs scene.walls = 'planes' (wall particles are at rest: "
+                             "no slip)")
         if self.type == "tank" and not (0 < self.depth <= self.tank[-1]):
             raise ValueError(f"scene.depth: {self.depth!r} m must be in (0, tank height {self.tank[-1]} m]")
 

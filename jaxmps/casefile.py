@@ -41,6 +41,9 @@ FIELDS = {
     "scene.deformation": ("", "drop (circle): mode-2 deformation eps, r = R (1 + eps cos 2 theta) in 2D, R (1 + eps P2) in 3D"),
     "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
     "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
+    "scene.walls": ("", "tank, box: 'particles' (a wall-particle lattice) or 'planes' (walls as planes, no wall "
+                        "particles; square lattice)"),
+    "scene.wall_velocity": ("", "walls as planes: the viscous term's wall, 'no-slip' or 'slip'"),
     **{f.key: (f.unit, f.meaning) for f in TRACED},
     "time.dt": ("s", "time step"),
     "time.t_end": ("s", "simulated end time"),

@@ -68,7 +68,7 @@ def out_of_reach(position, active, reach: float):
     return position.at[:, 0].add(jnp.where(active, 0.0, shift))
 
 
-def _apply(a, v):
+def apply_matrix(a, v):
     """a @ v over stacks of D x D matrices and D-vectors (broadcast leading axes), as a product
     and a sum: XLA's CPU runs einsum's batched dot of 2 x 2 or 3 x 3 blocks as a slow generic
     dot, where the elementwise form fuses into the loop that reads the pairs."""
@@ -108,9 +108,9 @@ def gradient(phi, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
         s = (gather(phi, p.index) + _rows(phi, p)[:, None]) * f
         return dimension / ref.n0 * jnp.sum(s[..., None] * p.offset, axis=1)
     rows = p.index.shape[0]
-    mapped = _apply(gather(correction, p.index), p.offset)  # A_j r_ij
+    mapped = apply_matrix(gather(correction, p.index), p.offset)  # A_j r_ij
     neighbours = jnp.sum((gather(phi, p.index) * f)[..., None] * mapped, axis=1)
-    own = _apply(correction[:rows], jnp.sum(f[..., None] * p.offset, axis=1))
+    own = apply_matrix(correction[:rows], jnp.sum(f[..., None] * p.offset, axis=1))
     return dimension / ref.n0 * (neighbours + _rows(phi, p)[:, None] * own)
 
 
@@ -168,7 +168,7 @@ def divergence(u, p: Pairs, ref: ReferenceValues, dimension: int, correction=Non
     """eq. 6: D/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 W; with `correction` (A, see `gradient`)
     each row's pair vectors are mapped by A_i, exact for a linear field wherever A_i = M_i^-1."""
     du = gather(u, p.index) - _rows(u, p)[:, None, :]
-    e = p.offset if correction is None else _apply(correction[: p.index.shape[0], None], p.offset)
+    e = p.offset if correction is None else apply_matrix(correction[: p.index.shape[0], None], p.offset)
     s = jnp.sum(du * e, axis=-1) * p.w_density_r2
     return dimension / ref.n0 * jnp.sum(s, axis=1)
 
@@ -180,7 +180,11 @@ def laplacian(phi, p: Pairs, ref: ReferenceValues, dimension: int):
     return 2.0 * dimension / (ref.n0 * ref.lam) * jnp.sum(d * w, axis=1)
 
 
-def surface_asymmetry(p: Pairs, ref: ReferenceValues, dimension: int):
-    """eq. 11: |F_i| with F_i = D/n0 sum (r_i - r_j) / |r_ij| W."""
-    f = dimension / ref.n0 * jnp.sum(-p.offset * (p.w_density / p.distance)[..., None], axis=1)
+def surface_asymmetry(p: Pairs, ref: ReferenceValues, dimension: int, beyond=None):
+    """eq. 11: |F_i| with F_i = D/n0 sum (r_i - r_j) / |r_ij| W; `beyond` (N, D): the raw sum
+    sum (r_j - r_i) W / |r_ij| of neighbours the pairs do not hold (walls as planes)."""
+    s = jnp.sum(p.offset * (p.w_density / p.distance)[..., None], axis=1)
+    if beyond is not None:
+        s = s + beyond
+    f = -dimension / ref.n0 * s
     return jnp.sqrt(jnp.maximum(jnp.sum(f**2, axis=-1), 0.0) + 1e-30)

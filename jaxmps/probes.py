@@ -12,6 +12,7 @@ from typing import Callable, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from .kernels import weight
 from .scene import FLUID, WALL, Scene
 
 
@@ -111,9 +112,28 @@ def wall_max_elevation(name: str, scene: Scene, axis: int = 0, side: str = "low"
     return _elevation(name, top, scene, "maximum elevation at a wall")
 
 
-def wall_pressure(name: str, scene: Scene, point, radius: float | None = None) -> Probe:
-    """Mean pressure of the wall particles within `radius` (default 1.5 l0) of `point`."""
+def wall_pressure(name: str, scene: Scene, point, radius: float | None = None, density: float = 1000.0,
+                  gravity: float = 9.81) -> Probe:
+    """The pressure on a wall at `point`. Wall particles: the mean pressure of those within
+    `radius` (default 1.5 l0). Walls as planes: the fluid's pressure extended hydrostatically to
+    the point (as the walls' region holds it), p_j + rho g (z_j - z), averaged with the density
+    kernel's weights over the fluid within its radius (2.1 l0) of the point; 0 where none is
+    (a dry wall)."""
     point = np.asarray(point, float)
+    if scene.planes is not None:
+        re = 2.1 * scene.l0 if radius is None else radius
+        target = jnp.asarray(point)
+        fluid = jnp.asarray(scene.kind == FLUID)
+        depth_scale = density * gravity
+
+        def extended(state):
+            r = jnp.sqrt(jnp.sum((state.position - target) ** 2, axis=-1))
+            w = jnp.where(fluid & ~state.escaped, weight(r, re, "improved", jnp), 0.0)
+            p = state.pressure + depth_scale * (state.position[:, -1] - target[-1])
+            total = jnp.sum(w)
+            return jnp.where(total > 0, jnp.sum(w * p) / jnp.where(total > 0, total, 1.0), 0.0)
+
+        return Probe(name, extended, "Pa", "wall pressure (the fluid's, extended to the wall)")
     radius = 1.5 * scene.l0 if radius is None else radius
     sel = (scene.kind == WALL) & (np.linalg.norm(scene.position - point, axis=1) < radius)
     if not sel.any():

@@ -19,6 +19,9 @@ import itertools
 import numpy as np
 
 from . import lattice
+from .walls import Planes
+
+WALL_MODELS = ("particles", "planes")
 
 FLUID, WALL, GHOST = 0, 1, 2
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", GHOST: "ghost"}
@@ -38,6 +41,9 @@ class Scene:
     name: str = "scene"
     # the fluid's lattice (lattice.PACKINGS); the reference values are computed on the same
     packing: str = "square"
+    # the walls as planes (walls.Planes) where the scene has no wall particles for them; None:
+    # its walls, if any, are particles
+    planes: Planes | None = None
 
     @property
     def dimension(self) -> int:
@@ -61,6 +67,13 @@ class Scene:
     def n_particles(self) -> int:
         return self.position.shape[0]
 
+    @property
+    def walls(self) -> str:
+        """How the scene's walls are modelled: "planes", "particles", or "none" (a free body)."""
+        if self.planes is not None:
+            return "planes"
+        return "particles" if self.n_particles > self.n_fluid else "none"
+
     def count(self, kind: int) -> int:
         return int((self.kind == kind).sum())
 
@@ -78,6 +91,11 @@ def _cells(lo_index, hi_index):
     """Integer lattice indices c with lo <= c < hi per axis, as an (M, D) array."""
     axes = [np.arange(a, b) for a, b in zip(lo_index, hi_index)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
+
+
+def _check_walls(walls: str):
+    if walls not in WALL_MODELS:
+        raise ValueError(f"scene.walls: {walls!r} is not one of {WALL_MODELS}")
 
 
 def _check_multiple(name: str, value: float, l0: float) -> int:
@@ -162,8 +180,16 @@ def _assemble(fluid_position, boundary_cells, boundary_kind, l0, domain_lo, doma
                  source, still_level, name, packing)
 
 
+def _with_planes(fluid, planes, l0, domain_lo, domain_hi, still_level, name, packing) -> Scene:
+    """A scene of fluid particles alone whose walls are `planes`."""
+    fluid = np.asarray(fluid, float)
+    n = len(fluid)
+    return Scene(fluid, np.full(n, FLUID, np.int8), float(l0), np.asarray(domain_lo, float),
+                 np.asarray(domain_hi, float), np.full(n, -1, np.int64), still_level, name, packing, planes)
+
+
 def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_layers: int = 1,
-         ghost_layers: int = 2, name: str = "tank", packing: str = "square") -> Scene:
+         ghost_layers: int = 2, name: str = "tank", packing: str = "square", walls: str = "particles") -> Scene:
     """Open-top rectangular tank of inner `size` (width[, length], height), filled to `depth`.
 
     One wall layer and two ghost layers on the bottom and the sides. `headroom` (default: the
@@ -177,7 +203,10 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     probes take their zero from their own reading of the still water, not from it (`probes`).
     (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
     the density radius and were measured unstable: docs/method-choices.md.)
+    `walls="planes"`: no wall or ghost particles; the floor and the sides are planes
+    (`walls.py`), the fluid's region is the tank itself.
     """
+    _check_walls(walls)
     lattice.check(packing, len(size))
     size = tuple(float(s) for s in size)
     if len(size) not in (2, 3):
@@ -194,20 +223,26 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
                                        origin=(*(0.5 * s - 0.25 * a for s in size[:-1]), 0.0))
     else:
         fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
+    headroom = size[-1] if headroom is None else float(headroom)
+    still_level = len(fluid) * l0 ** len(size) / float(np.prod(size[:-1]))
+    if walls == "planes":
+        planes = Planes(tuple([0.0] * len(size)), (*size[:-1], None))
+        return _with_planes(fluid, planes, l0, np.zeros(len(n)), np.array([*size[:-1], size[-1] + headroom]),
+                            still_level, name, packing)
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
-    headroom = size[-1] if headroom is None else float(headroom)
     lo = np.full(len(n), -thick)
     hi = np.array([s + thick for s in size])
     hi[-1] = size[-1] + headroom
-    still_level = len(fluid) * l0 ** len(size) / float(np.prod(size[:-1]))
     return _assemble(fluid, bc, bk, l0, lo, hi, still_level, name, ghost_layers, packing)
 
 
 def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2, name: str = "box",
-        packing: str = "square") -> Scene:
+        packing: str = "square", walls: str = "particles") -> Scene:
     """Closed box of inner `size` holding rectangular fluid `blocks` [(lo, hi), ...] (dam break).
-    A close packing is one lattice (one particle per l0^D) anchored at the box's corner."""
+    A close packing is one lattice (one particle per l0^D) anchored at the box's corner.
+    `walls="planes"`: its six (2D: four) walls are planes, no wall particles."""
+    _check_walls(walls)
     lattice.check(packing, len(size))
     size = tuple(float(s) for s in size)
     n = [_check_multiple(f"size[{a}]", s, l0) for a, s in enumerate(size)]
@@ -226,6 +261,9 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
     # as built, in sorted order)
     fluid = np.concatenate(fluid)
     fluid = fluid[np.unique(np.round(fluid / (1e-9 * l0)), axis=0, return_index=True)[1]]
+    if walls == "planes":
+        planes = Planes(tuple([0.0] * len(size)), tuple(size))
+        return _with_planes(fluid, planes, l0, np.zeros(len(n)), np.array(size), None, name, packing)
     bc, bk = _boundary(n, closed_top=True, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
     lo = np.full(len(n), -thick)

@@ -3,6 +3,7 @@ scene, model, probes, parameters, and the start, settled for `time.settle` secon
 asks, with its initial wave); `build_parts` the compiled parts alone."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -21,10 +22,12 @@ def build_scene(case):
     """The particle scene of `case`, its fluid on the scheme's lattice."""
     s = case.scene
     packing = case.solver.fluid_packing(s.dimension)
-    if s.type == "tank":
-        return sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing)
-    if s.type == "box":
-        return sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing)
+    if s.type in ("tank", "box"):
+        make = sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing, walls=s.walls) if s.type == "tank" \
+            else sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing, walls=s.walls)
+        if make.planes is not None and s.wall_velocity == "slip":
+            make = dataclasses.replace(make, planes=dataclasses.replace(make.planes, slip=True))
+        return make
     r = s.radius
     if not r > 0:
         raise ValueError(f"scene.radius: {r!r} must be a positive drop radius in m")
@@ -54,7 +57,7 @@ def build_probes(case, scene):
         elif p.kind == "fluid-pressure":
             out.append(pb.fluid_pressure(p.name, scene, p.position))
         else:
-            out.append(pb.wall_pressure(p.name, scene, p.position))
+            out.append(pb.wall_pressure(p.name, scene, p.position, density=case.fluid.density, gravity=case.gravity))
     return out
 
 

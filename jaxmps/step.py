@@ -15,6 +15,7 @@ from jax import lax
 
 from . import operators as ops
 from . import pressure as ppe
+from . import walls as wl
 from .coarse_grid import coarse_grid_for
 from .config import Solver
 from .kernels import ReferenceValues, reference_values
@@ -78,6 +79,9 @@ class Model:
     # dynamic relaxation: the fraction of the fluid velocity removed each step (0: none, and no
     # code). `simulation.settle` uses it to relax a lattice start to hydrostatic equilibrium.
     relaxation: float = 0.0
+    # what walls as planes add to a row's sums, tabulated (walls.tables); None: the scene's walls
+    # are particles (or it has none), and no plane code is compiled
+    wall_tables: wl.Tables | None = None
 
     @property
     def dimension(self) -> int:
@@ -97,6 +101,8 @@ class Model:
                 "tank_motion": self.tank_acceleration is not None,
                 "ghost_layers": self.scene.n_particles > self.scene.n_rows,
                 "wall_particles": self.scene.n_rows > self.scene.n_fluid,
+                "walls": self.scene.walls,
+                "wall_slip": bool(self.scene.planes is not None and self.scene.planes.slip),
                 "scheme": self.solver.method.scheme,
                 "packing": self.scene.packing,
                 "surface_virtual": self.solver.virtual_weight,
@@ -130,10 +136,14 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     dref = reference_values(scene.dimension, l0, operators.re_density * l0, operators.kernel, scene.packing)
     lref = reference_values(scene.dimension, l0, operators.re_laplacian * l0, operators.kernel, scene.packing)
     forces = tuple(forces)
+    tables = None
+    if scene.planes is not None:
+        tables = wl.tables(scene.dimension, l0, operators.re_density * l0, operators.re_laplacian * l0,
+                           operators.kernel, scene.packing)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
-        forces = (make_force(scene, solver, lref), *forces)
+        forces = (make_force(scene, solver, lref, tables), *forces)
     return Model(scene, fluid, solver, float(dt), dref, lref, builder_for(scene, solver), forces, float(gravity),
-                 tank_acceleration)
+                 tank_acceleration, wall_tables=tables)
 
 
 def with_carried(model: Model, state: State) -> State:
@@ -185,6 +195,27 @@ def stepper(model: Model, batch_axis: str | None = None):
     reach = None if coarse is None else coarse_reach(model, coarse)
     deflation = solver.pressure.coarse_correction == "deflation"
     accumulate = jnp.float64 if solver.pressure.residual_precision == "float64" else None
+    planes, tables = scene.planes, model.wall_tables
+    lap_coefficient = 2.0 * D / (lref.n0 * lref.lam)  # eq. 7's, for the viscous term's wall part
+
+    def beyond(position):
+        """What the walls as planes add to the fluid rows' sums at `position`; None: no planes."""
+        return None if tables is None else wl.wall_sums(position[:n_fluid], planes, tables, dtype)
+
+    def wall_gradient(p, walls, fluid_pairs, correction, g_eff, rho):
+        """The walls' part of the fluid rows' pressure gradient, the region holding
+        p_w = p_i + rho g_eff . r: D/n0 A_i (2 p_i G + rho H g_eff) for eq. 5 (A = I uncorrected);
+        (p_i - p_min,i) G + rho H g_eff for the classic form."""
+        p_i = p[:n_fluid]
+        hydrostatic = rho * ops.apply_matrix(walls.moment, g_eff)
+        if solver.operators.gradient == "classic":
+            pj = ops.gather(p, fluid_pairs.index)
+            p_min = jnp.minimum(p_i, jnp.min(jnp.where(fluid_pairs.w_density > 0, pj, jnp.inf), axis=1))
+            return D / dref.n0 * ((p_i - p_min)[:, None] * walls.gradient + hydrostatic)
+        total = 2.0 * p_i[:, None] * walls.gradient + hydrostatic
+        if correction is not None:
+            total = ops.apply_matrix(correction[:n_fluid], total)
+        return D / dref.n0 * total
 
     def init_fn(position=None, velocity=None, pressure=None) -> State:
         # `pressure`: the last pressure (a settled state's), which a step that reads it
@@ -235,7 +266,13 @@ def stepper(model: Model, batch_axis: str | None = None):
         with jax.named_scope("explicit_forces"):
             p_n = ops.pairs(ops.out_of_reach(r, active, model.escape_reach), neighbors.idx[:n_fluid, :laplacian_slots],
                             l0, re_d, re_l, solver.operators.kernel)
-            acc = params.viscosity * ops.laplacian(u, p_n, lref, D) + g_eff
+            viscous = ops.laplacian(u, p_n, lref, D)
+            if tables is not None:
+                # the wall's mirror velocity: -u (no slip), or u less twice its normal part (slip)
+                walls_n = beyond(r)
+                share = walls_n.normal_laplacian if planes.slip else walls_n.laplacian[:, None]
+                viscous = viscous - lap_coefficient * 2.0 * share * u[:n_fluid]
+            acc = params.viscosity * viscous + g_eff
             for force in model.forces:
                 acc = acc + force(r, u, p_n, state.surface, params, model)
         u_star = u.at[:n_fluid].add(dt * jnp.where(active[:n_fluid, None], acc, 0.0))
@@ -253,9 +290,12 @@ def stepper(model: Model, batch_axis: str | None = None):
             # array at all the Laplacian slots
             pd = ops.pairs(reached, neighbors.idx[:n_rows, :neighbors.density_slots], l0, re_d, re_l, solver.operators.kernel)
             n_star = ops.number_density(pd.w_density)
+            walls = beyond(r_star)
+            if walls is not None:
+                n_star = n_star + walls.density
             density_ratio = n_star / dref.n0
-            surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D), True, solver,
-                                   dref.surface_asymmetry)
+            surface = free_surface(density_ratio, ops.surface_asymmetry(pd, dref, D, None if walls is None else walls.surface),
+                                   True, solver, dref.surface_asymmetry)
 
         # 3. pressure equation (eq. 8), mixed source; a surface row's density term is zero (by its
         # share of surface, below)
@@ -265,11 +305,20 @@ def stepper(model: Model, batch_axis: str | None = None):
         with jax.named_scope("source"):
             correction = None
             if corrected:
-                correction = ops.corrective_inverse(ops.correction_matrix(pd, dref, D), solver.operators.correction_det_low,
+                moment = ops.correction_matrix(pd, dref, D)
+                if walls is not None:
+                    moment = moment + D / dref.n0 * walls.moment
+                correction = ops.corrective_inverse(moment, solver.operators.correction_det_low,
                                                     solver.operators.correction_det_high)
                 if has_ghosts:
                     correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
             div = ops.divergence(u_star, pd, dref, D, correction)
+            if walls is not None:
+                # the wall holds u* with the row's physical normal velocity mirrored: still water
+                # (u = 0) sources nothing, a row moving into the wall is compressed against it as by
+                # its mirror image [choice: docs/method-choices.md, "Walls as planes"]
+                toward = walls.gradient if correction is None else ops.apply_matrix(correction[:n_fluid], walls.gradient)
+                div = div - 2.0 * D / dref.n0 * jnp.sum(u[:n_fluid] * toward, axis=-1)
             # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
             share = closure_share(density_ratio, surface, solver)
             deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0
@@ -282,10 +331,16 @@ def stepper(model: Model, batch_axis: str | None = None):
         with jax.named_scope("assembly"):
             dry = ppe.dry_wall_rows(pr.index, pr.w_laplacian, n_fluid) if n_rows > n_fluid else None
             n_lap = ops.number_density(pr.w_laplacian)
+            if walls is not None:
+                n_lap = n_lap + walls.laplacian
             aggregate = None if coarse is None else coarse.aggregate(r_star[:n_rows])
             system = ppe.assemble(pr.index, pr.w_laplacian, share, n_lap, lref.n0, aggregate, dry,
                                   solver.virtual_weight)
             b = -source / coefficient / p_ref
+            if walls is not None:
+                # the wall's pressure is the row's, extended hydrostatically (dp/dn = rho g_eff . n):
+                # its part of the Laplacian, rho g_eff . sum r Wl, is known and goes to the right
+                b = b + rho * jnp.sum(walls.first * g_eff, axis=-1) / p_ref
             x0 = state.pressure[:n_rows] / p_ref
             if solver.reads_last_pressure:
                 # the virtual particles beyond the first weight hold the row's last pressure, not the
@@ -322,6 +377,8 @@ def stepper(model: Model, batch_axis: str | None = None):
                 p = jnp.maximum(p, 0.0)
             grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
                       else gradient(p, ops.rows(pd, n_fluid), dref, D))
+            if walls is not None:
+                grad_p = grad_p + wall_gradient(p, walls, ops.rows(pd, n_fluid), correction, g_eff, rho)
             u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
             if model.relaxation:
                 u_new = u_new * (1.0 - model.relaxation)
@@ -333,6 +390,8 @@ def stepper(model: Model, batch_axis: str | None = None):
             escaped = state.escaped | leaving
             r_new = jnp.where(escaped[:, None], r, r_new)
             u_new = jnp.where(escaped[:, None], 0.0, u_new)
+            if planes is not None:
+                r_new, u_new = wl.keep_inside(r_new, u_new, planes, 0.0)
 
         speed = jnp.sqrt(jnp.max(jnp.sum(u_new[:n_fluid] ** 2, axis=-1)))
         finite = jnp.all(jnp.isfinite(r_new)) & jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p))

@@ -33,6 +33,7 @@ import numpy as np
 
 from . import operators as ops
 from .kernels import weight
+from .walls import wall_sums
 
 
 class SurfaceTensionReference(NamedTuple):
@@ -60,24 +61,33 @@ def flat_surface_reference(dimension: int, l0: float, re: float, kernel: str, n0
     return SurfaceTensionReference(band=0.05, delta_norm=float(l0 * norm.sum()))
 
 
-def make_force(scene, solver, laplacian_ref):
-    """The surface-tension acceleration for the `Model.forces` slot."""
+def make_force(scene, solver, laplacian_ref, wall_tables=None):
+    """The surface-tension acceleration for the `Model.forces` slot. With walls as planes
+    (`wall_tables`), their number density completes the colour, so a wall is not an interface."""
     D, l0, nf = scene.dimension, scene.l0, scene.n_fluid
     n0 = laplacian_ref.n0
     ref = flat_surface_reference(D, l0, solver.operators.re_laplacian * l0, solver.operators.kernel, n0)
 
     def force(position, velocity, pairs, surface, physics, model):
-        a, _ = acceleration_and_curvature(pairs, nf, D, l0, n0, ref, physics.surface_tension / physics.density)
+        beyond = None
+        if wall_tables is not None:
+            beyond = wall_sums(position[:nf], scene.planes, wall_tables).laplacian
+        a, _ = acceleration_and_curvature(pairs, nf, D, l0, n0, ref, physics.surface_tension / physics.density,
+                                          beyond=beyond)
         return a
 
     return force
 
 
-def acceleration_and_curvature(pairs, n_fluid, dimension, l0, n0, ref, sigma_over_rho, smoothing_passes: int = 2):
-    """(acceleration (nf, D), curvature (nf,) with 0 outside the band) from fluid-row pairs."""
+def acceleration_and_curvature(pairs, n_fluid, dimension, l0, n0, ref, sigma_over_rho, smoothing_passes: int = 2,
+                               beyond=None):
+    """(acceleration (nf, D), curvature (nf,) with 0 outside the band) from fluid-row pairs;
+    `beyond` (nf,): number density the pairs do not hold (walls as planes)."""
     D = dimension
     w = pairs.w_laplacian
     n_lap = ops.number_density(w)
+    if beyond is not None:
+        n_lap = n_lap + beyond
     colour = n_lap / n0
     j_fluid = pairs.index < n_fluid
     jj = jnp.minimum(pairs.index, n_fluid - 1)

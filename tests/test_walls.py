@@ -1,0 +1,124 @@
+"""Walls as planes (jaxmps/walls.py): what the planes add to a row, checked against the lattice
+they stand for, and runs on them (hydrostatic pressure, no particle through a wall, a dry wall).
+
+Tolerances: the tables are float64 lattice sums read in float32 at their nodes, so the lattice
+at rest gets its full neighbourhood to round-off (1e-5 asked, 2e-7 measured); the hydrostatic
+wall pressure within 2% (the still-water benchmark's target), measured 0.1-0.7%.
+"""
+from __future__ import annotations
+
+import itertools
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmps import casefile, cases, kernels
+from jaxmps import scene as sc
+from jaxmps import walls
+from jaxmps.kernels import weight
+from jaxmps.setup import build
+from jaxmps.simulation import Simulation
+
+L0 = 0.02
+
+
+def _lattice_sums(position, re):
+    r = np.linalg.norm(position[:, None] - position[None], axis=-1)
+    w = weight(r, re, "improved") * (r > 0)
+    off = position[None] - position[:, None]
+    inv2 = w / np.where(r > 0, r**2, 1.0)
+    return w.sum(1), (off * inv2[..., None]).sum(1), np.einsum("ija,ijb,ij->iab", off, off, inv2)
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_full_neighbourhood_at_rest_next_to_walls_edges_and_corners(dimension):
+    """A closed box of the square lattice at rest: every row, next to a wall, an edge or a
+    corner, has the full lattice's number density n0 at both radii, a zero gradient sum and the
+    identity as its corrective matrix, once the planes' part is added."""
+    size = (8 * L0,) * dimension
+    scene = sc.box(size, [((0.0,) * dimension, size)], L0, walls="planes", packing="square")
+    assert scene.n_particles == scene.n_fluid == 8**dimension and scene.walls == "planes"
+    tabs = walls.tables(dimension, L0, 2.1 * L0, 4.01 * L0, "improved")
+    x = scene.position
+    beyond = walls.wall_sums(np.asarray(x, np.float32), scene.planes, tabs)
+    dref = kernels.reference_values(dimension, L0, 2.1 * L0, "improved", "square")
+    lref = kernels.reference_values(dimension, L0, 4.01 * L0, "improved", "square")
+    n, g, m = _lattice_sums(x, 2.1 * L0)
+    nl, _, _ = _lattice_sums(x, 4.01 * L0)
+    corner = np.all(np.minimum(x, np.asarray(size) - x) < L0, axis=1)
+    assert corner.sum() == 2**dimension  # the rows checked include the corners
+    np.testing.assert_allclose((n + np.asarray(beyond.density)) / dref.n0, 1.0, atol=1e-5)
+    np.testing.assert_allclose((nl + np.asarray(beyond.laplacian)) / lref.n0, 1.0, atol=1e-5)
+    assert np.abs(g + np.asarray(beyond.gradient)).max() * L0 / dref.n0 < 1e-5
+    moment = dimension / dref.n0 * (m + np.asarray(beyond.moment))
+    np.testing.assert_allclose(moment, np.broadcast_to(np.eye(dimension), moment.shape), atol=1e-5)
+    # without the planes a corner row misses more than half its neighbourhood
+    assert (n / dref.n0)[corner].max() < 0.5
+
+
+def test_an_open_top_has_no_plane():
+    scene = sc.tank((10 * L0, 10 * L0), 4 * L0, L0, walls="planes", packing="square")
+    assert scene.planes.hi == (10 * L0, None) and scene.n_particles == 40
+    tabs = walls.tables(2, L0, 2.1 * L0, 4.01 * L0, "improved")
+    beyond = walls.wall_sums(np.asarray(scene.position, np.float32), scene.planes, tabs)
+    top = scene.position[:, 1] > 3 * L0
+    mid = np.abs(scene.position[:, 0] - 5 * L0) < 2 * L0
+    # the top row at mid-tank feels the floor only (4 l0 below is beyond the density radius)
+    assert np.all(np.asarray(beyond.density)[top & mid] == 0.0)
+
+
+def test_keep_inside_holds_particles_in_and_stops_their_outward_motion():
+    planes = walls.Planes((0.0, 0.0), (1.0, None))
+    x = np.array([[-0.01, 0.5], [0.5, -0.2], [1.2, 3.0], [0.5, 0.5]], np.float32)
+    u = np.array([[-1.0, 0.3], [0.1, -2.0], [1.0, 1.0], [-1.0, -1.0]], np.float32)
+    x2, u2 = (np.asarray(a) for a in walls.keep_inside(jnp.asarray(x), jnp.asarray(u), planes, 0.0))
+    np.testing.assert_allclose(x2, [[0.0, 0.5], [0.5, 0.0], [1.0, 3.0], [0.5, 0.5]])
+    np.testing.assert_allclose(u2, [[0.0, 0.3], [0.1, 0.0], [0.0, 1.0], [-1.0, -1.0]])
+
+
+def test_planes_need_the_square_lattice_and_a_known_name():
+    with pytest.raises(ValueError, match="scene.walls: 'bricks' is not one of"):
+        sc.tank((1.0, 0.4), 0.2, L0, walls="bricks")
+    with pytest.raises(ValueError, match="scene.walls: 'planes' needs the fluid on the square lattice"):
+        build(cases.get("still-water-2d").override({"scene.walls": "planes", "scene.l0": 0.04,
+                                                     "time.dt": 0.004, "time.settle": 0.0}))
+    with pytest.raises(ValueError, match="scene.wall_velocity: 'slip' needs scene.walls = 'planes'"):
+        cases.get("still-water-2d").override({"scene.wall_velocity": "slip"})
+
+
+@pytest.mark.parametrize("name, l0, dt", [("still-water-2d", 0.02, 0.002), ("still-water-3d", 0.02, 0.002)])
+def test_hydrostatic_wall_pressure_on_planes(name, l0, dt):
+    """Still water on planes: the bottom's pressure, read at l0 / 2 below the floor as the wall
+    particles' layer is, within 2% of rho g (h + l0 / 2), and no particle leaves the tank."""
+    case = casefile.apply_sets(cases.get(name).at_resolution(l0), [
+        'scene.walls="planes"', 'solver.method.packing="square"', f"time.dt={dt}", "time.settle=1.0",
+        "time.t_end=1.0"])
+    setup = build(case)
+    assert setup.model.terms["walls"] == "planes" and setup.scene.n_particles == setup.scene.n_fluid
+    result = Simulation(setup).run(case.time.t_end)
+    assert result.ok, result.message
+    h = setup.scene.still_level
+    bottom = np.asarray(result.probes["bottom-centre"])
+    exact = case.fluid.density * 9.81 * (h + l0 / 2)
+    assert abs(bottom[len(bottom) // 2:].mean() / exact - 1) < 0.02
+    x = np.asarray(result.state.position)
+    size = np.asarray(case.scene.tank)
+    assert np.all(x >= 0) and np.all(x[:, :-1] <= size[:-1])
+
+
+def test_dam_break_on_planes_keeps_every_particle_in_the_box_and_the_far_wall_dry_until_the_surge():
+    """The 2D dam break (l0 = 0.02 m, square lattice) on planes for 0.6 s: no particle outside
+    the box at any saved state, the right wall's pressure 0 until the front arrives (about 0.3 s
+    at Martin & Moyce's front speed), then positive."""
+    case = casefile.apply_sets(cases.get("dam-break-2d").at_resolution(0.02), [
+        'scene.walls="planes"', 'solver.method.packing="square"', "time.t_end=0.6"])
+    setup = build(case)
+    result = Simulation(setup).run(case.time.t_end)
+    assert result.ok, result.message
+    x = np.asarray(result.state.position)
+    assert np.all(x >= 0) and np.all(x <= np.asarray(case.scene.tank))
+    p = np.asarray(result.probes["right-wall-pressure"])
+    t = np.asarray(result.time)
+    assert np.all(p[t < 0.2] == 0.0)
+    assert p[t > 0.45].max() > 100.0
