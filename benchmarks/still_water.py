@@ -42,8 +42,9 @@ from jaxmps import probes as pb
 
 HERE = pathlib.Path(__file__).parent
 G = 9.81
-SCHEMES = [("stable", ['solver.method.scheme="stable"']), ("paper", ['solver.method.scheme="paper"']),
-           ("stable, fcc packing", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"']),
+PARTICLES = 'scene.walls="particles"'
+SCHEMES = [("stable", ['solver.method.scheme="stable"', PARTICLES]), ("paper", ['solver.method.scheme="paper"', PARTICLES]),
+           ("stable, fcc packing", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"', PARTICLES]),
            ("stable, planes", ['solver.method.scheme="stable"', 'scene.walls="planes"']),
            ("stable, square, planes", ['solver.method.scheme="stable"', 'solver.method.packing="square"',
                                        'scene.walls="planes"']),

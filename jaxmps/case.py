@@ -14,7 +14,7 @@ from .config import GROUP_OF, Solver
 from .params import Fluid, MotionSpec
 
 SCENE_TYPES = ("tank", "box", "drop")
-WALL_MODELS = ("particles", "planes")
+WALL_MODELS = ("auto", "particles", "planes")
 WALL_VELOCITIES = ("no-slip", "slip")
 PROBE_KINDS = ("wave", "wave-column", "wall-max", "pressure", "fluid-pressure")
 
@@ -32,7 +32,9 @@ class SceneSpec:
     deformation: float = 0.0  # drop (circle): mode-2 deformation eps, r = R (1 + eps P2) (cos 2 theta in 2D)
     initial_mode: int = 0  # tank: start with the linear standing wave of mode n along x (0: at rest)
     initial_amplitude: float = 0.0  # tank: its surface amplitude A, m (eta = A sin(omega_n t) cos(n pi x / B))
-    walls: str = "particles"  # tank, box: "particles" (a wall-particle lattice) or "planes" (walls.py)
+    # tank, box: "particles" (a wall-particle lattice), "planes" (walls.py) or "auto": planes in 3D on
+    # the square lattice, particles otherwise (docs/method-choices.md, "Walls as planes")
+    walls: str = "auto"
     wall_velocity: str = "no-slip"  # the viscous term at walls as planes: "no-slip" or "slip"
 
     def __post_init__(self):
@@ -48,9 +50,9 @@ class SceneSpec:
             raise ValueError(f"scene.walls: {self.walls!r} is not one of {WALL_MODELS}")
         if self.wall_velocity not in WALL_VELOCITIES:
             raise ValueError(f"scene.wall_velocity: {self.wall_velocity!r} is not one of {WALL_VELOCITIES}")
-        if self.wall_velocity == "slip" and self.walls != "planes":
-            raise ValueError("scene.wall_velocity: 'slip' needs scene.walls = 'planes' (wall particles are at rest: "
-                             "no slip)")
+        if self.wall_velocity == "slip" and self.walls == "particles":
+            raise ValueError("scene.wall_velocity: 'slip' needs walls as planes (scene.walls = 'planes', or 'auto' in "
+                             "3D); wall particles are at rest: no slip")
         if self.type == "tank" and not (0 < self.depth <= self.tank[-1]):
             raise ValueError(f"scene.depth: {self.depth!r} m must be in (0, tank height {self.tank[-1]} m]")
 
@@ -128,6 +130,10 @@ class Case:
                 if np.any(lo < -1e-12) or np.any(hi > np.asarray(s.tank) + 1e-12) or np.any(hi <= lo):
                     raise ValueError(f"scene.blocks[{i}]: {_plain(block)} puts fluid outside the box "
                                      f"[0, {list(s.tank)}] (or is empty): each block must satisfy 0 <= lo < hi <= tank")
+        if s.walls == "planes" and self.solver.fluid_packing(s.dimension) != "square":
+            raise ValueError(f"scene.walls: 'planes' needs the fluid on the square lattice (solver.method.packing = "
+                             f"'square'), not {self.solver.fluid_packing(s.dimension)!r}; or keep scene.walls = "
+                             "'particles' ('auto' picks)")
         if s.type in ("tank", "box"):
             for p in self.probes:
                 _check_probe_inside(p, s)

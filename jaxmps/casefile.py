@@ -41,8 +41,8 @@ FIELDS = {
     "scene.deformation": ("", "drop (circle): mode-2 deformation eps, r = R (1 + eps cos 2 theta) in 2D, R (1 + eps P2) in 3D"),
     "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
     "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
-    "scene.walls": ("", "tank, box: 'particles' (a wall-particle lattice) or 'planes' (walls as planes, no wall "
-                        "particles; square lattice)"),
+    "scene.walls": ("", "tank, box: 'particles' (a wall-particle lattice), 'planes' (walls as planes, no wall "
+                        "particles; square lattice) or 'auto' (planes in 3D on the square lattice, else particles)"),
     "scene.wall_velocity": ("", "walls as planes: the viscous term's wall, 'no-slip' or 'slip'"),
     **{f.key: (f.unit, f.meaning) for f in TRACED},
     "time.dt": ("s", "time step"),

@@ -41,6 +41,15 @@ def _dam_break_2d():
                 probes=(ProbeSpec("right-wall-pressure", "pressure", (1.0, 0.05)),))
 
 
+def _dam_break_3d():
+    # the 2D case's column extruded across a 0.1 m wide box, at a CPU's l0 = 0.02 m (dt scaled with l0)
+    return Case("dam-break-3d", "water column 0.25 m x 0.1 m x 0.5 m collapsing in a closed 1.0 m x 0.1 m x 0.6 m box "
+                "(the 2D dam break extruded across the box)",
+                SceneSpec("box", 3, (1.0, 0.1, 0.6), l0=0.02, blocks=(((0.0, 0.0, 0.0), (0.25, 0.1, 0.5)),)),
+                time=TimeSpec(5e-4, 1.0, 100),
+                probes=(ProbeSpec("right-wall-pressure", "pressure", (1.0, 0.05, 0.05)),))
+
+
 # The paper's tank: B x L = 1 m x 1 m, h = 0.2 m (the paper's section 2). 2D cases are its x-z slice.
 B, H_STILL = 1.0, 0.2
 _G = theory.G
@@ -82,6 +91,8 @@ _PAPER = (
 _VALIDATION = (
     _tank_case("free-decay-2d", "linear sloshing: mode-1 surface of 5 mm released in the 2D tank", 2, 0.02, 2e-3,
                6.0, mode=1, amplitude=0.005, height=0.4),
+    _tank_case("free-decay-3d", "linear sloshing in 3D: mode-(1,0) surface of 5 mm released in the paper's 1 m x 1 m "
+               "tank (CPU-sized l0 = 0.04 m)", 3, 0.04, 4e-3, 6.0, mode=1, amplitude=0.005, height=0.4),
     _tank_case("parametric-2d", "parametric resonance: mode-1 surface of 3 mm, heave at 2 omega_1, kappa_v = 0.4",
                2, 0.02, 2e-3, 10.0, MotionSpec(heave_amplitude=0.4 * _G / (2 * _W1) ** 2, heave_omega=2 * _W1),
                mode=1, amplitude=0.003),
@@ -117,7 +128,8 @@ def _drops():
     return tuple(out)
 
 
-CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), *_VALIDATION, *_PAPER, *_drops())}
+CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), _dam_break_3d(), *_VALIDATION,
+                             *_PAPER, *_drops())}
 
 
 def get(name: str) -> Case:

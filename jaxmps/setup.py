@@ -23,8 +23,12 @@ def build_scene(case):
     s = case.scene
     packing = case.solver.fluid_packing(s.dimension)
     if s.type in ("tank", "box"):
-        make = sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing, walls=s.walls) if s.type == "tank" \
-            else sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing, walls=s.walls)
+        walls = wall_model(s.walls, s.dimension, packing)
+        make = sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing, walls=walls) if s.type == "tank" \
+            else sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing, walls=walls)
+        if s.wall_velocity == "slip" and make.planes is None:
+            raise ValueError("scene.wall_velocity: 'slip' needs walls as planes; scene.walls = 'auto' made this "
+                             f"{s.dimension}D scene on the {packing} lattice of wall particles")
         if make.planes is not None and s.wall_velocity == "slip":
             make = dataclasses.replace(make, planes=dataclasses.replace(make.planes, slip=True))
         return make
@@ -42,6 +46,15 @@ def build_scene(case):
     reach = r * (1 + abs(s.deformation))
     return sc.free_body(inside, (np.full(s.dimension, -reach), np.full(s.dimension, reach)), s.l0, name=case.name,
                         packing=packing)
+
+
+def wall_model(walls: str, dimension: int, packing: str) -> str:
+    """The wall model `scene.walls` names; "auto": planes in 3D on the square lattice (measured
+    better there: period, damping, a dam break's front, cost), wall particles otherwise (2D, whose
+    default packing is hexagonal, and the fcc packing, which planes do not tabulate)."""
+    if walls != "auto":
+        return walls
+    return "planes" if dimension == 3 and packing == "square" else "particles"
 
 
 def build_probes(case, scene):

@@ -81,12 +81,12 @@ def test_still_water_2d(still_2d):
 
 
 def test_still_water_3d():
-    # 0.2 m x 0.2 m base, 0.1 m deep (five layers), l0 = 0.02 m, settled 1 s, then 1 s. Stable and
-    # hydrostatic (bottom pressure measured -2.6% against rho g (h + l0/2)), but not yet still: the
-    # cubic lattice's slow modes where the fluid meets the wall lattice stay in the stable scheme
-    # (docs/method-choices.md, "3D: the fcc packing"): largest speed 9.7% of sqrt(g h) over the
-    # last 0.5 s, mean flow 2.8% (the target is 2%: not met; unsettled and with the paper's scheme
-    # 10-28%), the bottom pressure's step-to-step change 0.019%. Bounds are set above the
-    # measurement so that a regression shows.
+    # 0.2 m x 0.2 m base, 0.1 m deep (five layers), l0 = 0.02 m, settled 1 s, then 1 s, on its
+    # default walls, planes (walls.py). Hydrostatic: bottom pressure within 2% of rho g (h + l0/2)
+    # (measured +0.30%; -2.6% on wall particles). Not yet still: the cubic lattice's slow modes stay
+    # (docs/method-choices.md, "Walls as planes"): largest speed 8.5% of sqrt(g h) over the last
+    # 0.5 s (9.7% on wall particles), against a target of 1%. Bounds are set above the measurement
+    # so that a regression shows.
     c, s, r, vel = run_still("still-water-3d", 1.0, 0.5, 25)
-    check(c, s, r, vel, 0.5, 0.05, 0.05, 0.15)
+    assert s.walls == "planes"
+    check(c, s, r, vel, 0.5, 0.02, 0.05, 0.15)

@@ -53,8 +53,9 @@ def dam_break(dimension: int, **solver):
     if dimension == 2:
         c = c.override({"scene.l0": 0.04, "time.dt": 1e-3, "time.chunk_steps": 50})
     else:
+        # wall particles: this file checks their dry rows (walls as planes: tests/test_walls.py)
         scene = dataclasses.replace(c.scene, dimension=3, tank=(0.6, 0.1, 0.3), l0=0.025,
-                                    blocks=(((0.0, 0.0, 0.0), (0.15, 0.1, 0.2)),))
+                                    blocks=(((0.0, 0.0, 0.0), (0.15, 0.1, 0.2)),), walls="particles")
         c = dataclasses.replace(c, scene=scene, time=dataclasses.replace(c.time, dt=1e-3, chunk_steps=50),
                                 probes=(cases.ProbeSpec("right-wall-pressure", "pressure", (0.6, 0.05, 0.01)),))
     if solver:

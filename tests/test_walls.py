@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import casefile, cases, kernels
+from jaxmps import analysis, casefile, cases, kernels, theory
+from jaxmps import probes as pb
 from jaxmps import scene as sc
 from jaxmps import walls
 from jaxmps.kernels import weight
@@ -81,13 +82,16 @@ def test_planes_need_the_square_lattice_and_a_known_name():
     with pytest.raises(ValueError, match="scene.walls: 'bricks' is not one of"):
         sc.tank((1.0, 0.4), 0.2, L0, walls="bricks")
     with pytest.raises(ValueError, match="scene.walls: 'planes' needs the fluid on the square lattice"):
-        build(cases.get("still-water-2d").override({"scene.walls": "planes", "scene.l0": 0.04,
-                                                     "time.dt": 0.004, "time.settle": 0.0}))
-    with pytest.raises(ValueError, match="scene.wall_velocity: 'slip' needs scene.walls = 'planes'"):
-        cases.get("still-water-2d").override({"scene.wall_velocity": "slip"})
+        cases.get("still-water-2d").override({"scene.walls": "planes"})  # the 2D default packing is hexagonal
+    with pytest.raises(ValueError, match="scene.wall_velocity: 'slip' needs walls as planes"):
+        cases.get("still-water-2d").override({"scene.walls": "particles", "scene.wall_velocity": "slip"})
+    # 'auto' makes 2D walls particles: the same refusal, before any compile
+    with pytest.raises(ValueError, match="scene.wall_velocity: 'slip' needs walls as planes; scene.walls = 'auto'"):
+        cases.get("still-water-2d").override({"scene.wall_velocity": "slip"}).build_scene()
 
 
-@pytest.mark.parametrize("name, l0, dt", [("still-water-2d", 0.02, 0.002), ("still-water-3d", 0.02, 0.002)])
+# 3D: still-water-3d's own test (tests/test_still_water.py), whose walls are planes by default
+@pytest.mark.parametrize("name, l0, dt", [("still-water-2d", 0.02, 0.002)])
 def test_hydrostatic_wall_pressure_on_planes(name, l0, dt):
     """Still water on planes: the bottom's pressure, read at l0 / 2 below the floor as the wall
     particles' layer is, within 2% of rho g (h + l0 / 2), and no particle leaves the tank."""
@@ -107,18 +111,41 @@ def test_hydrostatic_wall_pressure_on_planes(name, l0, dt):
     assert np.all(x >= 0) and np.all(x[:, :-1] <= size[:-1])
 
 
-def test_dam_break_on_planes_keeps_every_particle_in_the_box_and_the_far_wall_dry_until_the_surge():
-    """The 2D dam break (l0 = 0.02 m, square lattice) on planes for 0.6 s: no particle outside
-    the box at any saved state, the right wall's pressure 0 until the front arrives (about 0.3 s
-    at Martin & Moyce's front speed), then positive."""
-    case = casefile.apply_sets(cases.get("dam-break-2d").at_resolution(0.02), [
-        'scene.walls="planes"', 'solver.method.packing="square"', "time.t_end=0.6"])
+@pytest.mark.parametrize("name, l0", [("dam-break-2d", 0.02), ("dam-break-3d", 0.05)])
+def test_dam_break_on_planes_keeps_every_particle_in_the_box_and_the_far_wall_dry_until_the_surge(name, l0):
+    """The dam break on planes (2D at l0 = 0.02 m on the square lattice; 3D, the column extruded
+    across the box, at 0.05 m) to T = t sqrt(2 g / a) = 3.2: no fluid particle outside the box at
+    any step (its extreme coordinates read every step), and the right wall's pressure 0 until the
+    front is near it."""
+    case = cases.get(name)
+    case = casefile.apply_sets(case, ['scene.walls="planes"', 'solver.method.packing="square"', f"scene.l0={l0}",
+                                      f"time.dt={2.5e-4 * l0 / 0.01}"])
+    a = case.scene.blocks[0][1][0]
+    nf = case.build_scene().n_fluid
+    size = jnp.asarray(case.scene.tank)
+    extra = [pb.Probe("lowest", lambda st: jnp.min(st.position[:nf])),
+             pb.Probe("beyond", lambda st: jnp.max(st.position[:nf] - size)),
+             pb.Probe("front", lambda st: jnp.max(st.position[:nf, 0]))]
     setup = build(case)
-    result = Simulation(setup).run(case.time.t_end)
+    result = Simulation(setup, probes=[*setup.probes, *extra]).run(3.2 / np.sqrt(2 * 9.81 / a))
     assert result.ok, result.message
-    x = np.asarray(result.state.position)
-    assert np.all(x >= 0) and np.all(x <= np.asarray(case.scene.tank))
-    p = np.asarray(result.probes["right-wall-pressure"])
-    t = np.asarray(result.time)
-    assert np.all(p[t < 0.2] == 0.0)
-    assert p[t > 0.45].max() > 100.0
+    assert np.min(result.probes["lowest"]) >= 0.0 and np.max(result.probes["beyond"]) <= 0.0
+    p, front = np.asarray(result.probes["right-wall-pressure"]), np.asarray(result.probes["front"])
+    assert np.all(p[front < case.scene.tank[0] - 4.01 * l0] == 0.0)
+    assert front.max() > 0.8 * case.scene.tank[0]  # the surge got that far
+
+
+@pytest.mark.slow
+def test_free_decay_3d_period_on_planes():
+    """free-decay-3d (a 5 mm mode-(1,0) wave in the paper's 1 m x 1 m tank, l0 = 0.04 m, on its
+    default walls, planes): the period from the least-squares sinusoid of the side column over
+    three periods within 2% of linear theory (measured -0.98%; -3.22% on wall particles,
+    benchmarks/results/walls_3d.md). About 2 minutes: `make test-slow`."""
+    case = cases.get("free-decay-3d")
+    w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
+    setup = build(case)
+    assert setup.scene.walls == "planes"
+    result = Simulation(setup).run(3 * 2 * np.pi / w1)
+    assert result.ok, result.message
+    omega = analysis.fitted_frequency(result.time, result.probes["side-column"], w1)
+    assert abs(w1 / omega - 1) < 0.02

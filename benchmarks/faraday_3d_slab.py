@@ -1,0 +1,85 @@
+"""The default Faraday case made 3D: its 1 m tank extruded across 0.2 m, against the 2D case.
+
+    .venv/bin/python benchmarks/faraday_3d_slab.py [--t-end 20] [--walls planes particles] [--l0 0.02]
+
+faraday-validation-probe (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, the 0.2 mm sway for
+2 s that seeds mode 1) in 2D as shipped, and in 3D in a 1.0 m x 0.2 m slab (h = 0.2 m, l0 = 0.02 m,
+dt 2 ms: the 2D case's) on each wall model of `--walls`, the probes on the slab's mid-plane.
+Read: the side column's envelope growth rate from 5 s to the end (`analysis.envelope_growth_rate`)
+against Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, and its peak in the last 5 s. Writes benchmarks/results/faraday_3d_slab.md.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxmps import analysis, casefile, cases, theory
+from jaxmps.simulation import Simulation
+
+HERE = Path(__file__).parent
+
+
+def slab(walls, l0, t_end):
+    base = cases.get("faraday-validation-probe-3d")
+    mid = 0.1  # the probes on the slab's mid-plane
+    probes = tuple(dataclasses.replace(p, position=(p.position[0], mid) if len(p.position) == 2
+                                       else (p.position[0], mid, p.position[2])) if p.position else p
+                   for p in base.probes)
+    return casefile.apply_sets(dataclasses.replace(base, probes=probes), [
+        f"scene.l0={l0}", f"time.dt={0.002 * l0 / 0.02}", "scene.tank=[1.0, 0.2, 0.6]", f'scene.walls="{walls}"',
+        f"time.t_end={t_end}"])
+
+
+def measure(label, case):
+    t0 = time.perf_counter()
+    setup = case.build()
+    r = Simulation(setup).run(t_end=case.time.t_end, state=setup.start)
+    wall = time.perf_counter() - t0
+    w1 = theory.omega_n(1, 1.0, 0.2)
+    kappa = case.motion.heave_amplitude * case.motion.heave_omega ** 2 / 9.81
+    mathieu = theory.growth_rate(case.motion.heave_omega, w1, kappa)
+    t, eta = r.time, np.asarray(r.probes["side-column"])
+    growth = analysis.envelope_growth_rate(t, eta, (5.0, t[-1]))
+    late = t > t[-1] - 5.0
+    status = "" if r.ok else f" (stopped: {r.message})"
+    return dict(label=label + status, fluid=setup.scene.n_fluid, particles=setup.scene.n_particles, growth=growth,
+                mathieu=mathieu, peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()), wall=wall)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--l0", type=float, default=0.02)
+    ap.add_argument("--walls", nargs="+", default=["planes", "particles"])
+    ap.add_argument("--out", default=str(HERE / "results" / "faraday_3d_slab.md"))
+    a = ap.parse_args()
+    two = casefile.apply_sets(cases.get("faraday-validation-probe-2d").at_resolution(a.l0), [f"time.t_end={a.t_end}"])
+    rows = [measure("2D, as shipped (wall particles)", two)]
+    print(rows[-1], flush=True)
+    for walls in a.walls:
+        rows.append(measure(f"3D slab, {walls}", slab(walls, a.l0, a.t_end)))
+        print(rows[-1], flush=True)
+    ref = rows[0]["growth"]
+    lines = ["# The default Faraday case made 3D: a 1 m x 0.2 m slab against the 2D case (float32, CPU)", "",
+             f"Made by `.venv/bin/python benchmarks/faraday_3d_slab.py {' '.join(sys.argv[1:])}` on "
+             f"{datetime.date.today()}, {platform.machine()}, Python {platform.python_version()}; l0 = {a.l0} m, "
+             f"{a.t_end} s. What each column is: the docstring of benchmarks/faraday_3d_slab.py.", "",
+             "| run | fluid / particles | side growth from 5 s [1/s] | / Mathieu (undamped) | / 2D | side peak, last 5 s [mm] | "
+             "wall s |", "|---|---|---|---|---|---|---|"]
+    for m in rows:
+        lines.append(f"| {m['label']} | {m['fluid']} / {m['particles']} | {m['growth']:+.3f} | "
+                     f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref:.2f} | {m['peak_mm']:.2f} | {m['wall']:.0f} |")
+    lines += ["", f"Mathieu's undamped rate kappa_v omega_1 / 4 = {rows[0]['mathieu']:.3f} 1/s.", ""]
+    Path(a.out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
