@@ -314,11 +314,11 @@ def stepper(model: Model, batch_axis: str | None = None):
                     correction = jnp.concatenate([correction, jnp.broadcast_to(jnp.eye(D, dtype=dtype), (n - n_rows, D, D))])
             div = ops.divergence(u_star, pd, dref, D, correction)
             if walls is not None:
-                # the wall holds u* with the row's physical normal velocity mirrored: still water
-                # (u = 0) sources nothing, a row moving into the wall is compressed against it as by
-                # its mirror image [choice: docs/method-choices.md, "Walls as planes"]
+                # the wall holds u* less wl.NORMAL_REFLECTION times the row's physical normal
+                # velocity: still water (u = 0) sources nothing, a row moving into the wall is
+                # compressed against it [choice: docs/method-choices.md, "Walls as planes"]
                 toward = walls.gradient if correction is None else ops.apply_matrix(correction[:n_fluid], walls.gradient)
-                div = div - 2.0 * D / dref.n0 * jnp.sum(u[:n_fluid] * toward, axis=-1)
+                div = div - wl.NORMAL_REFLECTION * D / dref.n0 * jnp.sum(u[:n_fluid] * toward, axis=-1)
             # the share of each row closed as free surface: its flag, or a continuous ramp in n/n0
             share = closure_share(density_ratio, surface, solver)
             deviation = (1.0 - share) * (n_star - dref.n0) / dref.n0

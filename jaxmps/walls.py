@@ -15,9 +15,10 @@ next to a wall, an edge or a corner then has exactly the full lattice's number d
 The values the region holds (docs/method-choices.md, "Walls as planes"):
 - pressure: the row's own, extended hydrostatically, p_w = p_i + rho g_eff . (r_w - r_i)
   (the Neumann condition dp/dn = rho g_eff . n, gravity and the tank's acceleration);
-- velocity, in the divergence: the row's with its physical normal velocity mirrored,
-  u_w = u*_i - 2 (u_i . n) n, so still water sources nothing and a row moving into the wall
-  is compressed against it as by its mirror image;
+- velocity, in the divergence: u_w = u*_i - c (u_i . n) n, the row's with its physical normal
+  velocity taken back c = NORMAL_REFLECTION times (1: at rest along the normal, as a wall
+  particle is; 2: the mirror image), so still water sources nothing and a row moving into the
+  wall is compressed against it;
 - velocity, in the viscous term: the mirror image, -u_i (no slip) or u_i less twice its normal
   part (slip).
 
@@ -35,10 +36,15 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from .kernels import weight
 
 PACKINGS = ("square",)
+# c of the divergence's wall velocity u*_i - c (u_i . n) n [choice: docs/method-choices.md, "Walls as
+# planes"]: the mirror (2) made period-2 wall modes in 3D still water and lost the 2D dam break at
+# its impact; at rest (1) still water was twice as loud; 1.5 keeps neither fault
+NORMAL_REFLECTION = 1.5
 # table spacing in l0 for regions beyond 1, 2, 3 planes: the lattice's rest distances (k + 1/2) l0
 # are nodes of each, so the lattice at rest reads its sums exactly
 SPACING = {1: 1 / 16, 2: 1 / 8, 3: 1 / 8}
@@ -184,38 +190,48 @@ def _interpolate(table, spacing: float, d):
 
 
 def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
-    """What the planes add to each row's sums at `position` (N, D)."""
+    """What the planes add to each row's sums at `position` (N, D): the regions beyond k planes
+    (k = 1..D) read from their table at once, then each global component summed from the
+    regions' local ones with the outward normals' signs and those of inclusion and exclusion over
+    the half-spaces. (The maps are static: sums of slices, not scatters or small dots, which
+    XLA's CPU runs several times slower.)"""
     N, D = position.shape
     dtype = position.dtype if dtype is None else dtype
+    terms = {name: [[] for _ in range(D)] for name in ("gradient", "surface", "first", "normal_laplacian")}
+    moment_terms = [[[] for _ in range(D)] for _ in range(D)]
+    density, laplacian = [], []
+    for k in range(1, D + 1):
+        regions = [r for r in planes.regions() if len(r) == k]
+        if not regions:
+            continue
+        sign = 1.0 if k % 2 else -1.0
+        d = jnp.stack([jnp.stack([side[1] * (side[2] - position[:, side[0]]) for side in region], axis=-1)
+                       for region in regions])  # (R, N, k): distance to each plane, positive inside
+        q = sign * _interpolate(jnp.asarray(tabs.values[k - 1], dtype), tabs.spacing[k - 1],
+                                d.reshape(-1, k)).reshape(len(regions), N, -1)
+        # read once: without the barrier XLA's CPU fuses the table reads into each of the many
+        # slices below and repeats them (a 3D tank's sums took 20 times as long)
+        q = lax.optimization_barrier(q)
+        density.append(jnp.sum(q[..., 0], axis=0))
+        laplacian.append(jnp.sum(q[..., 1], axis=0))
+        for r, region in enumerate(regions):
+            axes = [side[0] for side in region]
+            for p, (a, normal, _) in enumerate(region):
+                terms["gradient"][a].append(normal * q[r, :, 2 + p])
+                terms["surface"][a].append(normal * q[r, :, 2 + k + p])
+                terms["first"][a].append(normal * q[r, :, 2 + 2 * k + p])
+                terms["normal_laplacian"][a].append(q[r, :, 1])
+                for p2, (a2, normal2, _) in enumerate(region):
+                    moment_terms[a][a2].append(normal * normal2 * q[r, :, 2 + 3 * k + p * k + p2])
+            for t in range(D):
+                if t not in axes:
+                    moment_terms[t][t].append(q[r, :, -1])
     zero = jnp.zeros(N, dtype)
-    density, laplacian = zero, zero
-    gradient, surface, first = (jnp.zeros((N, D), dtype) for _ in range(3))
-    normal_laplacian = jnp.zeros((N, D), dtype)
-    moment = jnp.zeros((N, D, D), dtype)
-    for region in planes.regions():
-        k = len(region)
-        sign = 1.0 if k % 2 else -1.0  # inclusion-exclusion over the half-spaces
-        d = jnp.stack([planes.distance(position, side) for side in region], axis=-1)
-        q = _interpolate(jnp.asarray(tabs.values[k - 1], dtype), tabs.spacing[k - 1], d) * sign
-        axes = [s[0] for s in region]
-        normals = jnp.asarray([s[1] for s in region], dtype)  # outward sign along each axis
-        z, zl = q[:, 0], q[:, 1]
-        g, f, v = q[:, 2:2 + k], q[:, 2 + k:2 + 2 * k], q[:, 2 + 2 * k:2 + 3 * k]
-        block = q[:, 2 + 3 * k:2 + 3 * k + k * k].reshape(N, k, k)
-        lateral = q[:, -1]
-        density, laplacian = density + z, laplacian + zl
-        idx = jnp.asarray(axes)
-        gradient = gradient.at[:, idx].add(g * normals)
-        surface = surface.at[:, idx].add(f * normals)
-        first = first.at[:, idx].add(v * normals)
-        normal_laplacian = normal_laplacian.at[:, idx].add(zl[:, None])
-        signs = normals[:, None] * normals[None, :]
-        moment = moment.at[:, idx[:, None], idx[None, :]].add(block * signs)
-        others = [a for a in range(D) if a not in axes]
-        if others:
-            o = jnp.asarray(others)
-            moment = moment.at[:, o, o].add(lateral[:, None])
-    return WallSums(density, laplacian, gradient, surface, moment, first, normal_laplacian)
+    total = lambda parts: sum(parts[1:], parts[0]) if parts else zero
+    columns = {name: jnp.stack([total(c) for c in cols], axis=-1) for name, cols in terms.items()}
+    moment = jnp.stack([jnp.stack([total(c) for c in row], axis=-1) for row in moment_terms], axis=-2)
+    return WallSums(total(density), total(laplacian), columns["gradient"], columns["surface"], moment,
+                    columns["first"], columns["normal_laplacian"])
 
 
 def keep_inside(position, velocity, planes: Planes, margin: float):
