@@ -4,14 +4,14 @@
 
 faraday-validation-probe (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, the 0.2 mm sway for
 2 s that seeds mode 1) in 2D as shipped, and in 3D in a 1.0 m x 0.2 m slab (h = 0.2 m, l0 = 0.02 m,
-dt 2 ms: the 2D case's) on each wall model of `--walls`, the probes on the slab's mid-plane.
+dt 2 ms: the 2D case's; the shipped faraday-validation-probe-slab-3d) on each wall model of
+`--walls`, the probes on the slab's mid-plane.
 Read: the side column's envelope growth rate from 5 s to the end (`analysis.envelope_growth_rate`)
 against Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, and its peak in the last 5 s. Writes benchmarks/results/faraday_3d_slab.md.
 """
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import platform
 import sys
@@ -27,14 +27,9 @@ HERE = Path(__file__).parent
 
 
 def slab(walls, l0, t_end):
-    base = cases.get("faraday-validation-probe-3d")
-    mid = 0.1  # the probes on the slab's mid-plane
-    probes = tuple(dataclasses.replace(p, position=(p.position[0], mid) if len(p.position) == 2
-                                       else (p.position[0], mid, p.position[2])) if p.position else p
-                   for p in base.probes)
-    return casefile.apply_sets(dataclasses.replace(base, probes=probes), [
-        f"scene.l0={l0}", f"time.dt={0.002 * l0 / 0.02}", "scene.tank=[1.0, 0.2, 0.6]", f'scene.walls="{walls}"',
-        f"time.t_end={t_end}"])
+    """The shipped slab case (faraday-validation-probe-slab-3d) on `walls`."""
+    return casefile.apply_sets(cases.get("faraday-validation-probe-slab-3d"), [
+        f"scene.l0={l0}", f"time.dt={0.002 * l0 / 0.02}", f'scene.walls="{walls}"', f"time.t_end={t_end}"])
 
 
 def measure(label, case):

@@ -10,7 +10,8 @@ models of one l0 are compiled first (one chunk each) and then run in turn, one r
 round (`--repeats` rounds). ms per step: each round's wall time over its steps (block_until_ready:
 the run loop waits for every chunk), the median; us per fluid particle-step: that over the fluid
 particles; ratio: the wall-particle run's median over the planes'. The persistent compilation
-cache is off (`compile s` is the first chunk's time less a run's share).
+cache is off (`compile s` is the first chunk's time less a run's share). Step memory: XLA's analysis
+of one compiled step (arguments, outputs and temporaries).
 """
 from __future__ import annotations
 
@@ -45,12 +46,19 @@ def prepare(case_name, l0, walls, steps):
     compile_s = time.perf_counter() - t0
     assert first.ok, first.message
 
+    # XLA's memory of one compiled step (arguments, outputs, temporaries): how far N can grow
+    step_fn = sim.step_fn
+    nbrs = sim.model.neighbors.allocate(setup.start.position)
+    mem = jax.jit(step_fn).lower(setup.start, nbrs, setup.params).compile().memory_analysis()
+    memory_mb = float("nan") if mem is None else (mem.argument_size_in_bytes + mem.output_size_in_bytes
+                                                  + mem.temp_size_in_bytes) / 2**20
+
     def call():
         r = sim.run(n_steps=steps)
         assert r.ok, r.message
         return r.wall_seconds, float(np.mean(r.diagnostics["cg_iterations"]))
 
-    return setup.scene, call, compile_s
+    return setup.scene, call, compile_s, memory_mb
 
 
 def main():
@@ -67,20 +75,20 @@ def main():
              f"{a.steps} steps from the case's lattice (not settled), the two wall models in turn, {a.repeats} rounds; "
              "medians. What each column is: the docstring of benchmarks/wall_cost.py.", "",
              "| l0 m | walls | fluid | particles | ms per step, each round | ms per step | us per fluid particle-step | "
-             "CG | compile s | particles / planes |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "CG | compile s | step memory MB | particles / planes |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for l0 in a.l0:
         runs = {w: prepare(a.case, l0, w, a.steps) for w in ("particles", "planes")}
         rounds = {w: [] for w in runs}
         for _ in range(a.repeats):
-            for w, (_, call, _) in runs.items():
+            for w, (_, call, _, _) in runs.items():
                 rounds[w].append(call())
         med = {w: statistics.median(s for s, _ in rounds[w]) / a.steps for w in runs}
-        for w, (scene, _, compile_s) in runs.items():
+        for w, (scene, _, compile_s, memory_mb) in runs.items():
             per = med[w]
             share = compile_s - per * min(a.steps, 100)
             lines.append(f"| {l0:g} | {w} | {scene.n_fluid} | {scene.n_particles} | "
                          f"{' / '.join(f'{s / a.steps * 1e3:.1f}' for s, _ in rounds[w])} | {per * 1e3:.1f} | "
-                         f"{per / scene.n_fluid * 1e6:.2f} | {rounds[w][0][1]:.1f} | {share:.0f} | "
+                         f"{per / scene.n_fluid * 1e6:.2f} | {rounds[w][0][1]:.1f} | {share:.0f} | {memory_mb:.0f} | "
                          f"{med['particles'] / med[w]:.2f} |")
             print(lines[-1], flush=True)
     pathlib.Path(a.out).write_text("\n".join(lines) + "\n")

@@ -4,6 +4,7 @@ sections (`case.py`) are named here too, so a user finds them beside the cases.
 """
 from __future__ import annotations
 
+import dataclasses
 import difflib
 
 from . import theory
@@ -88,6 +89,19 @@ _PAPER = (
     *_faraday("faraday-amplitude-large", "omega_v = 2 omega_2, a_v = 0.025 m, kappa_v = 0.534 (paper Figs. 5b, 6)",
               2 * _W2, 0.025, 30.0),
 )
+def _slab():
+    """The Fig. 4 case in a CPU's reach: the 2D case's 1 m tank extruded across a 0.2 m slab, at the
+    2D case's l0 = 0.02 m and dt (5,000 particles on walls as planes), the probes on the mid-plane."""
+    full = _tank_case("faraday-validation-probe-slab-3d", "omega_v = 2 omega_1, a_v = 0.02 m (paper Fig. 4) in a "
+                      "1 m x 0.2 m slab of the tank (CPU-sized 3D: l0 = 0.02 m, dt = 2e-3 s)", 3, 0.02, 2e-3, 30.0,
+                      MotionSpec(heave_amplitude=0.02, heave_omega=2 * _W1, sway_amplitude=0.0002, sway_omega=_W1,
+                                 sway_duration=2.0))
+    mid = 0.1
+    probes = tuple(ProbeSpec(p.name, p.kind, () if not p.position else (p.position[0], mid, *p.position[2:]))
+                   for p in full.probes)
+    return dataclasses.replace(full, scene=dataclasses.replace(full.scene, tank=(B, 2 * mid, 0.6)), probes=probes)
+
+
 _VALIDATION = (
     _tank_case("free-decay-2d", "linear sloshing: mode-1 surface of 5 mm released in the 2D tank", 2, 0.02, 2e-3,
                6.0, mode=1, amplitude=0.005, height=0.4),
@@ -129,7 +143,7 @@ def _drops():
 
 
 CASES = {c.name: c for c in (_still_water_2d(), _still_water_3d(), _dam_break_2d(), _dam_break_3d(), *_VALIDATION,
-                             *_PAPER, *_drops())}
+                             *_PAPER, _slab(), *_drops())}
 
 
 def get(name: str) -> Case:
