@@ -10,6 +10,8 @@ it, one particle per l0^D (a tank's layers are rounded to its depth). Walls and 
 the square lattice. Why: a square lattice under pressure has a negative shear stiffness in the
 MPS pair forces, the close packings do not (docs/method-choices.md, "A step stable at rest").
 The last axis is vertical (y in 2D, z in 3D); gravity points along -e_last.
+A tank or box built with `walls="planes"` has no wall or ghost particles: its walls are planes
+(`Scene.planes`, walls.py) at the region's faces, and the fluid's region is the tank itself.
 """
 from __future__ import annotations
 
