@@ -35,7 +35,10 @@ def describe(path) -> list[str]:
         out.append(f"{path}: case {case.name!r} ({case.scene.dimension}D {case.scene.type}, l0 = {case.scene.l0} m, "
               f"dt = {case.time.dt} s, {case.solver.compile.precision})")
         out.append(f"  status: {f.attrs.get('status_message', '?')} (code {f.attrs.get('status_code', '?')})")
-        out.append(f"  particles: {len(kind)} ({(kind == 0).sum()} fluid, {(kind == 1).sum()} wall, {(kind == 2).sum()} ghost)")
+        walls = f["config"].attrs.get("compiled_walls", "")
+        walls = f"; walls: {walls.decode() if isinstance(walls, bytes) else walls}" if walls else ""
+        out.append(f"  particles: {len(kind)} ({(kind == 0).sum()} fluid, {(kind == 1).sum()} wall, "
+                   f"{(kind == 2).sum()} ghost{walls})")
         span = f"t = {t[0]:.6g} .. {t[-1]:.6g} s" if len(t) else "none"
         out.append(f"  steps: {len(t)} of {case.n_steps()} ({span}); frames: {len(ft)}")
         if len(t):
