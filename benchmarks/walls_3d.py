@@ -84,10 +84,9 @@ def _highest(scene, nf):
 def dam_break(l0, walls):
     out = {}
     for name in ("dam-break-2d", "dam-break-3d"):
-        case = casefile.apply_sets(cases.get(name).at_resolution(l0) if name.endswith("2d") else cases.get(name),
-                                   [f'scene.walls="{walls}"'] + (['solver.method.packing="square"'] if name.endswith("2d")
-                                                                  else []))
-        case = casefile.apply_sets(case, [f"scene.l0={l0}", f"time.dt={2.5e-4 * l0 / 0.01}"])
+        # the 2D case on the square lattice too (planes need it), for both wall models
+        case = casefile.apply_sets(cases.get(name), [f'scene.walls="{walls}"', 'solver.method.packing="square"',
+                                                     f"scene.l0={l0}", f"time.dt={2.5e-4 * l0 / 0.01}"])
         a = case.scene.blocks[0][1][0]
         t_end = 3.2 / math.sqrt(2 * G / a)
         setup, r, ms, total = run(case, t_end, [_front, _lowest, _highest] if walls == "planes" else [_front])
@@ -121,25 +120,23 @@ def main():
              f"Made by `.venv/bin/python benchmarks/walls_3d.py {' '.join(sys.argv[1:])}` on {datetime.date.today()}, "
              f"{platform.machine()}, Python {platform.python_version()}. What each column is: the docstring of "
              "benchmarks/walls_3d.py; ms per step: the median chunk's, `s`: the run's wall time with compile.", ""]
+    def section(title, header, l0s, measure):
+        nonlocal lines
+        lines += [title, "", header, "|" + "---|" * header.count(" | ") + "---|"]
+        for l0 in l0s:
+            for walls in WALLS:
+                lines.append(measure(l0, walls))
+                print(lines[-1], flush=True)
+        lines.append("")
+
     if a.only != "dam-break":
-        lines += ["## free-decay-3d: mode (1,0), 5 mm, three periods", "",
-                  "| l0 m | walls | fluid / particles | period s | theory s | error % | damping 1/s | ms per step | s |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for l0 in a.l0:
-            for walls in WALLS:
-                lines.append(free_decay(l0, walls))
-                print(lines[-1], flush=True)
-        lines.append("")
+        section("## free-decay-3d: mode (1,0), 5 mm, three periods",
+                "| l0 m | walls | fluid / particles | period s | theory s | error % | damping 1/s | ms per step | s |",
+                a.l0, free_decay)
     if a.only != "free-decay":
-        lines += ["## dam-break-3d against dam-break-2d at the same l0 and walls", "",
-                  "| l0 m | walls | 3D fluid / particles | front rms vs 2D % | surge reaches the wall at T | "
-                  "wall pressure before 0.8 of that, max Pa | inside the box | ms per step | s |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for l0 in a.dam_l0:
-            for walls in WALLS:
-                lines.append(dam_break(l0, walls))
-                print(lines[-1], flush=True)
-        lines.append("")
+        section("## dam-break-3d against dam-break-2d at the same l0 and walls",
+                "| l0 m | walls | 3D fluid / particles | front rms vs 2D % | surge reaches the wall at T | "
+                "wall pressure before 0.8 of that, max Pa | inside the box | ms per step | s |", a.dam_l0, dam_break)
     Path(a.out).write_text("\n".join(lines) + "\n")
     print("wrote", a.out)
 

@@ -26,10 +26,10 @@ def build_scene(case):
         walls = wall_model(s.walls, s.dimension, packing)
         make = sc.tank(s.tank, s.depth, s.l0, name=case.name, packing=packing, walls=walls) if s.type == "tank" \
             else sc.box(s.tank, s.blocks, s.l0, name=case.name, packing=packing, walls=walls)
-        if s.wall_velocity == "slip" and make.planes is None:
-            raise ValueError("scene.wall_velocity: 'slip' needs walls as planes; scene.walls = 'auto' made this "
-                             f"{s.dimension}D scene on the {packing} lattice of wall particles")
-        if make.planes is not None and s.wall_velocity == "slip":
+        if s.wall_velocity == "slip":
+            if make.planes is None:
+                raise ValueError("scene.wall_velocity: 'slip' needs walls as planes; scene.walls = 'auto' made this "
+                                 f"{s.dimension}D scene on the {packing} lattice of wall particles")
             make = dataclasses.replace(make, planes=dataclasses.replace(make.planes, slip=True))
         return make
     r = s.radius

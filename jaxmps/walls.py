@@ -121,15 +121,20 @@ def _quantities(k: int, dimension: int) -> int:
     return 2 + 3 * k + k * k + 1
 
 
+def check_packing(packing: str):
+    """A clear error where the planes have no tables for the fluid's lattice."""
+    if packing not in PACKINGS:
+        raise ValueError(f"scene.walls: 'planes' needs the fluid on the square lattice (solver.method.packing = "
+                         f"'square'), not {packing!r}; or keep scene.walls = 'particles' ('auto' picks)")
+
+
 @functools.lru_cache(maxsize=16)
 def tables(dimension: int, l0: float, re_density: float, re_laplacian: float, kernel: str,
            packing: str = "square") -> Tables:
     """The sums of the region beyond k planes (k = 1..D) for a row at distances d (nodes every
     SPACING[k] l0 up to the largest radius), over the lattice continued beyond them (numpy,
     float64, once per model)."""
-    if packing not in PACKINGS:
-        raise ValueError(f"scene.walls: 'planes' needs the fluid on the square lattice (solver.method.packing = "
-                         f"'square'), not {packing!r}; or keep scene.walls = 'particles'")
+    check_packing(packing)
     D = dimension
     reach = max(re_density, re_laplacian)
     m = int(np.ceil(reach / l0)) + 1
