@@ -25,7 +25,8 @@ stable scheme (`solver.method.scheme = "stable"`: hexagonal packing, the ramp cl
 particles weighted 4, the excess at the last pressure) and the paper's at 0.04 and 0.02 m (the
 test's resolution), then variants of the paper's scheme at 0.04 m (benchmarks/schemes.py has the stable scheme's variants beside its
 waves and still water), and the 3D tank: the stable scheme (cubic lattice), the same on the fcc
-lattice, and the paper's. `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
+lattice, and the paper's; then each on walls as planes beside wall particles, and the close
+packings (hexagonal, fcc) on planes. `--quick` runs the stable scheme at l0 = 0.04 m only (about 30 s); the
 full table about 12 min (the 3D rows 2-3.5 min each).
 dt is the case's 2 ms at both spacings. `--fine` adds the stable scheme at l0 = 0.01 m (dt 1 ms, a
 state of about 9,900 numbers: 25 min and 4 GB); `--fine --only` runs that row alone.
@@ -69,6 +70,11 @@ VARIANTS = [  # (label, --set assignments, l0[, case: still-water-2d unless give
      "still-water-3d"),
     ("3D: paper scheme (cubic lattice), walls as planes", ['solver.method.scheme="paper"', 'scene.walls="planes"'], 0.02,
      "still-water-3d"),
+    # the close packings on planes
+    ("stable scheme (hexagonal), walls as planes", ['solver.method.scheme="stable"', 'scene.walls="planes"'], 0.04),
+    ("stable scheme (hexagonal), walls as planes", ['solver.method.scheme="stable"', 'scene.walls="planes"'], 0.02),
+    ("3D: stable scheme on the fcc lattice, walls as planes", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"',
+                                                              'scene.walls="planes"'], 0.02, "still-water-3d"),
 ]
 # the 2D stable scheme at l0 = 0.01 m (dt 1 ms: the Courant bound; about 25 min, 4 GB): not in the
 # full table's run; `--fine` adds it, `--fine --only` runs it alone

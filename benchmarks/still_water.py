@@ -19,8 +19,7 @@ Over the late half of the run (the reference: water at rest, hydrostatic pressur
 Where the fastest particle is at the end (depth below the still level, distance from the
 nearest side wall, in l0) says which part of the tank moves.
 Rows: the stable scheme and the paper's at each `--l0` (in 3D also the stable scheme on the fcc
-lattice), each on wall particles and on walls as planes (`scene.walls`; in 2D the planes need
-the square lattice); `--set` adds assignments to every row
+lattice), each on wall particles and on walls as planes (`scene.walls`; in 2D also the square lattice on planes); `--set` adds assignments to every row
 (e.g. time.settle=3). `--quick`: l0 = 0.04 m, 2 s. Writes benchmarks/results/still_water.md.
 """
 from __future__ import annotations
@@ -48,9 +47,12 @@ SCHEMES = [("stable", ['solver.method.scheme="stable"', PARTICLES]), ("paper", [
            ("stable, planes", ['solver.method.scheme="stable"', 'scene.walls="planes"']),
            ("stable, square, planes", ['solver.method.scheme="stable"', 'solver.method.packing="square"',
                                        'scene.walls="planes"']),
+           ("stable, fcc packing, planes", ['solver.method.scheme="stable"', 'solver.method.packing="fcc"',
+                                            'scene.walls="planes"']),
            ("paper, planes", ['solver.method.scheme="paper"', 'scene.walls="planes"'])]
-ROWS = {"still-water-2d": ["stable", "paper", "stable, square, planes", "paper, planes"],
-        "still-water-3d": ["stable", "paper", "stable, fcc packing", "stable, planes", "paper, planes"]}
+ROWS = {"still-water-2d": ["stable", "paper", "stable, planes", "stable, square, planes", "paper, planes"],
+        "still-water-3d": ["stable", "paper", "stable, fcc packing", "stable, planes", "stable, fcc packing, planes",
+                           "paper, planes"]}
 
 
 def rms_speed(scene):

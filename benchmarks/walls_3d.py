@@ -8,7 +8,7 @@
   and the envelope's decay rate over the record after its first period against Lamb's viscous
   estimate (`theory.viscous_damping`).
 - dam-break-3d (the 2D dam break's column extruded across a 0.1 m box) at `--dam-l0` against the
-  2D case at the same l0 on the same wall model (2D on the square lattice, which planes need, for
+  2D case at the same l0 on the same wall model (2D on the square lattice, as the 3D case is, for
   both wall models): the surge front (the foremost fluid particle
   plus half a spacing) over the column width a, at T = t sqrt(2 g / a) up to 3.2, rms of
   Z_3D / Z_2D - 1 over T in [0.5, 3.2]; whether any particle left the box at any step (the
@@ -84,7 +84,7 @@ def _highest(scene, nf):
 def dam_break(l0, walls):
     out = {}
     for name in ("dam-break-2d", "dam-break-3d"):
-        # the 2D case on the square lattice too (planes need it), for both wall models
+        # the 2D case on the square lattice too (the 3D case's), for both wall models
         case = casefile.apply_sets(cases.get(name), [f'scene.walls="{walls}"', 'solver.method.packing="square"',
                                                      f"scene.l0={l0}", f"time.dt={2.5e-4 * l0 / 0.01}"])
         a = case.scene.blocks[0][1][0]

@@ -130,9 +130,6 @@ class Case:
                 if np.any(lo < -1e-12) or np.any(hi > np.asarray(s.tank) + 1e-12) or np.any(hi <= lo):
                     raise ValueError(f"scene.blocks[{i}]: {_plain(block)} puts fluid outside the box "
                                      f"[0, {list(s.tank)}] (or is empty): each block must satisfy 0 <= lo < hi <= tank")
-        if s.walls == "planes":
-            from .walls import check_packing  # (jax.numpy: imported only for a case on planes)
-            check_packing(self.solver.fluid_packing(s.dimension))
         if s.type in ("tank", "box"):
             for p in self.probes:
                 _check_probe_inside(p, s)

@@ -60,23 +60,66 @@ def vectors(packing: str, dimension: int, l0: float) -> np.ndarray:
     return basis
 
 
-def layered_points(packing: str, lo, hi, l0: float, origin) -> np.ndarray:
-    """Points of a layered packing that sit in the box [lo, hi] with half a pitch clear of its
-    sides and half a layer of its floor and top. Layer k lies at origin_last + (k + 1/2) layer;
-    its points at origin_h + (i + 1/4 + (k mod 2) / 2) pitch along each horizontal axis h.
-    (A quarter pitch to a side wall, 0.77 l0 from its particles, made wall modes of period 2 in
-    2D at l0 = 0.02 m: docs/method-choices.md.)"""
+def points(packing: str, lo, hi, l0: float, origin) -> np.ndarray:
+    """Every point of the lattice anchored at `origin` that lies in the box [lo, hi]. Square:
+    origin + (i + 1/2) l0 along every axis. Layered: layer k at origin_last + (k + 1/2) layer,
+    its points at origin_h + (i + 1/4 + (k mod 2) / 2) pitch along each horizontal axis h."""
     lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
     d = len(lo)
     check(packing, d)
+    if packing == "square":
+        idx = [np.arange(np.floor((lo[a] - origin[a]) / l0) - 1, np.ceil((hi[a] - origin[a]) / l0) + 1) for a in range(d)]
+        grid = np.meshgrid(*idx, indexing="ij")
+        p = np.stack([origin[a] + (g.ravel() + 0.5) * l0 for a, g in enumerate(grid)], axis=1)
+    else:
+        a, b = spacing(packing, l0), layer(packing, l0)
+        k = np.arange(np.floor((lo[-1] - origin[-1]) / b) - 1, np.ceil((hi[-1] - origin[-1]) / b) + 1)
+        cols = [np.arange(np.floor((lo[h] - origin[h]) / a) - 1, np.ceil((hi[h] - origin[h]) / a) + 1)
+                for h in range(d - 1)]
+        grid = np.meshgrid(k, *cols, indexing="ij")
+        k = grid[0]
+        axes = [origin[h] + (grid[h + 1] + 0.25 + 0.5 * (k % 2)) * a for h in range(d - 1)]
+        axes.append(origin[-1] + (k + 0.5) * b)
+        p = np.stack([x.ravel() for x in axes], axis=1)
+    return p[np.all((p >= lo) & (p <= hi), axis=1)]
+
+
+def clearance(packing: str, l0: float, dimension: int) -> np.ndarray:
+    """How far a filled region's points keep from its faces, per axis: half a spacing (square),
+    half a pitch horizontally and half a layer vertically (layered)."""
+    if packing == "square":
+        return np.full(dimension, 0.5 * l0)
+    return np.array([0.5 * spacing(packing, l0)] * (dimension - 1) + [0.5 * layer(packing, l0)])
+
+
+def site(packing: str, l0: float, origin, parity: int = 0) -> np.ndarray:
+    """One point of the lattice anchored at `origin` in a layer of the given parity (layer 0 or 1;
+    the square lattice has one kind of point)."""
+    origin = np.asarray(origin, float)
+    if packing == "square":
+        return origin + 0.5 * l0
     a, b = spacing(packing, l0), layer(packing, l0)
-    k = np.arange(np.floor((lo[-1] - origin[-1]) / b) - 1, np.ceil((hi[-1] - origin[-1]) / b) + 1)
-    cols = [np.arange(np.floor((lo[h] - origin[h]) / a) - 1, np.ceil((hi[h] - origin[h]) / a) + 1)
-            for h in range(d - 1)]
-    grid = np.meshgrid(k, *cols, indexing="ij")
-    k = grid[0]
-    axes = [origin[h] + (grid[h + 1] + 0.25 + 0.5 * (k % 2)) * a for h in range(d - 1)]
-    axes.append(origin[-1] + (k + 0.5) * b)
-    p = np.stack([x.ravel() for x in axes], axis=1)
-    half = np.array([0.5 * a] * (d - 1) + [0.5 * b]) - 1e-9 * a
+    return np.array([*(origin[:-1] + (0.25 + 0.5 * parity) * a), origin[-1] + (parity + 0.5) * b])
+
+
+def parity_period(packing: str, l0: float, dimension: int) -> np.ndarray:
+    """Per axis, the period after which the lattice's points repeat with their layer parity: a
+    pitch horizontally, two layers vertically (layered); l0 (square, one kind of point)."""
+    if packing == "square":
+        return np.full(dimension, float(l0))
+    return np.array([spacing(packing, l0)] * (dimension - 1) + [2.0 * layer(packing, l0)])
+
+
+def layered_points(packing: str, lo, hi, l0: float, origin, clear=None) -> np.ndarray:
+    """Points of a layered packing (`points`) that sit in the box [lo, hi] `clear` away from
+    its faces (per axis; default `clearance`: half a pitch of its sides and half a layer
+    of its floor and top. A quarter pitch to a side wall, 0.77 l0 from its particles, made wall
+    modes of period 2 in 2D at l0 = 0.02 m: docs/method-choices.md)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    d = len(lo)
+    check(packing, d)
+    half = (clearance(packing, l0, d) if clear is None else np.broadcast_to(np.asarray(clear, float), (d,))) \
+        - 1e-9 * spacing(packing, l0)
+    p = points(packing, lo - half, hi + half, l0, origin)
     return p[np.all((p - half >= lo) & (p + half <= hi), axis=1)]
+

@@ -199,9 +199,11 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
     given as a velocity field, `setup.initial_velocity`, which keeps the spacing exact.)
     A close packing (hexagonal, fcc) keeps its lattice of one particle per l0^D with
     round(depth / layer) layers, within half a layer of `depth`, centred on the tank's middle.
-    The still level (`Scene.still_level`) is the fluid's volume over the floor's area, the level
-    it settles to once it fills the tank: `depth` for the square lattice; for a close packing
-    within a few per cent of it (its layers keep half a pitch clear of the side walls). Wave
+    The still level (`Scene.still_level`) on wall particles is the fluid's volume over the floor's
+    area, the level it settles to once it fills the tank: `depth` for the square lattice; for a
+    close packing within a few per cent of it (its layers keep half a pitch clear of the side
+    walls). On planes it is the level as packed (whole layers): the planes continue the lattice
+    through the walls, so the packing at rest is already at equilibrium and does not spread. Wave
     probes take their zero from their own reading of the still water, not from it (`probes`).
     (Rows fitted to the depth by squeezing the lattice put its third shell, 2 spacings, inside
     the density radius and were measured unstable: docs/method-choices.md.)
@@ -221,16 +223,20 @@ def tank(size, depth: float, l0: float, *, headroom: float | None = None, wall_l
         a, b = lattice.spacing(packing, l0), lattice.layer(packing, l0)
         level = max(1, int(round(depth / b))) * b  # whole layers
         # centred: the layers mirror-symmetric about the tank's middle, as the square lattice's are
-        fluid = lattice.layered_points(packing, np.zeros(len(size)), (*size[:-1], level), l0,
-                                       origin=(*(0.5 * s - 0.25 * a for s in size[:-1]), 0.0))
+        origin = (*(0.5 * s - 0.25 * a for s in size[:-1]), 0.0)
+        # on planes every lattice point inside the tank is fluid (the walls hold the rest of the
+        # lattice, so the fluid fills the tank's width on average); wall particles keep it clear
+        fluid = lattice.layered_points(packing, np.zeros(len(size)), (*size[:-1], level), l0, origin=origin,
+                                       clear=0.0 if walls == "planes" else None)
     else:
+        origin, level = (0.0,) * len(size), depth
         fluid = (_cells([0] * len(n), n[:-1] + [nd]) + 0.5) * l0
     headroom = size[-1] if headroom is None else float(headroom)
     still_level = len(fluid) * l0 ** len(size) / float(np.prod(size[:-1]))
     if walls == "planes":
-        planes = Planes(tuple([0.0] * len(size)), (*size[:-1], None))
+        planes = Planes(tuple([0.0] * len(size)), (*size[:-1], None), packing=packing, origin=tuple(origin))
         return _with_planes(fluid, planes, l0, np.zeros(len(n)), np.array([*size[:-1], size[-1] + headroom]),
-                            still_level, name, packing)
+                            float(level), name, packing)
     bc, bk = _boundary(n, closed_top=False, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0
     lo = np.full(len(n), -thick)
@@ -256,7 +262,8 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
         if (lo < -1e-12).any() or (hi > np.asarray(size) + 1e-12).any() or (hi <= lo).any():
             raise ValueError(f"blocks[{b}]: {lo.tolist()}..{hi.tolist()} is not inside the box 0..{list(size)}")
         if packing != "square":
-            fluid.append(lattice.layered_points(packing, lo, hi, l0, origin=np.zeros(len(n))))
+            fluid.append(lattice.layered_points(packing, lo, hi, l0, origin=np.zeros(len(n)),
+                                                clear=0.0 if walls == "planes" else None))
         else:
             fluid.append((_cells([int(round(v / l0)) for v in lo], [int(round(v / l0)) for v in hi]) + 0.5) * l0)
     # blocks may overlap: each lattice point once (found on positions rounded to 1e-9 l0; kept
@@ -264,7 +271,7 @@ def box(size, blocks, l0: float, *, wall_layers: int = 1, ghost_layers: int = 2,
     fluid = np.concatenate(fluid)
     fluid = fluid[np.unique(np.round(fluid / (1e-9 * l0)), axis=0, return_index=True)[1]]
     if walls == "planes":
-        planes = Planes(tuple([0.0] * len(size)), tuple(size))
+        planes = Planes(tuple([0.0] * len(size)), tuple(size), packing=packing)
         return _with_planes(fluid, planes, l0, np.zeros(len(n)), np.array(size), None, name, packing)
     bc, bk = _boundary(n, closed_top=True, wall_layers=wall_layers, ghost_layers=ghost_layers)
     thick = (wall_layers + ghost_layers) * l0

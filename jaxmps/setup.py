@@ -51,7 +51,8 @@ def build_scene(case):
 def wall_model(walls: str, dimension: int, packing: str) -> str:
     """The wall model `scene.walls` names; "auto": planes in 3D on the square lattice (measured
     better there: period, damping, a dam break's front, cost), wall particles otherwise (2D, whose
-    default packing is hexagonal, and the fcc packing, which planes do not tabulate)."""
+    default hexagonal packing's waves are better on them, and the fcc packing, whose waves on
+    planes run 5% fast: docs/method-choices.md, "Walls as planes")."""
     if walls != "auto":
         return walls
     return "planes" if dimension == 3 and packing == "square" else "particles"

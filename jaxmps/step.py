@@ -138,8 +138,8 @@ def make_model(scene: Scene, fluid: Fluid = Fluid(), solver: Solver = Solver(), 
     forces = tuple(forces)
     tables = None
     if scene.planes is not None:
-        tables = wl.tables(scene.dimension, l0, operators.re_density * l0, operators.re_laplacian * l0,
-                           operators.kernel, scene.packing)
+        tables = wl.tables(scene.planes, l0, operators.re_density * l0, operators.re_laplacian * l0,
+                           operators.kernel)
     if fluid.surface_tension > 0:  # static: a fluid without surface tension compiles none of it
         forces = (make_force(scene, solver, lref, tables), *forces)
     return Model(scene, fluid, solver, float(dt), dref, lref, builder_for(scene, solver), forces, float(gravity),

@@ -38,16 +38,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from . import lattice
 from .kernels import weight
 
-PACKINGS = ("square",)
 # c of the divergence's wall velocity u*_i - c (u_i . n) n [choice: docs/method-choices.md, "Walls as
 # planes"]: the mirror (2) made period-2 wall modes in 3D still water and lost the 2D dam break at
 # its impact; at rest (1) still water was twice as loud; 1.5 keeps neither fault
 NORMAL_REFLECTION = 1.5
-# table spacing in l0 for regions beyond 1, 2, 3 planes: the lattice's rest distances (k + 1/2) l0
-# are nodes of each, so the lattice at rest reads its sums exactly
-SPACING = {1: 1 / 16, 2: 1 / 8, 3: 1 / 8}
+# table nodes per parity period (lattice.parity_period) of each region axis, for regions beyond
+# 1, 2, 3 planes: the lattice's rest distances are nodes, so the lattice at rest reads its sums
+# exactly
+NODES_PER_PERIOD = {1: 16, 2: 8, 3: 8}
 
 
 class WallSums(NamedTuple):
@@ -64,20 +65,27 @@ class WallSums(NamedTuple):
     normal_laplacian: jnp.ndarray
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(frozen=True)
 class Planes:
     """A box's walls: per axis the low and high plane's coordinate, or None where there is no
-    wall (an open top). Static: resolved at trace time."""
+    wall (an open top), and the fluid's lattice the region beyond them continues (its packing and
+    the origin the scene anchored it at, `lattice.points`). Static: resolved at trace time."""
 
     lo: tuple
     hi: tuple
     # the viscous term's wall velocity: False the mirror image -u (no slip), True the mirror of
     # the normal part alone (slip)
     slip: bool = False
+    packing: str = "square"
+    origin: tuple | None = None  # None: the zero vector
 
     @property
     def dimension(self) -> int:
         return len(self.lo)
+
+    @property
+    def anchor(self) -> tuple:
+        return tuple(self.origin) if self.origin is not None else (0.0,) * self.dimension
 
     def sides(self):
         """(axis, sign, coordinate) of every plane, sign the outward normal's along the axis."""
@@ -110,96 +118,152 @@ class Planes:
 
 
 class Tables(NamedTuple):
-    """Per region size k (1..D): the table (n,)*k + (Q,) over distances on a grid of `spacing`."""
+    """Per region size k (1..D), the regions of that size in `Planes.regions()` order, stacked:
+    each region's table over the row's distances to its planes, nodes at origin + i spacing per
+    axis, for each kind of lattice point the row may be (its layer parity), and where there are
+    two kinds, what tells them apart along each region axis (the phase of a parity-0 point and
+    the period)."""
 
-    spacing: tuple  # (D,) m per node, region sizes 1..D
-    values: tuple  # (D,) arrays
+    origin: tuple  # per k: (R, k) m, the first node's distance
+    spacing: tuple  # per k: (R, k) m per node
+    values: tuple  # per k: (R, P, n, ..., n, Q) raw sums; P = 1 (square) or 2 (layered)
+    site: tuple  # per k: (R, k) m, the coordinate of a parity-0 point along each region axis
+    period: tuple  # per k: (R, k) m, the parity period along each region axis
 
 
 def _quantities(k: int, dimension: int) -> int:
-    # Z, Zl, G (k), F (k), V (k), H block (k * k), H lateral (1)
-    return 2 + 3 * k + k * k + 1
+    # Z, Zl, G (k), F (k), V (k), H block (k * k), H lateral diagonal (D - k)
+    return 2 + 3 * k + k * k + (dimension - k)
 
 
-def check_packing(packing: str):
-    """A clear error where the planes have no tables for the fluid's lattice."""
-    if packing not in PACKINGS:
-        raise ValueError(f"scene.walls: 'planes' needs the fluid on the square lattice (solver.method.packing = "
-                         f"'square'), not {packing!r}; or keep scene.walls = 'particles' ('auto' picks)")
+def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, kernel):
+    """One region's table (numpy, float64): the sums over the fluid's lattice points beyond all
+    of the region's planes, for a row at the nodes' distances from the planes and, along the other
+    axes, on a point of the given parity (the row's own lattice there, so no lateral position
+    matters)."""
+    D, packing, origin = planes.dimension, planes.packing, planes.anchor
+    k = len(region)
+    reach = max(re_density, re_laplacian)
+    period = lattice.parity_period(packing, l0, D)
+    # a filled region on planes holds every lattice point inside it (scene.tank, scene.box)
+    half = np.full(D, -1e-9 * lattice.spacing(packing, l0))
+    row = lattice.site(packing, l0, origin, parity)
+    point = lattice.site(packing, l0, origin, 0)
+    grid_origin, spacing, site, periods, grids = [], [], [], [], []
+    for a, sign, c in region:
+        h = period[a] / NODES_PER_PERIOD[k]
+        rest = sign * (c - point[a])  # a parity-0 point's distance: nodes on the lattice's
+        o = rest % h - h
+        n = int(np.ceil((reach - o) / h)) + 2  # beyond that the region is out of reach
+        grid_origin.append(o), spacing.append(h), site.append(point[a]), periods.append(period[a])
+        grids.append((o, h, n))
+    n = max(g[2] for g in grids)
+    grids = [o + np.arange(n) * h for o, h, _ in grids]
+    # the lattice points beyond every plane of the region that a node can reach
+    lo, hi = row - reach - period, row + reach + period
+    for p, (a, sign, c) in enumerate(region):
+        ends = (c - sign * half[a], c + sign * (reach + spacing[p]))
+        lo[a], hi[a] = min(ends), max(ends)
+    pts = lattice.points(packing, lo, hi, l0, origin)
+    beyond = np.ones(len(pts), bool)
+    for a, sign, c in region:
+        beyond &= sign * (c - pts[:, a]) < half[a]
+    pts = pts[beyond]
+    axes = [a for a, _, _ in region]
+    signs = np.array([s for _, s, _ in region], float)
+    lateral = [t for t in range(D) if t not in axes]
+    d = np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, k)  # (G, k)
+    q = []
+    for chunk in np.array_split(np.arange(len(d)), max(1, len(d) * len(pts) // 2_000_000)):
+        rows = np.broadcast_to(row, (len(chunk), D)).copy()
+        for p, (a, sign, c) in enumerate(region):
+            rows[:, a] = c - sign * d[chunk, p]
+        r = pts[None] - rows[:, None]  # (G, P, D)
+        dist = np.maximum(np.linalg.norm(r, axis=-1), 1e-30)
+        w = weight(dist, re_density, kernel)
+        wl = weight(dist, re_laplacian, kernel)
+        inv2 = w / dist ** 2
+        rk = r[..., axes] * signs  # local frame: along the outward normals
+        part = [w.sum(1), wl.sum(1)]
+        part += list((rk * inv2[..., None]).sum(1).T)  # G
+        part += list((rk * (w / dist)[..., None]).sum(1).T)  # F
+        part += list((rk * wl[..., None]).sum(1).T)  # V
+        part += list(np.einsum("gpa,gpb,gp->gab", rk, rk, inv2).reshape(len(chunk), k * k).T)
+        part += [(r[..., t] ** 2 * inv2).sum(1) for t in lateral]
+        q.append(np.stack(part, -1))
+    q = np.concatenate(q)
+    table = q.reshape(*([n] * k), _quantities(k, D))
+    if np.abs(table[(-1,) * k]).max() > 0:  # the last node must be out of reach
+        raise AssertionError("walls: a table's grid does not reach past the kernel")
+    return table, grid_origin, spacing, site, periods
 
 
 @functools.lru_cache(maxsize=16)
-def tables(dimension: int, l0: float, re_density: float, re_laplacian: float, kernel: str,
-           packing: str = "square") -> Tables:
-    """The sums of the region beyond k planes (k = 1..D) for a row at distances d (nodes every
-    SPACING[k] l0 up to the largest radius), over the lattice continued beyond them (numpy,
-    float64, once per model)."""
-    check_packing(packing)
-    D = dimension
-    reach = max(re_density, re_laplacian)
-    m = int(np.ceil(reach / l0)) + 1
-    spacings, values = [], []
-    for k in range(1, D + 1):
-        h = SPACING[k] * l0
-        n = int(np.ceil(reach / h)) + 2
-        grid = np.arange(n) * h
-        d = np.stack(np.meshgrid(*[grid] * k, indexing="ij"), -1).reshape(-1, k)  # (G, k)
-        normal = np.array(list(itertools.product(range(m), repeat=k)), float)  # (P1, k)
-        combos = list(itertools.product(range(-m, m + 1), repeat=D - k))
-        lateral = np.array(combos, float).reshape(len(combos), D - k)
-        # r (G, P, D): outward along the normals, the row's own lattice along the rest
-        rn = d[:, None, :] + (normal[None, :, :] + 0.5) * l0  # (G, P1, k)
-        P1, P2 = normal.shape[0], lateral.shape[0]
-        r = np.concatenate([np.repeat(rn[:, :, None, :], P2, axis=2),
-                            np.broadcast_to(lateral[None, None] * l0, (d.shape[0], P1, P2, D - k))], axis=-1)
-        r = r.reshape(d.shape[0], P1 * P2, D)
-        dist = np.linalg.norm(r, axis=-1)
-        w = weight(dist, re_density, kernel)
-        wl = weight(dist, re_laplacian, kernel)
-        inv2 = w / dist**2
-        rk = r[..., :k]
-        q = [w.sum(1), wl.sum(1)]
-        q += list((rk * inv2[..., None]).sum(1).T)  # G
-        q += list((rk * (w / dist)[..., None]).sum(1).T)  # F
-        q += list((rk * wl[..., None]).sum(1).T)  # V
-        block = np.einsum("gpa,gpb,gp->gab", rk, rk, inv2).reshape(d.shape[0], k * k)
-        q += list(block.T)
-        if D > k:
-            q.append((r[..., k] ** 2 * inv2).sum(1))
+def tables(planes: Planes, l0: float, re_density: float, re_laplacian: float, kernel: str) -> Tables:
+    """Every region's sums (`_region_table`), per region size stacked (numpy, float64, once per
+    model and wall geometry)."""
+    lattice.check(planes.packing, planes.dimension)
+    parities = (0,) if planes.packing == "square" else (0, 1)
+    out = {name: [] for name in Tables._fields}
+    for k in range(1, planes.dimension + 1):
+        regions = [r for r in planes.regions() if len(r) == k]
+        parts = {name: [] for name in Tables._fields}
+        for region in regions:
+            per = [_region_table(region, p, planes, l0, re_density, re_laplacian, kernel) for p in parities]
+            n = max(t[0].shape[0] for t in per)
+            parts["values"].append(np.stack([_pad(t[0], n) for t in per]))
+            for name, i in (("origin", 1), ("spacing", 2), ("site", 3), ("period", 4)):
+                parts[name].append(np.array(per[0][i]))
+        if regions:
+            n = max(v.shape[1] for v in parts["values"])
+            parts["values"] = [_pad(v, n, skip=1) for v in parts["values"]]
+            for name in Tables._fields:
+                out[name].append(np.stack(parts[name]))
         else:
-            q.append(np.zeros(d.shape[0]))
-        table = np.stack(q, -1).reshape(*([n] * k), _quantities(k, D))
-        spacings.append(h)
-        values.append(table)
-    return Tables(tuple(spacings), tuple(values))
+            for name in Tables._fields:
+                out[name].append(None)
+    return Tables(*(tuple(out[name]) for name in Tables._fields))
 
 
-def _interpolate(table, spacing: float, d):
-    """Multilinear interpolation of `table` ((n,)*k + (Q,)) at distances d (N, k); distances are
-    clamped to the grid (beyond it every sum is zero)."""
-    k = d.shape[1]
-    n = table.shape[0]
-    u = jnp.clip(d / spacing, 0.0, n - 1.000001)
+def _pad(table, n, skip=0):
+    """`table` extended with zero nodes to n per grid axis (the sums beyond reach are zero)."""
+    k = table.ndim - 1 - skip
+    pad = [(0, 0)] * skip + [(0, n - table.shape[skip + a]) for a in range(k)] + [(0, 0)]
+    return np.pad(table, pad)
+
+
+def _interpolate(values, origin, spacing, d):
+    """Multilinear interpolation of each region's table (values (R, P, n, ..., n, Q)) at the
+    rows' distances d (R, N, k): (P, R, N, Q). Distances are clamped to the grid (beyond it
+    every sum is zero)."""
+    R, P = values.shape[:2]
+    k = d.shape[-1]
+    n = values.shape[2]
+    u = jnp.clip((d - origin[:, None, :]) / spacing[:, None, :], 0.0, n - 1.000001)
     i0 = jnp.floor(u).astype(jnp.int32)
     t = u - i0
-    flat = table.reshape(-1, table.shape[-1])
+    flat = values.reshape(R * P * n ** k, values.shape[-1])
     strides = [n ** (k - 1 - a) for a in range(k)]
-    out = 0.0
+    base = (jnp.arange(R) * P * n ** k)[:, None]
+    out = [0.0] * P
     for bits in itertools.product((0, 1), repeat=k):
-        index = sum((i0[:, a] + b) * strides[a] for a, b in enumerate(bits))
+        index = base + sum((i0[..., a] + b) * strides[a] for a, b in enumerate(bits))
         w = 1.0
         for a, b in enumerate(bits):
-            w = w * (t[:, a] if b else 1.0 - t[:, a])
-        out = out + w[:, None] * flat[index]
+            w = w * (t[..., a] if b else 1.0 - t[..., a])
+        for p in range(P):
+            out[p] = out[p] + w[..., None] * flat[index + p * n ** k]
     return out
 
 
 def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
     """What the planes add to each row's sums at `position` (N, D): the regions beyond k planes
-    (k = 1..D) read from their table at once, then each global component summed from the
-    regions' local ones with the outward normals' signs and those of inclusion and exclusion over
-    the half-spaces. (The maps are static: sums of slices, not scatters or small dots, which
-    XLA's CPU runs several times slower.)"""
+    (k = 1..D) read from their tables at once (on a layered lattice the two layer parities'
+    tables blended by where the row sits in the parity period along the region's axes: at rest
+    a row reads its own parity's), then each global component summed from the regions' local
+    ones with the outward normals' signs and those of inclusion and exclusion over the
+    half-spaces. (The maps are static: sums of slices, not scatters or small dots, which XLA's
+    CPU runs several times slower.)"""
     N, D = position.shape
     dtype = position.dtype if dtype is None else dtype
     terms = {name: [[] for _ in range(D)] for name in ("gradient", "surface", "first", "normal_laplacian")}
@@ -210,10 +274,18 @@ def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
         if not regions:
             continue
         sign = 1.0 if k % 2 else -1.0
+        const = lambda name: jnp.asarray(getattr(tabs, name)[k - 1], dtype)
         d = jnp.stack([jnp.stack([side[1] * (side[2] - position[:, side[0]]) for side in region], axis=-1)
                        for region in regions])  # (R, N, k): distance to each plane, positive inside
-        q = sign * _interpolate(jnp.asarray(tabs.values[k - 1], dtype), tabs.spacing[k - 1],
-                                d.reshape(-1, k)).reshape(len(regions), N, -1)
+        parts = _interpolate(const("values"), const("origin"), const("spacing"), d)
+        if len(parts) == 1:
+            q = parts[0]
+        else:
+            x = jnp.stack([position[:, [side[0] for side in region]] for region in regions])  # (R, N, k)
+            phase = 2.0 * jnp.pi * (x - const("site")[:, None, :]) / const("period")[:, None, :]
+            w0 = jnp.mean(0.5 + 0.5 * jnp.cos(phase), axis=-1, keepdims=True)  # 1 on a parity-0 point
+            q = w0 * parts[0] + (1.0 - w0) * parts[1]
+        q = sign * q
         # read once: without the barrier XLA's CPU fuses the table reads into each of the many
         # slices below and repeats them (a 3D tank's sums took 20 times as long)
         q = lax.optimization_barrier(q)
@@ -221,6 +293,7 @@ def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
         laplacian.append(jnp.sum(q[..., 1], axis=0))
         for r, region in enumerate(regions):
             axes = [side[0] for side in region]
+            lateral = [t for t in range(D) if t not in axes]
             for p, (a, normal, _) in enumerate(region):
                 terms["gradient"][a].append(normal * q[r, :, 2 + p])
                 terms["surface"][a].append(normal * q[r, :, 2 + k + p])
@@ -228,9 +301,8 @@ def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
                 terms["normal_laplacian"][a].append(q[r, :, 1])
                 for p2, (a2, normal2, _) in enumerate(region):
                     moment_terms[a][a2].append(normal * normal2 * q[r, :, 2 + 3 * k + p * k + p2])
-            for t in range(D):
-                if t not in axes:
-                    moment_terms[t][t].append(q[r, :, -1])
+            for i, t in enumerate(lateral):
+                moment_terms[t][t].append(q[r, :, 2 + 3 * k + k * k + i])
     zero = jnp.zeros(N, dtype)
     total = lambda parts: sum(parts[1:], parts[0]) if parts else zero
     columns = {name: jnp.stack([total(c) for c in cols], axis=-1) for name, cols in terms.items()}

@@ -25,8 +25,8 @@ from jaxmps.simulation import Simulation
 G = 9.81
 
 
-def run_still(name, t_end, average_over, chunk):
-    c = cases.get(name)
+def run_still(name, t_end, average_over, chunk, overrides=None):
+    c = cases.get(name) if overrides is None else cases.get(name).override(overrides)
     setup = c.build()  # the case's settled start
     s, m, state = setup.scene, setup.model, setup.start
     sim = Simulation(setup, chunk)
@@ -46,7 +46,7 @@ def still_2d():
 
 
 def check(c, s, r, velocities, t_avg, p_tol, mean_speed_tol, max_speed_tol):
-    h = c.scene.depth
+    h = s.still_level  # the case's depth, or the close packing's level as packed on planes
     assert r.ok, r.message
     pos = np.asarray(r.state.position[: s.n_fluid])
     size = np.asarray(c.scene.tank)
@@ -90,3 +90,16 @@ def test_still_water_3d():
     c, s, r, vel = run_still("still-water-3d", 1.0, 0.5, 25)
     assert s.walls == "planes"
     check(c, s, r, vel, 0.5, 0.02, 0.05, 0.15)
+
+
+def test_still_water_3d_on_the_fcc_packing_and_planes_is_still():
+    # The fcc packing on planes (walls.py tabulates the close packings; the fluid fills the tank,
+    # scene.tank) meets the still-water bounds that the cubic lattice does not: over the last 1 s of
+    # 2 s after the settling, largest speed under 1% of sqrt(g h), mean flow under 0.3%, bottom
+    # pressure within 2% of rho g (h + l0/2), h the level as packed (benchmarks/results/still_water_3d.md,
+    # 5 s: 0.87%, 0.05%, -0.79%). Its linearised step still has slow modes at the walls (1.0196 per
+    # step) and its waves run fast (docs/method-choices.md, "Walls as planes"): not the 3D default.
+    c, s, r, vel = run_still("still-water-3d", 2.0, 1.0, 25,
+                             {"solver.method.packing": "fcc", "scene.walls": "planes"})
+    assert s.walls == "planes" and s.packing == "fcc"
+    check(c, s, r, vel, 1.0, 0.02, 0.003, 0.01)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmps import analysis, casefile, cases, kernels, theory
+from jaxmps import analysis, casefile, cases, kernels, lattice, theory
 from jaxmps import probes as pb
 from jaxmps import scene as sc
 from jaxmps import walls
@@ -32,36 +32,39 @@ def _lattice_sums(position, re):
     return w.sum(1), (off * inv2[..., None]).sum(1), np.einsum("ija,ijb,ij->iab", off, off, inv2)
 
 
-@pytest.mark.parametrize("dimension", [2, 3])
-def test_full_neighbourhood_at_rest_next_to_walls_edges_and_corners(dimension):
-    """A closed box of the square lattice at rest: every row, next to a wall, an edge or a
-    corner, has the full lattice's number density n0 at both radii, a zero gradient sum and the
-    identity as its corrective matrix, once the planes' part is added."""
+@pytest.mark.parametrize("dimension, packing", [(2, "square"), (3, "square"), (2, "hexagonal"), (3, "fcc")])
+def test_full_neighbourhood_at_rest_next_to_walls_edges_and_corners(dimension, packing):
+    """A closed box of each lattice at rest: every row, next to a wall, an edge or a corner, has
+    the full lattice's number density n0 at both radii, a zero gradient sum and the identity as
+    its corrective matrix, once the planes' part is added (a close packing's box is no whole
+    number of pitches wide, so its two sides see the lattice at different phases)."""
     size = (8 * L0,) * dimension
-    scene = sc.box(size, [((0.0,) * dimension, size)], L0, walls="planes", packing="square")
-    assert scene.n_particles == scene.n_fluid == 8**dimension and scene.walls == "planes"
-    tabs = walls.tables(dimension, L0, 2.1 * L0, 4.01 * L0, "improved")
+    scene = sc.box(size, [((0.0,) * dimension, size)], L0, walls="planes", packing=packing)
+    assert scene.n_particles == scene.n_fluid and scene.walls == "planes"
+    if packing == "square":
+        assert scene.n_fluid == 8**dimension
+    tabs = walls.tables(scene.planes, L0, 2.1 * L0, 4.01 * L0, "improved")
     x = scene.position
     beyond = walls.wall_sums(np.asarray(x, np.float32), scene.planes, tabs)
-    dref = kernels.reference_values(dimension, L0, 2.1 * L0, "improved", "square")
-    lref = kernels.reference_values(dimension, L0, 4.01 * L0, "improved", "square")
+    dref = kernels.reference_values(dimension, L0, 2.1 * L0, "improved", packing)
+    lref = kernels.reference_values(dimension, L0, 4.01 * L0, "improved", packing)
     n, g, m = _lattice_sums(x, 2.1 * L0)
     nl, _, _ = _lattice_sums(x, 4.01 * L0)
-    corner = np.all(np.minimum(x, np.asarray(size) - x) < L0, axis=1)
-    assert corner.sum() == 2**dimension  # the rows checked include the corners
+    corner = np.all(np.minimum(x, np.asarray(size) - x) < 1.6 * L0, axis=1)
+    assert corner.sum() >= 2**dimension  # the rows checked include the corners
     np.testing.assert_allclose((n + np.asarray(beyond.density)) / dref.n0, 1.0, atol=1e-5)
     np.testing.assert_allclose((nl + np.asarray(beyond.laplacian)) / lref.n0, 1.0, atol=1e-5)
     assert np.abs(g + np.asarray(beyond.gradient)).max() * L0 / dref.n0 < 1e-5
     moment = dimension / dref.n0 * (m + np.asarray(beyond.moment))
     np.testing.assert_allclose(moment, np.broadcast_to(np.eye(dimension), moment.shape), atol=1e-5)
     # without the planes a corner row misses more than half its neighbourhood
-    assert (n / dref.n0)[corner].max() < 0.5
+    assert (n / dref.n0)[corner].min() < 0.5
 
 
 def test_an_open_top_has_no_plane():
     scene = sc.tank((10 * L0, 10 * L0), 4 * L0, L0, walls="planes", packing="square")
     assert scene.planes.hi == (10 * L0, None) and scene.n_particles == 40
-    tabs = walls.tables(2, L0, 2.1 * L0, 4.01 * L0, "improved")
+    tabs = walls.tables(scene.planes, L0, 2.1 * L0, 4.01 * L0, "improved")
     beyond = walls.wall_sums(np.asarray(scene.position, np.float32), scene.planes, tabs)
     top = scene.position[:, 1] > 3 * L0
     mid = np.abs(scene.position[:, 0] - 5 * L0) < 2 * L0
@@ -78,11 +81,9 @@ def test_keep_inside_holds_particles_in_and_stops_their_outward_motion():
     np.testing.assert_allclose(u2, [[0.0, 0.3], [0.1, 0.0], [0.0, 1.0], [-1.0, -1.0]])
 
 
-def test_planes_need_the_square_lattice_and_a_known_name():
+def test_walls_need_a_known_name_and_slip_needs_planes():
     with pytest.raises(ValueError, match="scene.walls: 'bricks' is not one of"):
         sc.tank((1.0, 0.4), 0.2, L0, walls="bricks")
-    with pytest.raises(ValueError, match="scene.walls: 'planes' needs the fluid on the square lattice"):
-        cases.get("still-water-2d").override({"scene.walls": "planes"})  # the 2D default packing is hexagonal
     with pytest.raises(ValueError, match="scene.wall_velocity: 'slip' needs walls as planes"):
         cases.get("still-water-2d").override({"scene.walls": "particles", "scene.wall_velocity": "slip"})
     # 'auto' makes 2D walls particles: the same refusal, before any compile
@@ -91,12 +92,15 @@ def test_planes_need_the_square_lattice_and_a_known_name():
 
 
 # 3D: still-water-3d's own test (tests/test_still_water.py), whose walls are planes by default
-@pytest.mark.parametrize("name, l0, dt", [("still-water-2d", 0.02, 0.002)])
-def test_hydrostatic_wall_pressure_on_planes(name, l0, dt):
+@pytest.mark.parametrize("packing", ["square", "hexagonal"])
+def test_hydrostatic_wall_pressure_on_planes(packing, name="still-water-2d", l0=0.02, dt=0.002):
     """Still water on planes: the bottom's pressure, read at l0 / 2 below the floor as the wall
-    particles' layer is, within 2% of rho g (h + l0 / 2), and no particle leaves the tank."""
+    particles' layer is, within 2% of rho g (h + l0 / 2), and no particle leaves the tank. The
+    hexagonal packing on planes fills the tank's width (every lattice point inside it: 46.5
+    pitches a layer on average for 46.5 in the tank) and stays as packed (largest speed under
+    0.5% of sqrt(g h); measured 0.09% over 5 s in benchmarks/results/still_water.md)."""
     case = casefile.apply_sets(cases.get(name).at_resolution(l0), [
-        'scene.walls="planes"', 'solver.method.packing="square"', f"time.dt={dt}", "time.settle=1.0",
+        'scene.walls="planes"', f'solver.method.packing="{packing}"', f"time.dt={dt}", "time.settle=1.0",
         "time.t_end=1.0"])
     setup = build(case)
     assert setup.model.terms["walls"] == "planes" and setup.scene.n_particles == setup.scene.n_fluid
@@ -109,6 +113,13 @@ def test_hydrostatic_wall_pressure_on_planes(name, l0, dt):
     x = np.asarray(result.state.position)
     size = np.asarray(case.scene.tank)
     assert np.all(x >= 0) and np.all(x[:, :-1] <= size[:-1])
+    if packing == "hexagonal":
+        layers = np.unique(np.round(setup.scene.position[:, 1] / (0.1 * l0)))
+        pitch = lattice.spacing(packing, l0)
+        assert abs(setup.scene.n_fluid / len(layers) * pitch / size[0] - 1) < 0.5 * pitch / size[0]
+        assert setup.scene.still_level == pytest.approx(len(layers) * lattice.layer(packing, l0), rel=1e-12)
+        speed = np.linalg.norm(np.asarray(result.state.velocity), axis=1).max()
+        assert speed < 0.005 * np.sqrt(9.81 * h)
 
 
 @pytest.mark.parametrize("name, l0", [("dam-break-2d", 0.02), ("dam-break-3d", 0.05)])
