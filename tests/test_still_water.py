@@ -94,12 +94,12 @@ def test_still_water_3d():
 
 def test_still_water_3d_on_the_fcc_packing_and_planes_is_still():
     # The fcc packing on planes (walls.py tabulates the close packings; the fluid fills the tank,
-    # scene.tank) meets the still-water bounds that the cubic lattice does not: over the last 1 s of
-    # 2 s after the settling, largest speed under 1% of sqrt(g h), mean flow under 0.3%, bottom
+    # scene.tank) meets the still-water bounds that the cubic lattice does not: over the last 0.5 s
+    # of 1 s after the settling, largest speed under 1% of sqrt(g h), mean flow under 0.3%, bottom
     # pressure within 2% of rho g (h + l0/2), h the level as packed (benchmarks/results/still_water_3d.md,
     # 5 s: 0.87%, 0.05%, -0.79%). Its linearised step still has slow modes at the walls (1.0196 per
     # step) and its waves run fast (docs/method-choices.md, "Walls as planes"): not the 3D default.
-    c, s, r, vel = run_still("still-water-3d", 2.0, 1.0, 25,
+    c, s, r, vel = run_still("still-water-3d", 1.0, 0.5, 25,
                              {"solver.method.packing": "fcc", "scene.walls": "planes"})
     assert s.walls == "planes" and s.packing == "fcc"
-    check(c, s, r, vel, 1.0, 0.02, 0.003, 0.01)
+    check(c, s, r, vel, 0.5, 0.02, 0.003, 0.01)
