@@ -42,7 +42,7 @@ FIELDS = {
     "scene.initial_mode": ("", "tank: start with the linear standing wave of this mode along x (0: at rest)"),
     "scene.initial_amplitude": ("m", "tank: surface amplitude of that initial wave"),
     "scene.walls": ("", "tank, box: 'particles' (a wall-particle lattice), 'planes' (walls as planes, no wall "
-                        "particles; square lattice) or 'auto' (planes in 3D on the square lattice, else particles)"),
+                        "particles; any packing) or 'auto' (planes in 3D on the square lattice, else particles)"),
     "scene.wall_velocity": ("", "walls as planes: the viscous term's wall, 'no-slip' or 'slip'"),
     **{f.key: (f.unit, f.meaning) for f in TRACED},
     "time.dt": ("s", "time step"),
