@@ -202,14 +202,12 @@ def stepper(model: Model, batch_axis: str | None = None):
         """What the walls as planes add to the fluid rows' sums at `position`; None: no planes."""
         return None if tables is None else wl.wall_sums(position[:n_fluid], planes, tables, dtype)
 
-    def wall_gradient(p, walls, fluid_pairs, correction, g_eff, rho, position):
+    def wall_gradient(p, walls, fluid_pairs, correction, g_eff, rho):
         """The walls' part of the fluid rows' pressure gradient, the region holding
         p_w = p_i + rho g_eff . r: D/n0 A_i (2 p_i G + rho H g_eff) for eq. 5 (A = I uncorrected);
-        (p_i - p_min,i) G + rho H g_eff for the classic form; where that extension falls below
-        zero beside a side wall (above the free surface), 0 (`walls.dry_gradient`)."""
+        (p_i - p_min,i) G + rho H g_eff for the classic form."""
         p_i = p[:n_fluid]
-        hydrostatic = rho * ops.apply_matrix(walls.moment, g_eff) + wl.dry_gradient(
-            position[:n_fluid], p_i, planes, tables, rho, g_eff, dtype)
+        hydrostatic = rho * ops.apply_matrix(walls.moment, g_eff)
         if solver.operators.gradient == "classic":
             pj = ops.gather(p, fluid_pairs.index)
             p_min = jnp.minimum(p_i, jnp.min(jnp.where(fluid_pairs.w_density > 0, pj, jnp.inf), axis=1))
@@ -380,7 +378,7 @@ def stepper(model: Model, batch_axis: str | None = None):
             grad_p = (ops.gradient(p, ops.rows(pd, n_fluid), dref, D, correction) if corrected
                       else gradient(p, ops.rows(pd, n_fluid), dref, D))
             if walls is not None:
-                grad_p = grad_p + wall_gradient(p, walls, ops.rows(pd, n_fluid), correction, g_eff, rho, r_star)
+                grad_p = grad_p + wall_gradient(p, walls, ops.rows(pd, n_fluid), correction, g_eff, rho)
             u_new = u_star.at[:n_fluid].add(-dt / rho * grad_p)
             if model.relaxation:
                 u_new = u_new * (1.0 - model.relaxation)

@@ -49,8 +49,6 @@ NORMAL_REFLECTION = 1.5
 # 1, 2, 3 planes: the lattice's rest distances are nodes, so the lattice at rest reads its sums
 # exactly
 NODES_PER_PERIOD = {1: 16, 2: 8, 3: 8}
-# the dry part's head grid, in l0 per node (`dry_gradient`)
-HEAD_NODES = 1 / 8
 
 
 class WallSums(NamedTuple):
@@ -131,11 +129,6 @@ class Tables(NamedTuple):
     values: tuple  # per k: (R, P, n, ..., n, Q) raw sums; P = 1 (square) or 2 (layered)
     site: tuple  # per k: (R, k) m, the coordinate of a parity-0 point along each region axis
     period: tuple  # per k: (R, k) m, the parity period along each region axis
-    # the dry part (`dry_gradient`), per k, for the regions with no floor or ceiling plane (their
-    # order in `Planes.regions()`): (R, P, n, ..., n, m, k + 1), the last grid axis the head
-    dry: tuple
-    head_origin: float  # m, the head grid's first node
-    head_spacing: float  # m per node
 
 
 def _quantities(k: int, dimension: int) -> int:
@@ -143,7 +136,7 @@ def _quantities(k: int, dimension: int) -> int:
     return 2 + 3 * k + k * k + (dimension - k)
 
 
-def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, kernel, head=None):
+def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, kernel):
     """One region's table (numpy, float64): the sums over the fluid's lattice points beyond all
     of the region's planes, for a row at the nodes' distances from the planes and, along the other
     axes, on a point of the given parity (the row's own lattice there, so no lateral position
@@ -180,9 +173,6 @@ def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, 
     signs = np.array([s for _, s, _ in region], float)
     lateral = [t for t in range(D) if t not in axes]
     d = np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, k)  # (G, k)
-    dry = None
-    if head is not None and D - 1 not in axes:
-        dry = _dry_sums(d, pts, row, region, head, re_density, kernel).reshape(*([n] * k), len(head), k + 1)
     q = []
     for chunk in np.array_split(np.arange(len(d)), max(1, len(d) * len(pts) // 2_000_000)):
         rows = np.broadcast_to(row, (len(chunk), D)).copy()
@@ -205,27 +195,7 @@ def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, 
     table = q.reshape(*([n] * k), _quantities(k, D))
     if np.abs(table[(-1,) * k]).max() > 0:  # the last node must be out of reach
         raise AssertionError("walls: a table's grid does not reach past the kernel")
-    return table, grid_origin, spacing, site, periods, dry
-
-
-def _dry_sums(d, pts, row, region, head, re_density, kernel):
-    """sum max(r_z - h, 0) r W / r^2 over the region's points (density radius), for a row at each
-    node's distances d (G, k) and each head h: the local frame's normals, then the vertical."""
-    D = len(row)
-    axes = [a for a, _, _ in region]
-    signs = np.array([s for _, s, _ in region], float)
-    out = np.zeros((len(d), len(head), len(axes) + 1))
-    for chunk in np.array_split(np.arange(len(d)), max(1, len(d) * len(pts) // 500_000)):
-        rows = np.broadcast_to(row, (len(chunk), D)).copy()
-        for p, (a, sign, c) in enumerate(region):
-            rows[:, a] = c - sign * d[chunk, p]
-        r = pts[None] - rows[:, None]  # (G, P, D)
-        dist = np.maximum(np.linalg.norm(r, axis=-1), 1e-30)
-        inv2 = weight(dist, re_density, kernel) / dist ** 2
-        local = np.concatenate([r[..., axes] * signs, r[..., -1:]], axis=-1)  # (G, P, k + 1)
-        above = np.maximum(r[..., -1][:, :, None] - head[None, None, :], 0.0)  # (G, P, H)
-        out[chunk] = np.einsum("gph,gp,gpc->ghc", above, inv2, local)
-    return out
+    return table, grid_origin, spacing, site, periods
 
 
 @functools.lru_cache(maxsize=16)
@@ -234,54 +204,47 @@ def tables(planes: Planes, l0: float, re_density: float, re_laplacian: float, ke
     model and wall geometry)."""
     lattice.check(planes.packing, planes.dimension)
     parities = (0,) if planes.packing == "square" else (0, 1)
-    head_spacing = HEAD_NODES * l0
-    head = -head_spacing + np.arange(int(np.ceil(re_density / head_spacing)) + 3) * head_spacing
-    fields = ("origin", "spacing", "values", "site", "period")  # Tables order
-    out = {name: [] for name in (*fields, "dry")}
+    out = {name: [] for name in Tables._fields}
     for k in range(1, planes.dimension + 1):
         regions = [r for r in planes.regions() if len(r) == k]
-        parts = {name: [] for name in (*fields, "dry")}
+        parts = {name: [] for name in Tables._fields}
         for region in regions:
-            per = [_region_table(region, p, planes, l0, re_density, re_laplacian, kernel, head) for p in parities]
+            per = [_region_table(region, p, planes, l0, re_density, re_laplacian, kernel) for p in parities]
             n = max(t[0].shape[0] for t in per)
             parts["values"].append(np.stack([_pad(t[0], n) for t in per]))
             for name, i in (("origin", 1), ("spacing", 2), ("site", 3), ("period", 4)):
                 parts[name].append(np.array(per[0][i]))
-            if per[0][5] is not None:
-                parts["dry"].append(np.stack([_pad(t[5], n, tail=2) for t in per]))
-        for name in (*fields, "dry"):
-            if parts[name]:
-                if name in ("values", "dry"):
-                    n = max(v.shape[1] for v in parts[name])
-                    parts[name] = [_pad(v, n, skip=1, tail=2 if name == "dry" else 1) for v in parts[name]]
+        if regions:
+            n = max(v.shape[1] for v in parts["values"])
+            parts["values"] = [_pad(v, n, skip=1) for v in parts["values"]]
+            for name in Tables._fields:
                 out[name].append(np.stack(parts[name]))
-            else:
+        else:
+            for name in Tables._fields:
                 out[name].append(None)
-    return Tables(*(tuple(out[name]) for name in (*fields, "dry")), float(head[0]), float(head_spacing))
+    return Tables(*(tuple(out[name]) for name in Tables._fields))
 
 
-def _pad(table, n, skip=0, tail=1):
-    """`table` extended with zero nodes to n per distance axis (the sums beyond reach are zero):
-    `skip` leading axes and `tail` trailing ones are not distances."""
-    k = table.ndim - tail - skip
-    pad = [(0, 0)] * skip + [(0, n - table.shape[skip + a]) for a in range(k)] + [(0, 0)] * tail
+def _pad(table, n, skip=0):
+    """`table` extended with zero nodes to n per grid axis (the sums beyond reach are zero)."""
+    k = table.ndim - 1 - skip
+    pad = [(0, 0)] * skip + [(0, n - table.shape[skip + a]) for a in range(k)] + [(0, 0)]
     return np.pad(table, pad)
 
 
 def _interpolate(values, origin, spacing, d):
-    """Multilinear interpolation of each region's table (values (R, P, n_1, ..., n_k, Q)) at the
-    rows' coordinates d (R, N, k): (P, R, N, Q). Distances are clamped to the grid (beyond it
+    """Multilinear interpolation of each region's table (values (R, P, n, ..., n, Q)) at the
+    rows' distances d (R, N, k): (P, R, N, Q). Distances are clamped to the grid (beyond it
     every sum is zero)."""
     R, P = values.shape[:2]
     k = d.shape[-1]
-    sizes = values.shape[2:-1]
-    size = int(np.prod(sizes))
-    u = jnp.clip((d - origin[:, None, :]) / spacing[:, None, :], 0.0, jnp.asarray(sizes, d.dtype) - 1.000001)
+    n = values.shape[2]
+    u = jnp.clip((d - origin[:, None, :]) / spacing[:, None, :], 0.0, n - 1.000001)
     i0 = jnp.floor(u).astype(jnp.int32)
     t = u - i0
-    flat = values.reshape(R * P * size, values.shape[-1])
-    strides = [int(np.prod(sizes[a + 1:])) for a in range(k)]
-    base = (jnp.arange(R) * P * size)[:, None]
+    flat = values.reshape(R * P * n ** k, values.shape[-1])
+    strides = [n ** (k - 1 - a) for a in range(k)]
+    base = (jnp.arange(R) * P * n ** k)[:, None]
     out = [0.0] * P
     for bits in itertools.product((0, 1), repeat=k):
         index = base + sum((i0[..., a] + b) * strides[a] for a, b in enumerate(bits))
@@ -289,56 +252,8 @@ def _interpolate(values, origin, spacing, d):
         for a, b in enumerate(bits):
             w = w * (t[..., a] if b else 1.0 - t[..., a])
         for p in range(P):
-            out[p] = out[p] + w[..., None] * flat[index + p * size]
+            out[p] = out[p] + w[..., None] * flat[index + p * n ** k]
     return out
-
-
-def _blend(parts, position, regions, site, period):
-    """A layered lattice's two parity tables' values blended by where each row sits in the
-    parity period along its regions' normals (1 on a parity-0 point); one table: itself."""
-    if len(parts) == 1:
-        return parts[0]
-    x = jnp.stack([position[:, [side[0] for side in region]] for region in regions])  # (R, N, k)
-    phase = 2.0 * jnp.pi * (x - site[:, None, :]) / period[:, None, :]
-    w0 = jnp.mean(0.5 + 0.5 * jnp.cos(phase), axis=-1, keepdims=True)
-    return w0 * parts[0] + (1.0 - w0) * parts[1]
-
-
-def dry_gradient(position, pressure, planes: Planes, tabs: Tables, rho, g_eff, dtype=None):
-    """What the wall's dry part changes in each row's pressure gradient sum (raw, no D / n0 or
-    corrective matrix): the region beyond a side wall above the row's head h = p_i / (rho g) (where
-    the hydrostatic extension p_i + rho g_eff . r falls below zero: above the free surface, where
-    wall particles would be dry) holds p = 0, not the negative extension. The change is
-    rho g sum max(r_z - h, 0) r W / r^2 over the region, tabulated in the row's distances and its
-    head. Regions with a floor or ceiling plane are left out: beyond a floor nothing lies above a
-    row of positive pressure, and a box's ceiling is kept wet. g is the vertical part of g_eff (a
-    sway's horizontal part tilts the true surface; not taken)."""
-    N, D = position.shape
-    dtype = position.dtype if dtype is None else dtype
-    g = jnp.maximum(-g_eff[-1], 1e-6)
-    head = pressure / (rho * g)
-    columns = [[] for _ in range(D)]
-    for k in range(1, D):
-        regions = [r for r in planes.regions() if len(r) == k and all(side[0] != D - 1 for side in r)]
-        if not regions:
-            continue
-        const = lambda name: jnp.asarray(getattr(tabs, name)[k - 1], dtype)
-        cols = [r for r in planes.regions() if len(r) == k]
-        pick = np.array([cols.index(r) for r in regions])
-        d = jnp.stack([jnp.stack([side[1] * (side[2] - position[:, side[0]]) for side in region] + [head], axis=-1)
-                       for region in regions])  # (R, N, k + 1)
-        origin = jnp.concatenate([const("origin")[pick], jnp.full((len(regions), 1), tabs.head_origin, dtype)], -1)
-        spacing = jnp.concatenate([const("spacing")[pick], jnp.full((len(regions), 1), tabs.head_spacing, dtype)], -1)
-        sign = 1.0 if k % 2 else -1.0
-        q = sign * _blend(_interpolate(const("dry"), origin, spacing, d), position, regions,
-                          const("site")[pick], const("period")[pick])
-        q = lax.optimization_barrier(q)
-        for r, region in enumerate(regions):
-            for p, (a, normal, _) in enumerate(region):
-                columns[a].append(normal * q[r, :, p])
-            columns[D - 1].append(q[r, :, k])
-    zero = jnp.zeros(N, dtype)
-    return rho * g * jnp.stack([sum(c[1:], c[0]) if c else zero for c in columns], axis=-1)
 
 
 def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
@@ -362,8 +277,15 @@ def wall_sums(position, planes: Planes, tabs: Tables, dtype=None) -> WallSums:
         const = lambda name: jnp.asarray(getattr(tabs, name)[k - 1], dtype)
         d = jnp.stack([jnp.stack([side[1] * (side[2] - position[:, side[0]]) for side in region], axis=-1)
                        for region in regions])  # (R, N, k): distance to each plane, positive inside
-        q = sign * _blend(_interpolate(const("values"), const("origin"), const("spacing"), d), position, regions,
-                          const("site"), const("period"))
+        parts = _interpolate(const("values"), const("origin"), const("spacing"), d)
+        if len(parts) == 1:
+            q = parts[0]
+        else:
+            x = jnp.stack([position[:, [side[0] for side in region]] for region in regions])  # (R, N, k)
+            phase = 2.0 * jnp.pi * (x - const("site")[:, None, :]) / const("period")[:, None, :]
+            w0 = jnp.mean(0.5 + 0.5 * jnp.cos(phase), axis=-1, keepdims=True)  # 1 on a parity-0 point
+            q = w0 * parts[0] + (1.0 - w0) * parts[1]
+        q = sign * q
         # read once: without the barrier XLA's CPU fuses the table reads into each of the many
         # slices below and repeats them (a 3D tank's sums took 20 times as long)
         q = lax.optimization_barrier(q)
