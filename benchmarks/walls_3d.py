@@ -1,6 +1,7 @@
 """3D waves and a 3D dam break on both wall models: wall particles and walls as planes.
 
     .venv/bin/python benchmarks/walls_3d.py [--l0 0.04] [--dam-l0 0.02] [--only free-decay|dam-break]
+        [--walls planes particles]
 
 - free-decay-3d (a 5 mm mode-(1,0) wave released in the paper's 1 m x 1 m tank, h = 0.2 m, settled
   2 s as the case says) at each `--l0`, dt scaled with it, three periods: the period from the
@@ -114,6 +115,7 @@ def main():
     ap.add_argument("--l0", type=float, nargs="+", default=[0.04])
     ap.add_argument("--dam-l0", type=float, nargs="+", default=[0.02])
     ap.add_argument("--only", choices=["free-decay", "dam-break"])
+    ap.add_argument("--walls", nargs="+", choices=WALLS, default=list(WALLS), help="the wall models to run")
     ap.add_argument("--out", default=str(HERE / "results" / "walls_3d.md"))
     a = ap.parse_args()
     lines = ["# 3D waves and a 3D dam break on both wall models (float32, CPU)", "",
@@ -124,7 +126,7 @@ def main():
         nonlocal lines
         lines += [title, "", header, "|" + "---|" * header.count(" | ") + "---|"]
         for l0 in l0s:
-            for walls in WALLS:
+            for walls in a.walls:
                 lines.append(measure(l0, walls))
                 print(lines[-1], flush=True)
         lines.append("")
