@@ -3,14 +3,16 @@
 A wall-particle lattice is one way to give a row near a wall the neighbourhood it misses; it
 is also most of a 3D scene's particles, and a lattice the fluid does not fit. Here the walls
 are what they are, axis-aligned planes fixed in the tank frame, and the region beyond them is
-the fluid's own lattice continued through the plane (aligned with the plane along its normal,
-with the row along the plane). What that region adds to each sum the operators take, as a
-function of the row's distances to the planes, is tabulated once per model (`tables`) and read
-by multilinear interpolation (`wall_sums`): a row costs a few table reads per plane near it,
-not a neighbourhood of wall particles. Edges and corners: the region beyond two or three
-planes is their union, summed by inclusion and exclusion over the half-spaces and their
-intersections (quadrants, octants), each with its own table. A row of the lattice at rest
-next to a wall, an edge or a corner then has exactly the full lattice's number density n0.
+the fluid's own lattice continued through the plane (anchored where the scene packed it along
+the plane's normal, with the row along the plane). What that region adds to each sum the
+operators take, as a function of the row's distances to the planes, is tabulated once per model
+and wall geometry (`tables`) and read by multilinear interpolation (`wall_sums`): a row costs a
+few table reads per plane near it, not a neighbourhood of wall particles. Edges and corners: the
+region beyond two or three planes is their union, summed by inclusion and exclusion over the
+half-spaces and their intersections (quadrants, octants), each with its own table. A close
+packing's layers alternate, so its tables come in two, one per layer parity of the row, blended
+by where the row sits. A row of the lattice at rest next to a wall, an edge or a corner then has
+exactly the full lattice's number density n0, in every packing.
 
 The values the region holds (docs/method-choices.md, "Walls as planes"):
 - pressure: the row's own, extended hydrostatically, p_w = p_i + rho g_eff . (r_w - r_i)
@@ -145,8 +147,9 @@ def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, 
     k = len(region)
     reach = max(re_density, re_laplacian)
     period = lattice.parity_period(packing, l0, D)
-    # a filled region on planes holds every lattice point inside it (scene.tank, scene.box)
-    half = np.full(D, -1e-9 * lattice.spacing(packing, l0))
+    # a filled region on planes holds every lattice point inside it (scene.tank, scene.box): a
+    # point is beyond a plane where it lies outside it by more than round-off
+    edge = np.full(D, -1e-9 * lattice.spacing(packing, l0))
     row = lattice.site(packing, l0, origin, parity)
     point = lattice.site(packing, l0, origin, 0)
     grid_origin, spacing, site, periods, grids = [], [], [], [], []
@@ -162,12 +165,12 @@ def _region_table(region, parity, planes: Planes, l0, re_density, re_laplacian, 
     # the lattice points beyond every plane of the region that a node can reach
     lo, hi = row - reach - period, row + reach + period
     for p, (a, sign, c) in enumerate(region):
-        ends = (c - sign * half[a], c + sign * (reach + spacing[p]))
+        ends = (c - sign * edge[a], c + sign * (reach + spacing[p]))
         lo[a], hi[a] = min(ends), max(ends)
     pts = lattice.points(packing, lo, hi, l0, origin)
     beyond = np.ones(len(pts), bool)
     for a, sign, c in region:
-        beyond &= sign * (c - pts[:, a]) < half[a]
+        beyond &= sign * (c - pts[:, a]) < edge[a]
     pts = pts[beyond]
     axes = [a for a, _, _ in region]
     signs = np.array([s for _, s, _ in region], float)
