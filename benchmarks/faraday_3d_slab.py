@@ -1,6 +1,7 @@
 """The default Faraday case made 3D: its 1 m tank extruded across 0.2 m, against the 2D case.
 
     .venv/bin/python benchmarks/faraday_3d_slab.py [--t-end 20] [--walls planes particles] [--l0 0.02]
+        [--set KEY=VALUE ...]
 
 faraday-validation-probe (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, the 0.2 mm sway for
 2 s that seeds mode 1) in 2D as shipped, and in 3D in a 1.0 m x 0.2 m slab (h = 0.2 m, l0 = 0.02 m,
@@ -53,13 +54,16 @@ def main():
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--l0", type=float, default=0.02)
     ap.add_argument("--walls", nargs="+", default=["planes", "particles"])
+    ap.add_argument("--set", action="append", default=[], dest="sets",
+                    help="a case assignment for the 3D slab rows, e.g. solver.method.packing=\"fcc\" (repeatable)")
     ap.add_argument("--out", default=str(HERE / "results" / "faraday_3d_slab.md"))
     a = ap.parse_args()
     two = casefile.apply_sets(cases.get("faraday-validation-probe-2d").at_resolution(a.l0), [f"time.t_end={a.t_end}"])
     rows = [measure("2D, as shipped (wall particles)", two)]
     print(rows[-1], flush=True)
     for walls in a.walls:
-        rows.append(measure(f"3D slab, {walls}", slab(walls, a.l0, a.t_end)))
+        label = ", ".join([f"3D slab, {walls}", *a.sets])
+        rows.append(measure(label, casefile.apply_sets(slab(walls, a.l0, a.t_end), a.sets)))
         print(rows[-1], flush=True)
     ref = rows[0]["growth"]
     lines = ["# The default Faraday case made 3D: a 1 m x 0.2 m slab against the 2D case (float32, CPU)", "",
