@@ -113,11 +113,6 @@ class Planes:
                 out.append(chosen)
         return out
 
-    def distance(self, position, side, xp=jnp):
-        """Distance of each position to one plane (positive inside)."""
-        a, sign, c = side
-        return sign * (c - position[..., a])
-
 
 class Tables(NamedTuple):
     """Per region size k (1..D), the regions of that size in `Planes.regions()` order, stacked:
