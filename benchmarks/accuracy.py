@@ -32,7 +32,9 @@ dt / 2, cg_tol 1e-6 and 1e-7 (float32 cannot reach 1e-7 here: that run fails, an
 float64 (cg_tol 1e-10), the uncorrected operators of the paper (eqs. 5-6 without the corrective
 matrix, `solver.operators.gradient = "symmetric"`), the classic gradient, the classic kernel, and the
 preconditioner that "auto" did not choose (the same answer to the solver tolerance, at another
-cost). The long scenes (oscillating drop, parametric, dam break) run the l0 values (both
+cost). Scenes with walls (all but the drops) run the three l0 values on walls as planes too
+(`scene.walls = "planes"`, beside the default's wall particles), once with the stable scheme's
+surface excess and once with it at the atmosphere (`solver.method.surface_virtual_excess`). The long scenes (oscillating drop, parametric, dam break) run the l0 values (both
 schemes), the uncorrected operators, the classic gradient and the other preconditioner only.
 Per run: error, ms per step (median chunk after the first, so without compile), steps, total
 seconds (with compile and settling), particles. Writes benchmarks/results/accuracy.md (the table and
@@ -127,8 +129,11 @@ def drop_oscillation(case):
 def parametric(case):
     l0 = case.scene.l0
     w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
-    # the companion free decay runs with the variant's solver, so the damping is its own
-    decay = dataclasses.replace(cases.get("free-decay-2d").at_resolution(l0), solver=case.solver)
+    # the companion free decay runs with the variant's solver and walls, so the damping is its own
+    decay = cases.get("free-decay-2d").at_resolution(l0)
+    decay = dataclasses.replace(decay, solver=case.solver,
+                                scene=dataclasses.replace(decay.scene, walls=case.scene.walls,
+                                                          wall_velocity=case.scene.wall_velocity))
     _, rd, _, total_d = timed_run(decay, 6.0)
     damping = -analysis.envelope_growth_rate(rd.time, rd.probes["side-column"], (0.0, 6.0))
     scene, r, ms, total = timed_run(case, 10.0)
@@ -179,6 +184,16 @@ def variants(base, l0s, base_l0, full=True):
     # the paper's scheme beside the default at every resolution: what the stable one changes in each scene
     for l0 in l0s:
         out.append((f"l0 = {l0}, paper's scheme", casefile.apply_sets(base.at_resolution(l0), ['solver.method.scheme="paper"'])))
+    # walls as planes beside the wall particles at every resolution (scenes with walls), with the
+    # surface rows' excess virtual particles at the last pressure (the stable scheme's) and at the
+    # atmosphere (what waves on planes need: docs/method-choices.md, "Walls as planes")
+    if base.scene.type != "drop":
+        for l0 in l0s:
+            out.append((f"l0 = {l0}, walls as planes", casefile.apply_sets(base.at_resolution(l0), ['scene.walls="planes"'])))
+        for l0 in l0s:
+            out.append((f"l0 = {l0}, walls as planes, excess at the atmosphere",
+                        casefile.apply_sets(base.at_resolution(l0), ['scene.walls="planes"',
+                                                                     'solver.method.surface_virtual_excess="atmosphere"'])))
     b = base.at_resolution(base_l0)
     tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.operators.gradient="symmetric"'])),
             (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.operators.gradient="classic"'])),
@@ -277,7 +292,9 @@ def main():
            "Slope of log |error| against log l0 over the resolution variants (positive: the error falls as l0 "
            "falls); a scene whose error does not fall has no order, and says so.", "",
            "| scene | metric | scheme | errors at the l0 values | order |", "|---|---|---|---|---|"]
-    resolution_only = {"default (stable)": lambda v: "," not in v, "paper": lambda v: v.endswith(", paper's scheme")}
+    resolution_only = {"default (stable)": lambda v: "," not in v, "paper": lambda v: v.endswith(", paper's scheme"),
+                       "walls as planes": lambda v: v.endswith(", walls as planes"),
+                       "planes, excess at the atmosphere": lambda v: v.endswith(", excess at the atmosphere")}
     for name, _, _, l0s, _, _ in scenes:
         for metric in sorted({r["metric"] for r in rows if r["scene"] == name}):
             for scheme, picks in resolution_only.items():
