@@ -8,7 +8,9 @@ faraday-validation-probe (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, the
 dt 2 ms: the 2D case's; the shipped faraday-validation-probe-slab-3d) on each wall model of
 `--walls`, the probes on the slab's mid-plane.
 Read: the side column's envelope growth rate from 5 s to the end (`analysis.envelope_growth_rate`)
-against Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, and its peak in the last 5 s. Writes benchmarks/results/faraday_3d_slab.md.
+and the growing exponent of the averaged Mathieu equation fitted to it
+(`analysis.floquet_fit`, unbiased by the seed's decaying half; its drive beside it), each against
+Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, and its peak in the last 5 s. Writes benchmarks/results/faraday_3d_slab.md.
 """
 from __future__ import annotations
 
@@ -43,9 +45,11 @@ def measure(label, case):
     mathieu = theory.growth_rate(case.motion.heave_omega, w1, kappa)
     t, eta = r.time, np.asarray(r.probes["side-column"])
     growth = analysis.envelope_growth_rate(t, eta, (5.0, t[-1]))
+    floquet = analysis.floquet_fit(t, eta, case.motion.heave_omega, (5.0, t[-1]))
     late = t > t[-1] - 5.0
     status = "" if r.ok else f" (stopped: {r.message})"
     return dict(label=label + status, fluid=setup.scene.n_fluid, particles=setup.scene.n_particles, growth=growth,
+                floquet=floquet.growth, drive=floquet.drive,
                 mathieu=mathieu, peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()), wall=wall)
 
 
@@ -65,16 +69,17 @@ def main():
         label = ", ".join([f"3D slab, {walls}", *a.sets])
         rows.append(measure(label, casefile.apply_sets(slab(walls, a.l0, a.t_end), a.sets)))
         print(rows[-1], flush=True)
-    ref = rows[0]["growth"]
+    ref, ref_floquet = rows[0]["growth"], rows[0]["floquet"]
     lines = ["# The default Faraday case made 3D: a 1 m x 0.2 m slab against the 2D case (float32, CPU)", "",
              f"Made by `.venv/bin/python benchmarks/faraday_3d_slab.py {' '.join(sys.argv[1:])}` on "
              f"{datetime.date.today()}, {platform.machine()}, Python {platform.python_version()}; l0 = {a.l0} m, "
              f"{a.t_end} s. What each column is: the docstring of benchmarks/faraday_3d_slab.py.", "",
-             "| run | fluid / particles | side growth from 5 s [1/s] | / Mathieu (undamped) | / 2D | side peak, last 5 s [mm] | "
-             "wall s |", "|---|---|---|---|---|---|---|"]
+             "| run | fluid / particles | side growth from 5 s [1/s] | / Mathieu (undamped) | / 2D | Floquet growth from 5 s "
+             "[1/s] (drive) | / Mathieu | / 2D | side peak, last 5 s [mm] | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for m in rows:
         lines.append(f"| {m['label']} | {m['fluid']} / {m['particles']} | {m['growth']:+.3f} | "
-                     f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref:.2f} | {m['peak_mm']:.2f} | {m['wall']:.0f} |")
+                     f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref:.2f} | {m['floquet']:+.3f} ({m['drive']:.3f}) | "
+                     f"{m['floquet'] / m['mathieu']:.2f} | {m['floquet'] / ref_floquet:.2f} | {m['peak_mm']:.2f} | {m['wall']:.0f} |")
     lines += ["", f"Mathieu's undamped rate kappa_v omega_1 / 4 = {rows[0]['mathieu']:.3f} 1/s.", ""]
     Path(a.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
