@@ -5,8 +5,9 @@
 
 1. faraday-validation-probe-2d (omega_v = 2 omega_1, a_v = 0.02 m, kappa_v = 0.14, sway 0.0002 m
    for 2 s) at each --probe-l0: probe-1 (tank centre) and the side probe over --t-end seconds,
-   history and spectrum (peaks in units of omega_1), and the envelope growth rate from 5 s on
-   against linear theory kappa_v omega_1 / 4 less the free-decay damping at that l0 ->
+   history and spectrum (peaks in units of omega_1), and the growth from 5 s on read two ways (the
+   envelope's slope, and analysis.floquet_fit with its drive, damping and detuning: below) against
+   linear theory kappa_v omega_1 / 4 less the free-decay damping at that l0 ->
    results/faraday_validation_probe_2d.png (the finest l0) and a summary in results/faraday_2d.md.
 2. parametric-2d (mode-1 start of 3 mm, omega_v = 2 omega_1, kappa_v = 0.4) at l0 = 0.02 and
    0.01 m: growth rate of the side probe against linear theory kappa_v omega_1 / 4 minus the
@@ -85,8 +86,9 @@ def main():
         lines += [f"## faraday-validation-probe-2d, l0 = {l0} m", "",
                   f"{r.message}. Linear theory: growth kappa_v omega_1 / 4 less the damping {decays[l0]:.3f} 1/s "
                   f"(free decay at this l0) = {expect:+.3f} 1/s (kappa_v = {kappa:.3f}).", "",
-                  "| probe | rms first 5 s [mm] | rms last 5 s [mm] | envelope growth from 5 s [1/s] | spectral peak / omega_1 |",
-                  "|---|---|---|---|---|"]
+                  "| probe | rms first 5 s [mm] | rms last 5 s [mm] | envelope growth from 5 s [1/s] | Floquet growth "
+                  "from 5 s [1/s] | its drive / damping / detuning [1/s] | spectral peak / omega_1 |",
+                  "|---|---|---|---|---|---|---|"]
         said = []
         for k, name in enumerate(("probe-1", "side-column")):
             x = r.probes[name]
@@ -96,8 +98,10 @@ def main():
             ax[1, k].plot(om, amp * 1e3); ax[1, k].set_xlim(0, 5); ax[1, k].set_xlabel("omega / omega_1")
             peak = an.dominant_frequency(r.time, x, unit=W1, min_omega=0.5)
             growth = an.envelope_growth_rate(r.time, x, (5.0, r.time[-1]))
+            fit = an.floquet_fit(r.time, x, case.motion.heave_omega, (5.0, r.time[-1]))
             early, late = x[r.time < 5], x[r.time > r.time[-1] - 5]
-            lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {growth:+.3f} | {peak:.3f} |")
+            lines.append(f"| {name} | {1e3 * early.std():.2f} | {1e3 * late.std():.2f} | {growth:+.3f} | "
+                         f"{fit.growth:+.3f} | {fit.drive:.3f} / {fit.damping:+.3f} / {fit.detuning:+.3f} | {peak:.3f} |")
             said.append(verdict(name, growth, peak))
         lines += ["", "What grew: " + "; ".join(said) + ". (probe-1 is at the tank centre, a node of mode 1.)", ""]
         if l0 == min(args.probe_l0):  # the figure shows the finest resolution run

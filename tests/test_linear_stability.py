@@ -22,7 +22,8 @@ from jaxmps.params import of_model
 
 
 
-@pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002), ("paper", 1.5, 3.0)])
+@pytest.mark.parametrize("scheme, low, high", [("stable", 0.99, 1.002),
+                                              pytest.param("paper", 1.5, 3.0, marks=pytest.mark.slow)])
 def test_still_water_spectral_radius(scheme, low, high):
     jax.config.update("jax_enable_x64", True)
     case = cases.get("still-water-2d").override({"scene.l0": 0.04, "solver.method.scheme": scheme,

@@ -92,6 +92,7 @@ def test_still_water_3d():
     check(c, s, r, vel, 0.5, 0.02, 0.05, 0.15)
 
 
+@pytest.mark.slow  # the fcc packing is one setting away, not a default (about 50 s)
 def test_still_water_3d_on_the_fcc_packing_and_planes_is_still():
     # The fcc packing on planes (walls.py tabulates the close packings; the fluid fills the tank,
     # scene.tank) meets the still-water bounds that the cubic lattice does not: over the last 0.5 s

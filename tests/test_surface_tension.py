@@ -36,7 +36,8 @@ def mean_surface_curvature(dimension, per_radius):
     return float(np.mean(np.asarray(kappa)[np.asarray(surface)])) / ((dimension - 1) / R)
 
 
-@pytest.mark.parametrize("dimension, resolutions", [(2, (10, 20, 40)), (3, (5, 8, 16))])
+@pytest.mark.parametrize("dimension, resolutions", [(2, (10, 20, 40)),
+                                                          pytest.param(3, (5, 8, 16), marks=pytest.mark.slow)])
 def test_curvature_of_a_ball_converges_to_the_exact_value(dimension, resolutions):
     # measured: 2D 1.142, 1.061, 1.035; 3D 1.350, 1.193, 1.089 (first order in l0 / R: the
     # surface particles sit half a spacing inside R, and the staircase's corners bias the rest)

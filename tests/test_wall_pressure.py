@@ -79,7 +79,7 @@ def run_with_reach(c, t_end=None, n_steps=None):
     return r, model.solver.operators.re_laplacian * scene.l0
 
 
-@pytest.mark.parametrize("dimension, t_end", [(2, 0.5), (3, 0.35)])
+@pytest.mark.parametrize("dimension, t_end", [(2, 0.5), pytest.param(3, 0.35, marks=pytest.mark.slow)])
 def test_a_dry_wall_probe_reads_zero_until_fluid_is_within_reach(dimension, t_end):
     r, reach = run_with_reach(dam_break(dimension), t_end)
     p, gap = r.probes["right-wall-pressure"], r.probes["gap"]
