@@ -187,13 +187,11 @@ def variants(base, l0s, base_l0, full=True):
     # walls as planes beside the wall particles at every resolution (scenes with walls), with the
     # surface rows' excess virtual particles at the last pressure (the stable scheme's) and at the
     # atmosphere (what waves on planes need: docs/method-choices.md, "Walls as planes")
-    if base.scene.type != "drop":
-        for l0 in l0s:
-            out.append((f"l0 = {l0}, walls as planes", casefile.apply_sets(base.at_resolution(l0), ['scene.walls="planes"'])))
-        for l0 in l0s:
-            out.append((f"l0 = {l0}, walls as planes, excess at the atmosphere",
-                        casefile.apply_sets(base.at_resolution(l0), ['scene.walls="planes"',
-                                                                     'solver.method.surface_virtual_excess="atmosphere"'])))
+    planes = [("walls as planes", ['scene.walls="planes"']),
+              ("walls as planes, excess at the atmosphere",
+               ['scene.walls="planes"', 'solver.method.surface_virtual_excess="atmosphere"'])]
+    for label, sets in planes if base.scene.type != "drop" else ():
+        out += [(f"l0 = {l0}, {label}", casefile.apply_sets(base.at_resolution(l0), sets)) for l0 in l0s]
     b = base.at_resolution(base_l0)
     tail = [(f"l0 = {base_l0}, uncorrected (the paper's eqs. 5-6)", casefile.apply_sets(b, ['solver.operators.gradient="symmetric"'])),
             (f"l0 = {base_l0}, classic gradient", casefile.apply_sets(b, ['solver.operators.gradient="classic"'])),
