@@ -91,7 +91,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         memory_limit: float | None = None, compile_limit: float | None = None, offset=None, time_shift=None,
         horizon: bool = True, uncertainty: bool = True, progress: bool = False, xtol: float = 1e-3,
         patience: int = 3, on_iteration: Callable | None = None, on_note: Callable | None = None,
-        prepared: Objective | None = None) -> FitResult:
+        prepared: Objective | None = None, continuation=None) -> FitResult:
     """Fit `parameters` ({"fluid.surface_tension": start, ...}) of `case` to `data`.
 
     method: "gauss-newton" (the default: Levenberg-Marquardt on forward-mode Jacobians, one
@@ -116,7 +116,50 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
     Refuses (ValueError) bad input, a gradient that cannot fit in memory and a compile over
     `compile_limit`, each in one line. `prepared` (an `objective(...)`) reuses one built and
     compiled before, for records on the same samples with the same options (several noisy
-    records of one scene)."""
+    records of one scene).
+    continuation: fractions of the window, increasing, each below 1 (e.g. (0.5,)): the fit runs
+      over the window's first fraction, then each longer one, then the whole window, each stage
+      from the last one's parameters. A record of many oscillation periods fitted from a far
+      start has local minima (the model's phase slips by whole periods against the data's); a
+      short window has none, and its fit starts the longer one inside the basin
+      (docs/calibration.md). The result is the last stage's, its history every stage's."""
+    stages = check_continuation(continuation, prepared)
+    if stages:
+        kwargs = dict(iterations=iterations, method=method, optimizer=optimizer, segment_steps=segment_steps,
+                      checkpoint_every=checkpoint_every, memory_limit=memory_limit, compile_limit=compile_limit,
+                      offset=offset, time_shift=time_shift, progress=progress, xtol=xtol, patience=patience,
+                      on_iteration=on_iteration, on_note=on_note)
+        check_options(case, data, window=window, offset=offset, time_shift=time_shift, method=method)
+        lo, hi = (data.time[0], data.time[-1]) if window is None else (float(window[0]), float(window[1]))
+        start, done = dict(parameters), []
+        for f in stages:
+            part = _fit_window(case, data, start, window=(lo, lo + f * (hi - lo)), horizon=False, uncertainty=False, **kwargs)
+            done.append((f, part))
+            start = dict(part.parameters)
+        result = _fit_window(case, data, start, window=window, horizon=horizon, uncertainty=uncertainty,
+                             from_stage=True, **kwargs)
+        result.start = dict(parameters)
+        result.history = {k: np.concatenate([*(r.history[k] for _, r in done), v]) for k, v in result.history.items()}
+        lines = tuple(f"continuation: the window's first {f:g} ({lo:g}..{lo + f * (hi - lo):g} s) from "
+                      + ", ".join(f"{n} = {v:.6g}" for n, v in r.start.items()) + " -> "
+                      + ", ".join(f"{n} = {v:.6g}" for n, v in r.parameters.items()) + f" ({r.message})"
+                      for f, r in done)
+        result.notes = lines + result.notes
+        result.wall_seconds += sum(r.wall_seconds for _, r in done)
+        return result
+    return _fit_window(case, data, parameters, iterations=iterations, method=method, optimizer=optimizer,
+                       window=window, segment_steps=segment_steps, checkpoint_every=checkpoint_every,
+                       memory_limit=memory_limit, compile_limit=compile_limit, offset=offset, time_shift=time_shift,
+                       horizon=horizon, uncertainty=uncertainty, progress=progress, xtol=xtol, patience=patience,
+                       on_iteration=on_iteration, on_note=on_note, prepared=prepared)
+
+
+def _fit_window(case: Case, data: ProbeData, parameters: dict, *, iterations, method, optimizer, window,
+               segment_steps, checkpoint_every, memory_limit, compile_limit, offset, time_shift, horizon,
+               uncertainty, progress, xtol, patience, on_iteration, on_note, prepared=None,
+               from_stage: bool = False) -> FitResult:
+    """`fit` over one window. `from_stage`: the start is an earlier stage's fit, so a loss that
+    does not fall is that fit's minimum, not a stall beyond the gradient horizon."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"fit: iterations = {iterations!r} must be an integer >= 1")
     if compile_limit is not None and not (isinstance(compile_limit, (int, float)) and compile_limit > 0):
@@ -175,7 +218,7 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         raise ValueError(f"fit: {message}")
     best_loss, theta, aux, best_k = best
     losses = log.history["loss"]
-    if beyond and best_loss > 0.9 * losses[0]:  # small steps, no progress: an exploding Jacobian, not a minimum
+    if beyond and not from_stage and best_loss > 0.9 * losses[0]:  # small steps, no progress: an exploding Jacobian, not a minimum
         converged, message = False, (f"stalled after {len(losses)} iterations: the loss did not fall "
                                      f"({losses[0]:.4g} -> {best_loss:.4g}) over a window {beyond:.1f} times the "
                                      "gradient horizon, where the exact derivative follows particle-scale sensitivity "
@@ -200,6 +243,23 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         _add_uncertainty(result, obj, windowed, targets, aux, d_theta, d_shift, at, offsets, shift)
     result.wall_seconds = _time.perf_counter() - t0
     return result
+
+
+def check_continuation(continuation, prepared) -> tuple:
+    """The continuation's fractions (empty: none), checked before anything compiles."""
+    if continuation is None:
+        return ()
+    try:
+        stages = tuple(float(f) for f in continuation)
+    except (TypeError, ValueError):
+        stages = None
+    if not stages or not all(0 < f < 1 for f in stages) or any(b <= a for a, b in zip(stages, stages[1:])):
+        raise ValueError(f"fit: continuation = {continuation!r} must be fractions of the window, increasing, each "
+                         "in (0, 1), e.g. (0.5,): the whole window is the last stage")
+    if prepared is not None:
+        raise ValueError("fit: continuation fits shorter windows first, which a prepared objective (one window) "
+                         "cannot: give one or the other")
+    return stages
 
 
 class _Log:

@@ -77,6 +77,9 @@ def _parser():
                     help="fit the record's clock less the model's within LO..HI [s]")
     ft.add_argument("--segment-steps", type=int, default=None, metavar="K",
                     help="truncate the gradient into segments of K steps (long windows; docs/calibration.md)")
+    ft.add_argument("--continuation", default=None, metavar="F1[,F2...]",
+                    help="fit the window's first fractions F1 < F2 < ... < 1 first, each stage from the last "
+                         "(a record of many periods from a far start; docs/calibration.md)")
     ft.add_argument("--checkpoint-every", default="auto", metavar="auto|K|K1,K2",
                     help="reverse mode's checkpoint blocks (Adam): chosen for the memory there is (auto), or given")
     ft.add_argument("--memory-limit", default=None, metavar="SIZE",
@@ -139,10 +142,26 @@ def cmd_show_case(args) -> int:
     return 0
 
 
+def _readable(command: str, path: Path) -> str | None:
+    """Why `path` cannot be read as a run or sweep file (None: it can): missing, or held open
+    by the run or sweep that writes it (HDF5 locks a file while it is written)."""
+    if not path.is_file():
+        return f"{command}: {str(path)!r} does not exist"
+    import h5py
+    try:
+        h5py.File(path, "r").close()
+    except OSError as e:
+        if "lock" in str(e).lower():
+            return (f"{command}: {str(path)!r} is open for writing (a run or sweep still going?); read it once "
+                    "that run has stopped or finished")
+        return f"{command}: {str(path)!r} is not an HDF5 run or sweep file ({str(e).splitlines()[0]})"
+    return None
+
+
 def cmd_info(args) -> int:
     path = Path(args.run)
-    if not path.is_file():
-        return _fail(f"info: {str(path)!r} does not exist")
+    if (why := _readable("info", path)) is not None:
+        return _fail(why)
     from .info import describe
     print("\n".join(describe(path)))
     return 0
@@ -150,8 +169,8 @@ def cmd_info(args) -> int:
 
 def cmd_plot(args) -> int:
     path = Path(args.run)
-    if not path.is_file():
-        return _fail(f"plot: {str(path)!r} does not exist")
+    if (why := _readable("plot", path)) is not None:
+        return _fail(why)
     from .plots import plot_run
     out = Path(args.output) if args.output else path.parent
     out.mkdir(parents=True, exist_ok=True)
@@ -285,6 +304,15 @@ def cmd_fit(args) -> int:
         if offsets and args.fit_offset:
             raise BadInput("--offset and --fit-offset: give a known offset or fit it, not both")
         offset = "fit" if args.fit_offset else (offsets or None)
+        continuation = None
+        if args.continuation is not None:
+            try:
+                continuation = tuple(float(f) for f in args.continuation.split(","))
+            except ValueError:
+                raise BadInput(f"--continuation: {args.continuation!r} must be fractions F1,F2,... of the window, "
+                               "increasing, each in (0, 1)") from None
+            from .calibrate import check_continuation
+            check_continuation(continuation, None)
     except (BadInput, ValueError) as e:
         return _fail(str(e))
     if args.iterations < 1:
@@ -304,7 +332,7 @@ def cmd_fit(args) -> int:
         result = calibrate.fit(case, data, parameters, iterations=args.iterations, method=args.method, window=window,
                                segment_steps=args.segment_steps, checkpoint_every=checkpoints,
                                memory_limit=memory_limit, compile_limit=args.compile_limit, offset=offset,
-                               time_shift=time_shift, progress=not args.quiet,
+                               time_shift=time_shift, progress=not args.quiet, continuation=continuation,
                                on_note=None if args.quiet else (lambda text: print(f"note: {text}", flush=True)))
     except ValueError as e:
         return _fail(str(e))

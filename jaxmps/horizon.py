@@ -36,7 +36,8 @@ def horizon_note(n_steps: int, lam: float, horizon: float) -> str:
     return (f"the window's {n_steps} steps are longer than this scene's gradient horizon of about {horizon:.0f} steps "
             f"(a position tangent grows by e^{lam:.3f} per step, e^{HORIZON_GROWTH:g} over {horizon:.0f}); past it "
             f"the exact gradient follows particle-scale sensitivity, not the loss: consider "
-            f"segment_steps={max(1, int(horizon // 2))} (--segment-steps) or a shorter window")
+            f"continuation=(0.5,) (--continuation 0.5: a shorter window's fit first, which starts this one near "
+            f"its minimum), segment_steps={max(1, int(horizon // 2))} (--segment-steps) or a shorter window")
 
 
 def tangent_growth(case: Case, n_steps: int = 80, seed: int = 0) -> np.ndarray:

@@ -62,6 +62,47 @@ def test_stable_scheme_twin_over_a_whole_mode_2_period():
     assert result.parameters["fluid.surface_tension"] == pytest.approx(TRUE_SIGMA, rel=0.02), result.message
 
 
+@pytest.mark.slow  # a 300-step run and two Gauss-Newton fits (150 and 300 steps): about 60 s on 2 cores
+def test_continuation_fits_two_mode_2_periods_from_far():
+    """Reference: the twin data's own sigma. Over two mode-2 periods (300 steps) from 0.2 N/m the
+    loss has other minima (the model at 0.2 oscillates 1.66 times as fast: its phase slips a
+    whole period): Gauss-Newton over the whole window stalls (2.31 -> 2.31) and Adam walks to
+    0.279 (+284%; benchmarks/results/stable/gradient_cost.md, drop-window). With continuation
+    the first period's fit starts the whole window's: measured 0.0728000 both (-0.000%). Bound: 2%."""
+    from jaxmps import casefile
+    case = casefile.apply_sets(cases.get("drop-coarse-2d"), ["time.t_end=0.6"])
+    truth = case.run()
+    assert truth.ok and len(truth.time) == 300
+    data = calibrate.data_from_arrays(truth.time, {"column": truth.probes["column"]})
+    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, continuation=(0.5,), uncertainty=False)
+    assert result.parameters["fluid.surface_tension"] == pytest.approx(TRUE_SIGMA, rel=0.02), result.message
+    assert result.notes[0].startswith("continuation: the window's first 0.5")
+
+
+def test_continuation_runs_its_stages_in_turn(twin):
+    """Each stage starts from the last one's fit; the result keeps the caller's start, every
+    stage's history and a note per earlier stage; bad fractions and a prepared objective with
+    continuation are refused before anything compiles."""
+    case, data = twin
+    seen = []
+    result = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, continuation=(0.5,), iterations=8,
+                           uncertainty=False, horizon=False, on_iteration=lambda k, v, loss: seen.append(k))
+    assert result.start == {"fluid.surface_tension": 0.2}
+    assert result.parameters["fluid.surface_tension"] == pytest.approx(TRUE_SIGMA, rel=0.005), result.message
+    history = result.history["fluid.surface_tension"]
+    assert history[0] == 0.2 and len(history) == len(seen) == len(result.history["loss"])
+    restart = [k for k in range(1, len(seen)) if seen[k] == 0]
+    assert len(restart) == 1  # the whole window's stage starts where the half window's ended
+    assert len(result.notes) == 1 and "first 0.5 (0.002..0.041 s)" in result.notes[0]
+    first_stage = float(result.notes[0].split("-> fluid.surface_tension = ")[1].split()[0])
+    assert history[restart[0]] == pytest.approx(first_stage, rel=1e-5)  # the note's 6 digits
+    for bad in ((0.5, 0.3), (1.0,), (), "half"):
+        with pytest.raises(ValueError, match="continuation = .* must be fractions of the window"):
+            calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, continuation=bad)
+    with pytest.raises(ValueError, match="a prepared objective"):
+        calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, continuation=(0.5,), prepared=object())
+
+
 @pytest.fixture(scope="module")
 def prepared(twin):
     """One forward-mode objective of the twin scene, compiled once and reused across records."""

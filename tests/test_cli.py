@@ -143,6 +143,10 @@ def test_resume_refuses_a_changed_case(full_run):
     (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "sigma=0.1"], "--param: 'sigma=0.1'"),
     (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "surface_tension=0.1", "--window", "2:1"],
      "--window"),
+    (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "surface_tension=0.1", "--continuation", "0.5,0.3"],
+     "continuation = (0.5, 0.3) must be fractions of the window, increasing"),
+    (["fit", "drop-coarse-2d", "--data", "missing.csv", "--param", "surface_tension=0.1", "--continuation", "half"],
+     "--continuation: 'half'"),
 ])
 def test_bad_input_exits_2_with_one_line_before_any_compile(tmp_path, args, message):
     t0 = time.perf_counter()
@@ -151,6 +155,17 @@ def test_bad_input_exits_2_with_one_line_before_any_compile(tmp_path, args, mess
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], r.stderr
     assert time.perf_counter() - t0 < 20  # no compile happened (a compile alone takes longer here)
+
+
+def test_info_and_plot_of_a_file_being_written_or_not_hdf5_say_so(tmp_path):
+    (tmp_path / "text.h5").write_text("not hdf5")
+    for command in ("info", "plot"):
+        r = cli(command, "text.h5", cwd=tmp_path)
+        assert r.returncode == 2 and "is not an HDF5 run or sweep file" in r.stderr, r.stderr
+    with h5py.File(tmp_path / "open.h5", "w"):  # held open for writing, as a run holds its file
+        for command in ("info", "plot"):
+            r = cli(command, "open.h5", cwd=tmp_path)
+            assert r.returncode == 2 and "is open for writing (a run or sweep still going?)" in r.stderr, r.stderr
 
 
 def test_a_probe_outside_the_tank_is_refused(tmp_path):
