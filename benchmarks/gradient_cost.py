@@ -1,6 +1,6 @@
 """Gradients through a run: their cost, their memory, and how far they stay informative.
 
-    .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick] [--sections growth,period]
+    .venv/bin/python benchmarks/gradient_cost.py [--repeats 5] [--quick] [--sections growth,period,drop-window]
         [--set 'solver.method.scheme="stable"' --tag stable]
 
 1. Cost: one reverse-mode gradient of a probe loss against one forward run of the same
@@ -16,6 +16,8 @@
    beside the large-scale secant slope between sigma = 0.05 and 0.1.
 4. The twin experiment at a larger size: drop-2d at R = 10 l0, fitting sigma from 0.2 N/m.
 5. The twin experiment over a whole mode-2 period of drop-coarse-2d (150 steps), exact gradient.
+6. The drops' tangent growth over a whole mode-2 period against dt (per step and per second), and
+   the twin experiment over two periods.
 
 Writes benchmarks/results/gradient_cost.md and gradient_horizon.png (each section's part in
 results/gradient_cost/); `--set` applies assignments to every case and `--tag NAME` writes the files to results/NAME/
@@ -178,10 +180,10 @@ def twin_large(quick):
             ""] + lines
 
 
-def twin_period(quick):
-    """drop-coarse-2d over a whole mode-2 period (150 steps) with the exact, untruncated
+def twin_period(quick, periods=1):
+    """drop-coarse-2d over whole mode-2 periods (150 steps each) with the exact, untruncated
     gradient, from sigma = 0.2 and 0.03 (truth 0.0728): the window a fit of sigma wants."""
-    steps, iterations = (40, 20) if quick else (150, 60)
+    steps, iterations = (40, 20) if quick else (150 * periods, 60)
     case = case_of("drop-coarse-2d", f"time.t_end={steps * 2e-3}")
     truth = case.run()
     if not truth.ok:
@@ -197,8 +199,41 @@ def twin_period(quick):
                      f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
                      f"{min(r.history['loss']):.3g} | {r.wall_seconds:.0f} |")
     return [f"drop-coarse-2d (R = 5 l0, float64, cg_tol 1e-12, dt = 2 ms), twin data at 0.0728 N/m over {steps} "
-            f"steps; at most {iterations} iterations of the default optimiser; the fit returns the lowest loss seen.",
+            f"steps; at most {iterations} iterations of Adam (clipped, the default optimiser); the fit returns the lowest loss seen.",
             "", *lines]
+
+
+def drop_window_growth(quick):
+    """The drops' tangent growth over a whole mode-2 period (0.30 s) at several dt: per step and
+    per second of the drop's time (two random tangents each), then the twin fit over two periods."""
+    lines = ["| scene | dt [ms] | steps a period | lambda per step (tangents 1, 2) | per second | e-folds a period |",
+             "|---|---|---|---|---|---|"]
+    runs = [("drop-coarse-2d", 2e-3), ("drop-coarse-2d", 1e-3), ("drop-coarse-2d", 5e-4), ("drop-2d", 2.5e-4)]
+    for name, dt in runs[:2] if quick else runs:
+        c = case_of(name, 'solver.compile.precision="float64"', "solver.pressure.cg_tol=1e-12", f"time.dt={dt}")
+        steps = int(round((40 if quick else 150) * 2e-3 / dt))
+        lam = [float(np.mean(calibrate.tangent_growth(c, steps, seed=k))) for k in (0, 1)]
+        m = float(np.mean(lam))
+        lines.append(f"| {name} | {dt * 1e3:g} | {steps} | {lam[0]:+.4f}, {lam[1]:+.4f} | {m / dt:+.1f} | "
+                     f"{m * steps:.1f} |")
+    return [*lines, "", "The twin fit over two mode-2 periods (the case's dt), Adam:", "",
+            *twin_period(quick, periods=2), "", "Gauss-Newton (the default) from 0.2 N/m, on the whole window and "
+            "with continuation (the first period's fit first):", "", *continuation_rows(quick)]
+
+
+def continuation_rows(quick):
+    steps = 40 if quick else 300
+    case = case_of("drop-coarse-2d", f"time.t_end={steps * 2e-3}")
+    truth = case.run()
+    data = calibrate.data_from_arrays(truth.time, {"column": truth.probes["column"]})
+    lines = ["| window (steps) | continuation | fitted sigma | error | iterations | message | wall s |",
+             "|---|---|---|---|---|---|---|"]
+    for stages in (None, (0.5,)):
+        r = calibrate.fit(case, data, {"fluid.surface_tension": 0.2}, continuation=stages, uncertainty=False)
+        sigma = r.parameters["fluid.surface_tension"]
+        lines.append(f"| {steps} | {stages or '-'} | {sigma:.6g} | {100 * (sigma / 0.0728 - 1):+.3f}% | "
+                     f"{len(r.history['loss'])} | {r.message} | {r.wall_seconds:.0f} |")
+    return lines
 
 
 def horizon_lines(quick):
@@ -250,6 +285,9 @@ SECTIONS = {
                 "the coarse secant slope (gradient_horizon.png).", None),
     "twin": ("Twin experiment, larger: drop-2d at R = 10 l0", "", None),
     "period": ("Twin experiment over a whole mode-2 period: drop-coarse-2d, 150 steps, exact gradient", "", None),
+    "drop-window": ("The drops' tangent growth over a whole mode-2 period against dt, and a fit over two periods",
+                    "lambda over all the period's steps (the tangent starts random, so its first steps decay), "
+                    "per step and per second of the drop's time.", None),
 }
 OUT = RESULTS  # where this run writes: results/, or results/<tag>/ for a variant (--tag)
 
@@ -270,7 +308,8 @@ def main():
     parts.mkdir(parents=True, exist_ok=True)
     run = {"cost": lambda: cost_table(args.repeats, args.quick), "memory": lambda: memory_table(args.quick),
            "growth": lambda: growth_table(args.quick), "horizon": lambda: horizon_lines(args.quick),
-           "twin": lambda: twin_large(args.quick), "period": lambda: twin_period(args.quick)}
+           "twin": lambda: twin_large(args.quick), "period": lambda: twin_period(args.quick),
+           "drop-window": lambda: drop_window_growth(args.quick)}
     for name in args.sections.split(","):
         if name not in SECTIONS:
             raise SystemExit(f"--sections: {name!r} is not one of {', '.join(SECTIONS)}")
