@@ -35,22 +35,27 @@ def slab(walls, l0, t_end):
         f"scene.l0={l0}", f"time.dt={0.002 * l0 / 0.02}", f'scene.walls="{walls}"', f"time.t_end={t_end}"])
 
 
+def read(case, t, eta):
+    """A Faraday record's growth against Mathieu's: the envelope's slope and the Floquet fit from
+    5 s to the end (with its drive, damping and detuning), and its peak in the last 5 s."""
+    w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
+    kappa = case.motion.heave_amplitude * case.motion.heave_omega ** 2 / 9.81
+    floquet = analysis.floquet_fit(t, eta, case.motion.heave_omega, (5.0, t[-1]))
+    late = t > t[-1] - 5.0
+    return dict(growth=analysis.envelope_growth_rate(t, eta, (5.0, t[-1])), floquet=floquet.growth,
+                drive=floquet.drive, damping=floquet.damping, detuning=floquet.detuning,
+                mathieu=theory.growth_rate(case.motion.heave_omega, w1, kappa),
+                peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()))
+
+
 def measure(label, case):
     t0 = time.perf_counter()
     setup = case.build()
     r = Simulation(setup).run(t_end=case.time.t_end, state=setup.start)
     wall = time.perf_counter() - t0
-    w1 = theory.omega_n(1, 1.0, 0.2)
-    kappa = case.motion.heave_amplitude * case.motion.heave_omega ** 2 / 9.81
-    mathieu = theory.growth_rate(case.motion.heave_omega, w1, kappa)
-    t, eta = r.time, np.asarray(r.probes["side-column"])
-    growth = analysis.envelope_growth_rate(t, eta, (5.0, t[-1]))
-    floquet = analysis.floquet_fit(t, eta, case.motion.heave_omega, (5.0, t[-1]))
-    late = t > t[-1] - 5.0
     status = "" if r.ok else f" (stopped: {r.message})"
-    return dict(label=label + status, fluid=setup.scene.n_fluid, particles=setup.scene.n_particles, growth=growth,
-                floquet=floquet.growth, drive=floquet.drive,
-                mathieu=mathieu, peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()), wall=wall)
+    return dict(label=label + status, fluid=setup.scene.n_fluid, particles=setup.scene.n_particles, wall=wall,
+                **read(case, r.time, np.asarray(r.probes["side-column"])))
 
 
 def main():

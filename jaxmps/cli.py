@@ -192,7 +192,9 @@ def cmd_run(args) -> int:
     except ValueError as e:
         return _fail(str(e))
     except Interrupted as e:
-        print(f"jaxmps: {e}; continue with: jaxmps run {args.case} -o {out} --resume", file=sys.stderr)
+        import shlex
+        sets = "".join(f" --set {shlex.quote(x)}" for x in args.set)  # a resume must name the same case
+        print(f"jaxmps: {e}; continue with: jaxmps run {args.case}{sets} -o {out} --resume", file=sys.stderr)
         return 1
     result, first = report.result, report.first_chunk_seconds
     started = "" if first is None else f"; first chunk of {case.time.chunk_steps} done {first:.1f} s after start"

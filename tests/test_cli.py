@@ -100,7 +100,8 @@ def test_interrupt_keeps_completed_chunks_and_resume_is_bit_identical(full_run):
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 1, err
-    assert "interrupted" in err and "--resume" in err
+    # the command to continue names the same case, --set included (a resume refuses any other)
+    assert "interrupted" in err and "continue with: jaxmps run tiny.toml --set output.frame_every=10 -o cut --resume" in err
     with h5py.File(d / "cut/run.h5") as f:  # readable, consistent, short of the end
         steps = len(f["diagnostics/time"])
         assert 30 <= steps < 300 and steps % 10 == 0
