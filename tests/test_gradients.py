@@ -95,14 +95,16 @@ def test_rematerialisation_and_segments_keep_values():
         return rollout(step_fn, probes, state, nbrs, params._replace(heave_amplitude=a), STEPS, **kw)[1][name]
 
     a0 = params.heave_amplitude
-    base = np.asarray(jax.jit(readings)(a0))
-    grads = {}
+    base, grads = None, {}
     for label, kw in {"plain": {}, "remat": {"checkpoint_every": 7}, "long segment": {"segment_steps": STEPS},
                       "segments": {"segment_steps": 10}}.items():
-        # one compiled program gives the readings and the gradient of their sum of squares
+        # one compiled program gives the readings and the gradient of their sum of squares; the
+        # plain rollout's readings are the reference the others must reproduce
         values, grad = jax.jit(lambda a: readings_and_gradient(lambda b: readings(b, **kw), a))(a0)
+        base = np.asarray(values) if base is None else base
         np.testing.assert_allclose(np.asarray(values), base, rtol=0, atol=1e-12)
         grads[label] = float(grad)
+    assert np.ptp(base) > 0  # the readings move: equal readings are not trivially equal
     assert grads["remat"] == pytest.approx(grads["plain"], rel=1e-9)
     assert grads["long segment"] == pytest.approx(grads["plain"], rel=1e-9)
     assert abs(grads["segments"] - grads["plain"]) > 1e-3 * abs(grads["plain"])
