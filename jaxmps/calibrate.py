@@ -122,7 +122,8 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
       from the last one's parameters. A record of many oscillation periods fitted from a far
       start has local minima (the model's phase slips by whole periods against the data's); a
       short window has none, and its fit starts the longer one inside the basin
-      (docs/calibration.md). The result is the last stage's, its history every stage's."""
+      (docs/calibration.md). The result is the last stage's, its history every stage's
+      (`on_iteration` counts each stage's iterations from 0)."""
     stages = check_continuation(continuation, prepared)
     if stages:
         kwargs = dict(iterations=iterations, method=method, optimizer=optimizer, segment_steps=segment_steps,
