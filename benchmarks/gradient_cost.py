@@ -199,7 +199,8 @@ def twin_period(quick, periods=1):
                      f"{len(r.history['loss'])} | {r.message} | {r.history['loss'][0]:.3g} -> "
                      f"{min(r.history['loss']):.3g} | {r.wall_seconds:.0f} |")
     return [f"drop-coarse-2d (R = 5 l0, float64, cg_tol 1e-12, dt = 2 ms), twin data at 0.0728 N/m over {steps} "
-            f"steps; at most {iterations} iterations of Adam (clipped, the default optimiser); the fit returns the lowest loss seen.",
+            f"steps; at most {iterations} iterations of Adam (clipped, the default optimiser); the fit returns the "
+            "lowest loss seen.",
             "", *lines]
 
 

@@ -134,7 +134,8 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         lo, hi = (data.time[0], data.time[-1]) if window is None else (float(window[0]), float(window[1]))
         start, done = dict(parameters), []
         for f in stages:
-            part = _fit_window(case, data, start, window=(lo, lo + f * (hi - lo)), horizon=False, uncertainty=False, **kwargs)
+            part = _fit_window(case, data, start, window=(lo, lo + f * (hi - lo)), horizon=False, uncertainty=False,
+                               **kwargs)
             done.append((f, part))
             start = dict(part.parameters)
         result = _fit_window(case, data, start, window=window, horizon=horizon, uncertainty=uncertainty,
@@ -219,7 +220,8 @@ def _fit_window(case: Case, data: ProbeData, parameters: dict, *, iterations, me
         raise ValueError(f"fit: {message}")
     best_loss, theta, aux, best_k = best
     losses = log.history["loss"]
-    if beyond and not from_stage and best_loss > 0.9 * losses[0]:  # small steps, no progress: an exploding Jacobian, not a minimum
+    # small steps, no progress: an exploding Jacobian, not a minimum (unless an earlier stage's fit is the start)
+    if beyond and not from_stage and best_loss > 0.9 * losses[0]:
         converged, message = False, (f"stalled after {len(losses)} iterations: the loss did not fall "
                                      f"({losses[0]:.4g} -> {best_loss:.4g}) over a window {beyond:.1f} times the "
                                      "gradient horizon, where the exact derivative follows particle-scale sensitivity "
