@@ -124,12 +124,13 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
       short window has none, and its fit starts the longer one inside the basin
       (docs/calibration.md). The result is the last stage's, its history every stage's
       (`on_iteration` counts each stage's iterations from 0)."""
+    kwargs = dict(iterations=iterations, method=method, optimizer=optimizer, segment_steps=segment_steps,
+                  checkpoint_every=checkpoint_every, memory_limit=memory_limit, compile_limit=compile_limit,
+                  offset=offset, time_shift=time_shift, progress=progress, xtol=xtol, patience=patience,
+                  on_iteration=on_iteration, on_note=on_note)
     stages = check_continuation(continuation, prepared)
     if stages:
-        kwargs = dict(iterations=iterations, method=method, optimizer=optimizer, segment_steps=segment_steps,
-                      checkpoint_every=checkpoint_every, memory_limit=memory_limit, compile_limit=compile_limit,
-                      offset=offset, time_shift=time_shift, progress=progress, xtol=xtol, patience=patience,
-                      on_iteration=on_iteration, on_note=on_note)
+        # the whole window is checked before the first stage compiles
         check_options(case, data, window=window, offset=offset, time_shift=time_shift, method=method)
         lo, hi = (data.time[0], data.time[-1]) if window is None else (float(window[0]), float(window[1]))
         start, done = dict(parameters), []
@@ -149,11 +150,8 @@ def fit(case: Case, data: ProbeData, parameters: dict, *, iterations: int = 40, 
         result.notes = lines + result.notes
         result.wall_seconds += sum(r.wall_seconds for _, r in done)
         return result
-    return _fit_window(case, data, parameters, iterations=iterations, method=method, optimizer=optimizer,
-                       window=window, segment_steps=segment_steps, checkpoint_every=checkpoint_every,
-                       memory_limit=memory_limit, compile_limit=compile_limit, offset=offset, time_shift=time_shift,
-                       horizon=horizon, uncertainty=uncertainty, progress=progress, xtol=xtol, patience=patience,
-                       on_iteration=on_iteration, on_note=on_note, prepared=prepared)
+    return _fit_window(case, data, parameters, window=window, horizon=horizon, uncertainty=uncertainty,
+                       prepared=prepared, **kwargs)
 
 
 def _fit_window(case: Case, data: ProbeData, parameters: dict, *, iterations, method, optimizer, window,
