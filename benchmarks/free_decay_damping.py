@@ -9,7 +9,10 @@ paper` for the paper's). Read: the side column's envelope decay rate (`analysis.
 over the record after its first period) and its frequency (the least-squares sinusoid), against
 `theory.viscous_damping` (Lamb: bulk 2 nu k^2 and the Stokes layers of the no-slip walls, water) and
 against a tenth of kappa_v omega_1 / 4 at kappa_v = 0.14 (the default Faraday case's forcing): the
-damping a solver may add and still let that case grow near Mathieu's rate. A second table takes
+damping a solver may add and still let that case grow near Mathieu's rate. The frequency is given
+against omega_1 of the case's depth (h = 0.2 m) and of the scene's own still level (`Scene.still_level`:
+the fluid's volume over the floor on wall particles, its whole layers on planes; 0.181-0.205 m
+here), which tells the solver's frequency error from the packing's. A second table takes
 one setting at a time at `--explore-l0` (what moves the damping: the time step, the Laplacian's
 radius, the viscosity, the source's mixing, the scheme). Writes
 benchmarks/results/free_decay_damping.md (or results/<tag>/).
@@ -51,8 +54,8 @@ def main():
     lamb = theory.viscous_damping(1, B, h, nu)
     aim = 0.1 * 0.14 * w1 / 4
     rows = ["| l0 [m] | dt [s] | particles (fluid) | damping [1/s] | Lamb's estimate [1/s] | damping / Lamb | "
-            "damping / aim (0.1 kappa_v omega_1 / 4) | omega / omega_1 | ms per step | wall [s] |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "damping / aim (0.1 kappa_v omega_1 / 4) | omega / omega_1 | still level [m] | omega / omega_1 there | "
+            "ms per step | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     def measure(l0, t_end, sets):
         at = base.at_resolution(l0)
         sets = [f"time.dt={at.time.dt / 2}" if x == "time.dt/2" else x for x in sets]  # half the l0's own step
@@ -64,14 +67,16 @@ def main():
                                   on_chunk=lambda c: marks.append(time.perf_counter()))
         wall = time.perf_counter() - t0
         if r.status != 0:
-            return f"| {l0} | {case.time.dt} | - | {r.message} | | | | | | {wall:.0f} |"
+            return f"| {l0} | {case.time.dt} | - | {r.message} | | | | | | | | {wall:.0f} |"
         t, eta = r.time, r.probes["side-column"]
         damping = -analysis.envelope_growth_rate(t, eta, (2 * math.pi / w1, t[-1]))
         omega = analysis.fitted_frequency(t, eta, w1)
+        level = setup.scene.still_level
+        w_level = theory.omega_n(1, B, level)
         ms = 1e3 * float(np.median(np.diff(marks))) / case.time.chunk_steps
         return (f"| {l0} | {case.time.dt} | {setup.scene.position.shape[0]} ({setup.scene.n_fluid}) | "
                 f"{damping:.4f} | {lamb:.4f} | {damping / lamb:.1f} | {damping / aim:.2f} | {omega / w1:.4f} | "
-                f"{ms:.1f} | {wall:.0f} |")
+                f"{level:.4f} | {omega / w_level:.4f} | {ms:.1f} | {wall:.0f} |")
     for l0 in (float(x) for x in args.l0.split(",")):
         rows.append(measure(l0, args.t_end, args.sets))
         print(rows[-1], flush=True)
