@@ -2,7 +2,7 @@
 the tank pick at each forcing frequency? (The paper found the n-th mode near 2 omega_n.)
 
     .venv/bin/python benchmarks/faraday_sweep_2d.py [--l0 0.02] [--count 16] [--kappa 0.5]
-                                                    [--t-end 15] [--group 1] [--redraw]
+                                                    [--t-end 15] [--group 1] [--redraw] [--set K=V --tag T]
 
 The paper's tank (B = 1 m, h = 0.2 m) as a 2D slice, heave at kappa_v fixed, after the paper's
 sway perturbation (0.2 mm at omega_1 for 2 s) and a 2 s settling. Eleven smooth (column-height)
@@ -14,7 +14,8 @@ them one after another, the faster on a CPU). Each l0's rows are kept in
 benchmarks/results/faraday_sweep_2d/l0_<l0>.json; the table (benchmarks/results/faraday_sweep_2d.md)
 and the figure (.png: modal amplitudes, and the picked mode beside the first Mathieu tongue of
 each mode from linear theory, undamped, at this kappa_v) are drawn from every l0 kept, one column
-each. `--redraw` only redraws them from the kept rows.
+each. `--redraw` only redraws them from the kept rows. `--set` runs the members under other
+settings (a scheme), `--tag` keeps that variant's rows, table and figure in results/<tag>/.
 """
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmps import cases, sweep, theory
+import variants
+from jaxmps import casefile, cases, sweep, theory
 from jaxmps.cases import ProbeSpec
 
 B, H = 1.0, 0.2
@@ -45,14 +47,13 @@ def modal_amplitudes(t, eta):
 
 
 RESULTS = Path(__file__).parent / "results"
-KEPT = RESULTS / "faraday_sweep_2d"
 
 
 def run(args) -> dict:
     """Run the sweep at args.l0; its rows as plain data."""
     w = [theory.omega_n(n, B, H) for n in range(1, N_MODES + 1)]
     omegas = np.linspace(1.6 * w[0], 2.2 * w[4], args.count)
-    base = cases.get("faraday-validation-probe-2d").at_resolution(args.l0)
+    base = casefile.apply_sets(cases.get("faraday-validation-probe-2d").at_resolution(args.l0), args.sets)
     probes = tuple(ProbeSpec(f"x{x:.2f}", "wave-column", (float(x),)) for x in XS) + (ProbeSpec("wall-max", "wall-max"),)
     case = dataclasses.replace(base, name="faraday-sweep-2d", probes=probes,
                                time=dataclasses.replace(base.time, t_end=args.t_end))
@@ -76,13 +77,13 @@ def run(args) -> dict:
         print(f"{min(start + args.group, len(omegas))}/{len(omegas)} members, {time.perf_counter() - t0:.0f} s",
               flush=True)
     command = (f".venv/bin/python benchmarks/faraday_sweep_2d.py --l0 {args.l0} --count {args.count} "
-               f"--kappa {args.kappa} --t-end {args.t_end} --group {args.group}")
+               f"--kappa {args.kappa} --t-end {args.t_end} --group {args.group}{variants.flags(args)}")
     return dict(l0=args.l0, kappa=args.kappa, t_end=args.t_end, command=command,
                 seconds=time.perf_counter() - t0, rows=rows)
 
 
-def draw(kept: list):
-    """The table and the figure from every kept l0 (finest last)."""
+def draw(kept: list, results: Path):
+    """The table and the figure from every kept l0 (finest last), into `results`."""
     w = [theory.omega_n(n, B, H) for n in range(1, N_MODES + 1)]
     lines = ["# 2D heave-frequency sweep: which mode does the tank pick?", "",
              f"Tank B = {B} m, h = {H} m; modal rms amplitudes (standard deviation about the time mean) over the "
@@ -104,7 +105,7 @@ def draw(kept: list):
                          f"{f'{tongue[0] / w[0]:.2f}-{tongue[1] / w[0]:.2f}' if tongue else '-'} | "
                          f"{' '.join(f'{1e3 * v:.2f}' for v in r['rms'])} | {1e3 * r['wall_max']:.1f} | {r['status']} |")
         lines.append("")
-    (RESULTS / "faraday_sweep_2d.md").write_text("\n".join(lines))
+    (results / "faraday_sweep_2d.md").write_text("\n".join(lines))
 
     import matplotlib
     matplotlib.use("Agg")
@@ -137,8 +138,8 @@ def draw(kept: list):
         bottom.set_yticks(range(1, N_MODES + 1))
         bottom.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(RESULTS / "faraday_sweep_2d.png", dpi=100)
-    print(f"wrote {RESULTS / 'faraday_sweep_2d.md'} and .png")
+    fig.savefig(results / "faraday_sweep_2d.png", dpi=100)
+    print(f"wrote {results / 'faraday_sweep_2d.md'} and .png")
 
 
 def main():
@@ -149,12 +150,15 @@ def main():
     ap.add_argument("--t-end", type=float, default=15.0)
     ap.add_argument("--group", type=int, default=1)
     ap.add_argument("--redraw", action="store_true", help="only redraw the table and figure from the kept rows")
+    variants.add_arguments(ap)
     args = ap.parse_args()
-    KEPT.mkdir(parents=True, exist_ok=True)
+    results = variants.results_dir(RESULTS, args.tag)
+    kept_dir = results / "faraday_sweep_2d"
+    kept_dir.mkdir(parents=True, exist_ok=True)
     if not args.redraw:
-        (KEPT / f"l0_{args.l0}.json").write_text(json.dumps(run(args), indent=1))
-    kept = sorted((json.loads(p.read_text()) for p in KEPT.glob("l0_*.json")), key=lambda k: -k["l0"])
-    draw(kept)
+        (kept_dir / f"l0_{args.l0}.json").write_text(json.dumps(run(args), indent=1))
+    kept = sorted((json.loads(p.read_text()) for p in kept_dir.glob("l0_*.json")), key=lambda k: -k["l0"])
+    draw(kept, results)
 
 
 if __name__ == "__main__":
