@@ -52,18 +52,18 @@ def main():
              "| walls | dt [s] | forced at | still level [m] | detuning [rad/s] | envelope growth [1/s] | Floquet growth "
              "(drive / damping / detuning) | peak, last 5 s [mm] | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     for label, sets in WALLS:
+        # the still level is the scene's alone (walls and l0), not the step's or the forcing's
+        level = casefile.apply_sets(shipped, sets).build_parts()[0].still_level
+        w_level = theory.omega_n(1, B, level)
         for dt in (shipped.time.dt, shipped.time.dt / 4):
             for own in (False, True):
                 case = casefile.apply_sets(shipped, [*sets, f"time.dt={dt}", f"time.t_end={a.t_end}"])
-                t0 = time.perf_counter()
-                setup = case.build()
-                level = setup.scene.still_level
-                w_level = theory.omega_n(1, B, level)
                 if own:  # the same kappa_v at the model tank's own resonance
                     a_v = kappa * theory.G / (2 * w_level) ** 2
                     case = casefile.apply_sets(case, [f"motion.heave_omega={2 * w_level}", f"motion.heave_amplitude={a_v}",
                                                       f"motion.sway_omega={w_level}"])
-                    setup = case.build()
+                t0 = time.perf_counter()
+                setup = case.build()
                 r = Simulation(setup).run(t_end=case.time.t_end, state=setup.start)
                 wall = time.perf_counter() - t0
                 m = read(case, r.time, np.asarray(r.probes["side-column"]))
