@@ -90,12 +90,18 @@ _PAPER = (
               2 * _W2, 0.025, 30.0),
 )
 def _slab():
-    """The Fig. 4 case in a CPU's reach: the 2D case's 1 m tank extruded across a 0.2 m slab, at the
-    2D case's l0 = 0.02 m and dt (5,000 particles on walls as planes), the probes on the mid-plane."""
+    """The Fig. 4 case in a CPU's reach: the 2D case's 1 m tank extruded across a 0.2 m slab at the
+    2D case's l0 = 0.02 m (5,000 particles on walls as planes), the probes on the mid-plane. Two
+    trades of accuracy for speed, measured side by side with the paper's settings
+    (benchmarks/results/faraday_3d_slab.md): the Laplacian at 3.1 l0 instead of 4.01 l0 (in 3D its
+    pairs are most of the step's work: 172 slots a row instead of 342) and dt = 2.5e-3 s (Courant
+    0.196 at the expected speed)."""
     full = _tank_case("faraday-validation-probe-slab-3d", "omega_v = 2 omega_1, a_v = 0.02 m (paper Fig. 4) in a "
-                      "1 m x 0.2 m slab of the tank (CPU-sized 3D: l0 = 0.02 m, dt = 2e-3 s)", 3, 0.02, 2e-3, 30.0,
+                      "1 m x 0.2 m slab of the tank (CPU-sized 3D: l0 = 0.02 m, dt = 2.5e-3 s, Laplacian radius "
+                      "3.1 l0)", 3, 0.02, 2.5e-3, 30.0,
                       MotionSpec(heave_amplitude=0.02, heave_omega=2 * _W1, sway_amplitude=0.0002, sway_omega=_W1,
                                  sway_duration=2.0))
+    full = dataclasses.replace(full, solver=Solver().replace(re_laplacian=3.1))
     mid = 0.1
     probes = tuple(ProbeSpec(p.name, p.kind, () if not p.position else (p.position[0], mid, *p.position[2:]))
                    for p in full.probes)
