@@ -12,9 +12,10 @@ with l0 in both).
 Read: the side column's envelope growth rate from 5 s to the end (`analysis.envelope_growth_rate`)
 and the growing exponent of the averaged Mathieu equation fitted to it
 (`analysis.floquet_fit`, unbiased by the seed's decaying half; its drive beside it), each against
-Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, its peak in the last 5 s and in
-each 5 s, and the run's wall time (settling and compile included) and its steps' mean
-(`ms a step`: the run's wall time from its settled start, compile included, over its steps). Writes the
+Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, the same over the growth phase
+alone (`read`), its peak in the last 5 s and in each 5 s, and the run's wall time (settling and
+compile included) and `ms a step` (the run's wall time from its settled start, compile included,
+over its steps). Writes the
 first section of benchmarks/results/faraday_3d_slab.md and keeps the sections after it (other
 invocations', with `--out` to a scratch file and pasted).
 """
@@ -49,12 +50,18 @@ def slab(walls, l0, t_end, sets=()):
 
 def read(case, t, eta):
     """A Faraday record's growth against Mathieu's: the envelope's slope and the Floquet fit from
-    5 s to the end (with its drive, damping and detuning), and its peak in the last 5 s."""
+    5 s to the end (with its drive, damping and detuning), the same two over the growth phase
+    alone (from 5 s until the record first reaches half its largest |eta|, at least to 10 s: a
+    saturated wave's plateau is not growth), and its peak in the last 5 s and in each 5 s."""
     w1 = theory.omega_n(1, case.scene.tank[0], case.scene.depth)
     kappa = case.motion.heave_amplitude * case.motion.heave_omega ** 2 / 9.81
     floquet = analysis.floquet_fit(t, eta, case.motion.heave_omega, (5.0, t[-1]))
     late = t > t[-1] - 5.0
-    return dict(growth=analysis.envelope_growth_rate(t, eta, (5.0, t[-1])), floquet=floquet.growth,
+    size = np.abs(np.asarray(eta) - np.mean(eta))
+    phase = (5.0, max(float(t[np.argmax(size >= 0.5 * size.max())]), 10.0))
+    return dict(phase_end=phase[1], phase_growth=analysis.envelope_growth_rate(t, eta, phase),
+                phase_floquet=analysis.floquet_fit(t, eta, case.motion.heave_omega, phase).growth,
+                growth=analysis.envelope_growth_rate(t, eta, (5.0, t[-1])), floquet=floquet.growth,
                 drive=floquet.drive, damping=floquet.damping, detuning=floquet.detuning,
                 mathieu=theory.growth_rate(case.motion.heave_omega, w1, kappa),
                 peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()),
@@ -99,12 +106,16 @@ def main():
              f"{datetime.date.today()}, {platform.machine()}, Python {platform.python_version()}; l0 = {a.l0} m, "
              f"{a.t_end} s. What each column is: the docstring of benchmarks/faraday_3d_slab.py.", "",
              "| run | fluid / particles | side growth from 5 s [1/s] | / Mathieu (undamped) | / 2D | Floquet growth from 5 s "
-             "[1/s] (drive) | / Mathieu | / 2D | side peak, last 5 s [mm] | side peak per 5 s [mm] | wall s | ms a step |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "[1/s] (drive) | / Mathieu | / 2D | growth phase: envelope / Floquet [1/s] | / 2D | side peak, last 5 s [mm] | "
+             "side peak per 5 s [mm] | wall s | ms a step |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in rows:
         lines.append(f"| {m['label']} | {m['fluid']} / {m['particles']} | {m['growth']:+.3f} | "
                      f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref:.2f} | {m['floquet']:+.3f} ({m['drive']:.3f}) | "
-                     f"{m['floquet'] / m['mathieu']:.2f} | {m['floquet'] / ref_floquet:.2f} | {m['peak_mm']:.2f} | "
+                     f"{m['floquet'] / m['mathieu']:.2f} | {m['floquet'] / ref_floquet:.2f} | "
+                     f"{m['phase_growth']:+.3f} / {m['phase_floquet']:+.3f} (5-{m['phase_end']:.1f} s) | "
+                     f"{m['phase_growth'] / rows[0]['phase_growth']:.2f} / {m['phase_floquet'] / rows[0]['phase_floquet']:.2f} | "
+                     f"{m['peak_mm']:.2f} | "
                      f"{', '.join(f'{v:.2f}' for v in m['peaks_mm'])} | {m['wall']:.0f} | {m['ms_step']:.1f} |")
     lines += ["", f"Mathieu's undamped rate kappa_v omega_1 / 4 = {rows[0]['mathieu']:.3f} 1/s.", ""]
     out = Path(a.out)
