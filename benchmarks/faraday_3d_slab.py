@@ -15,9 +15,8 @@ and the growing exponent of the averaged Mathieu equation fitted to it
 Mathieu's undamped kappa_v omega_1 / 4 and the 2D case's own, the same over the growth phase
 alone (`read`), its peak in the last 5 s and in each 5 s, and the run's wall time (settling and
 compile included) and `ms a step` (the run's wall time from its settled start, compile included,
-over its steps). Writes the
-first section of benchmarks/results/faraday_3d_slab.md and keeps the sections after it (other
-invocations', with `--out` to a scratch file and pasted).
+over its steps). Writes the first section of benchmarks/results/faraday_3d_slab.md and keeps the
+sections after it (other invocations', with `--out` to a scratch file and pasted).
 """
 from __future__ import annotations
 
@@ -57,15 +56,15 @@ def read(case, t, eta):
     kappa = case.motion.heave_amplitude * case.motion.heave_omega ** 2 / 9.81
     floquet = analysis.floquet_fit(t, eta, case.motion.heave_omega, (5.0, t[-1]))
     late = t > t[-1] - 5.0
-    size = np.abs(np.asarray(eta) - np.mean(eta))
+    size = np.abs(eta - eta.mean())  # |eta| about its mean: the phase's end and every peak
     phase = (5.0, max(float(t[np.argmax(size >= 0.5 * size.max())]), 10.0))
     return dict(phase_end=phase[1], phase_growth=analysis.envelope_growth_rate(t, eta, phase),
                 phase_floquet=analysis.floquet_fit(t, eta, case.motion.heave_omega, phase).growth,
                 growth=analysis.envelope_growth_rate(t, eta, (5.0, t[-1])), floquet=floquet.growth,
                 drive=floquet.drive, damping=floquet.damping, detuning=floquet.detuning,
                 mathieu=theory.growth_rate(case.motion.heave_omega, w1, kappa),
-                peak_mm=1e3 * float(np.abs(eta[late] - eta.mean()).max()),
-                peaks_mm=[1e3 * float(np.abs(eta[(t >= a) & (t < a + 5.0)] - eta.mean()).max(initial=0.0))
+                peak_mm=1e3 * float(size[late].max()),
+                peaks_mm=[1e3 * float(size[(t >= a) & (t < a + 5.0)].max(initial=0.0))
                           for a in np.arange(0.0, t[-1] - 2.5, 5.0)])  # whole 5-s windows (t[-1] rounds)
 
 
@@ -100,7 +99,7 @@ def main():
             label = ", ".join([f"3D slab, {walls}, {name}", *a.sets])
             rows.append(measure(label, casefile.apply_sets(slab(walls, a.l0, a.t_end, base), a.sets)))
             print(rows[-1], flush=True)
-    ref, ref_floquet = rows[0]["growth"], rows[0]["floquet"]
+    ref = rows[0]  # the 2D case: every "/ 2D" column
     lines = ["# The default Faraday case made 3D: a 1 m x 0.2 m slab against the 2D case (float32, CPU)", "",
              f"Made by `.venv/bin/python benchmarks/faraday_3d_slab.py {' '.join(sys.argv[1:])}` on "
              f"{datetime.date.today()}, {platform.machine()}, Python {platform.python_version()}; l0 = {a.l0} m, "
@@ -111,13 +110,13 @@ def main():
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in rows:
         lines.append(f"| {m['label']} | {m['fluid']} / {m['particles']} | {m['growth']:+.3f} | "
-                     f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref:.2f} | {m['floquet']:+.3f} ({m['drive']:.3f}) | "
-                     f"{m['floquet'] / m['mathieu']:.2f} | {m['floquet'] / ref_floquet:.2f} | "
+                     f"{m['growth'] / m['mathieu']:.2f} | {m['growth'] / ref['growth']:.2f} | {m['floquet']:+.3f} ({m['drive']:.3f}) | "
+                     f"{m['floquet'] / m['mathieu']:.2f} | {m['floquet'] / ref['floquet']:.2f} | "
                      f"{m['phase_growth']:+.3f} / {m['phase_floquet']:+.3f} (5-{m['phase_end']:.1f} s) | "
-                     f"{m['phase_growth'] / rows[0]['phase_growth']:.2f} / {m['phase_floquet'] / rows[0]['phase_floquet']:.2f} | "
+                     f"{m['phase_growth'] / ref['phase_growth']:.2f} / {m['phase_floquet'] / ref['phase_floquet']:.2f} | "
                      f"{m['peak_mm']:.2f} | "
                      f"{', '.join(f'{v:.2f}' for v in m['peaks_mm'])} | {m['wall']:.0f} | {m['ms_step']:.1f} |")
-    lines += ["", f"Mathieu's undamped rate kappa_v omega_1 / 4 = {rows[0]['mathieu']:.3f} 1/s.", ""]
+    lines += ["", f"Mathieu's undamped rate kappa_v omega_1 / 4 = {ref['mathieu']:.3f} 1/s.", ""]
     out = Path(a.out)
     kept = out.read_text() if out.exists() else ""
     kept = kept[kept.index("\n## ") + 1:] if "\n## " in kept else ""
